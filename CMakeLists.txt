@@ -1,0 +1,51 @@
+cmake_minimum_required(VERSION 3.25)
+project(ssvis VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(SSVIS_SANITIZE "Build with address and undefined-behaviour sanitizers" OFF)
+add_compile_options(-Wall -Wextra)
+if(SSVIS_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(OpenMP REQUIRED)
+find_package(PNG REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+
+add_library(ssvis STATIC
+  src/cloud.cpp
+  src/camera.cpp
+  src/scene.cpp
+  src/renderer.cpp
+  src/cpu/project.cpp
+  src/cpu/pyramid.cpp
+  src/cpu/level_map.cpp
+  src/cpu/occlusion.cpp
+  src/cpu/fill.cpp
+  src/cpu/shade.cpp
+  src/io/io_common.cpp
+  src/io/ply.cpp
+  src/io/pcd.cpp
+  src/io/las.cpp
+  src/io/text.cpp
+  src/io/image_io.cpp
+)
+target_include_directories(ssvis PUBLIC include PRIVATE src)
+target_link_libraries(ssvis PUBLIC OpenMP::OpenMP_CXX PRIVATE PNG::PNG nlohmann_json::nlohmann_json)
+
+add_executable(ssvis_cli apps/ssvis.cpp apps/commands.cpp)
+set_target_properties(ssvis_cli PROPERTIES OUTPUT_NAME ssvis)
+target_link_libraries(ssvis_cli PRIVATE ssvis nlohmann_json::nlohmann_json CLI11::CLI11)
+
+include(CTest)
+if(BUILD_TESTING)
+  add_subdirectory(tests)
+endif()

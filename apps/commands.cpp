@@ -1,0 +1,315 @@
+#include "commands.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "ssvis/error.hpp"
+#include "ssvis/io.hpp"
+#include "ssvis/scene.hpp"
+#include "ssvis/timer.hpp"
+
+namespace ssvis::cli {
+
+void parse_size(const std::string& s, int& w, int& h) {
+  const size_t x = s.find_first_of("xX");
+  try {
+    if (x == std::string::npos) throw std::invalid_argument("");
+    size_t a = 0, b = 0;
+    w = std::stoi(s.substr(0, x), &a);
+    h = std::stoi(s.substr(x + 1), &b);
+    if (a != x || b != s.size() - x - 1) throw std::invalid_argument("");
+  } catch (const std::exception&) {
+    fail_usage("--size '" + s + "' is not WIDTHxHEIGHT (e.g. 1024x1024)");
+  }
+  if (w < 1 || h < 1 || w > 16384 || h > 16384)
+    fail_usage("--size '" + s + "' is outside 1x1 .. 16384x16384");
+}
+
+std::vector<double> parse_list(const std::string& s, const std::string& what) {
+  std::vector<double> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    size_t n = 0;
+    double v = 0;
+    try {
+      v = std::stod(item, &n);
+    } catch (const std::exception&) {
+      n = 0;
+    }
+    if (n == 0 || n != item.size() || !std::isfinite(v))
+      fail_usage(what + " '" + s + "': '" + item + "' is not a number");
+    out.push_back(v);
+  }
+  if (out.empty()) fail_usage(what + " is empty");
+  return out;
+}
+
+Vec3d parse_vec3(const std::string& s, const std::string& what) {
+  auto v = parse_list(s, what);
+  if (v.size() != 3) fail_usage(what + " '" + s + "' must be three numbers x,y,z");
+  return {v[0], v[1], v[2]};
+}
+
+Rgb8 parse_rgb(const std::string& s) {
+  auto v = parse_list(s, "--background");
+  if (v.size() != 3) fail_usage("--background '" + s + "' must be three numbers R,G,B");
+  for (double c : v)
+    if (c < 0 || c > 255) fail_usage("--background values must be in 0..255");
+  return Rgb8{uint8_t(v[0]), uint8_t(v[1]), uint8_t(v[2])};
+}
+
+namespace {
+
+std::string format_param(double p) {
+  std::ostringstream o;
+  o << p;
+  return o.str();
+}
+
+std::string replace_all(std::string s, const std::string& from, const std::string& to) {
+  for (size_t i = s.find(from); i != std::string::npos; i = s.find(from, i + to.size()))
+    s.replace(i, from.size(), to);
+  return s;
+}
+
+nlohmann::json stats_json(const RenderStats& s, const RenderOptions& o, const Camera& cam,
+                          const std::string& input, size_t view) {
+  nlohmann::json j;
+  j["input"] = input;
+  j["view"] = view;
+  j["width"] = cam.width;
+  j["height"] = cam.height;
+  j["method"] = method_name(s.method);
+  j["param"] = std::isnan(s.param) ? nlohmann::json(nullptr) : nlohmann::json(s.param);
+  j["threshold"] = s.threshold;
+  j["e"] = s.e;
+  j["options"] = {{"cell", o.density_cell},
+                  {"median", o.median},
+                  {"max_level", o.max_level},
+                  {"fill_levels", o.fill.levels},
+                  {"threads", thread_count()}};
+  j["points"] = {{"in", s.project.points_in},       {"culled", s.project.culled},
+                 {"projected", s.project.projected}, {"pixels", s.project.pixels},
+                 {"removed", s.removed},             {"kept", s.kept}};
+  j["ms"] = {{"project", s.ms_project}, {"pyramid", s.ms_pyramid},     {"levels", s.ms_levels},
+             {"occlusion", s.ms_occlusion}, {"fill", s.ms_fill},       {"shade", s.ms_shade},
+             {"total", s.ms_total}};
+  return j;
+}
+
+void write_json(const std::string& path, const nlohmann::json& j) {
+  std::ofstream f(path);
+  if (!f) fail_output(path + ": cannot create file");
+  f << j.dump(2) << "\n";
+  if (!f) fail_output(path + ": write failed");
+}
+
+void ensure_parent(const std::string& path) {
+  const auto parent = std::filesystem::path(path).parent_path();
+  if (parent.empty()) return;
+  std::error_code ec;
+  std::filesystem::create_directories(parent, ec);
+  if (ec) fail_output(path + ": cannot create directory " + parent.string() + ": " + ec.message());
+}
+
+}  // namespace
+
+std::string expand_path(const std::string& pattern, size_t view, double param) {
+  return replace_all(replace_all(pattern, "{view}", std::to_string(view)), "{param}",
+                     std::isnan(param) ? "none" : format_param(param));
+}
+
+int run_render(const RenderArgs& a) {
+  // Check every option before the (possibly long) load.
+  std::vector<double> params = a.params;
+  if (params.empty()) params.push_back(0);
+  for (double p : params) {
+    RenderOptions o = a.options;
+    o.param = p;
+    validate(o);
+  }
+  std::vector<Camera> cams;
+  if (!a.camera.camera_file.empty()) {
+    if (a.camera.eye || a.camera.target) fail_usage("--camera cannot be combined with --eye/--target");
+    cams = read_cameras(a.camera.camera_file);
+  }
+  if (a.camera.eye.has_value() != a.camera.target.has_value())
+    fail_usage("--eye and --target go together");
+  if (a.camera.eye)
+    cams.push_back(look_at(*a.camera.eye, *a.camera.target, a.camera.up, a.camera.fov,
+                           a.camera.width, a.camera.height));
+
+  struct Out {
+    const std::string* path;
+    const char* flag;
+  };
+  const Out outs[] = {{&a.color, "--color"}, {&a.depth, "--depth"}, {&a.point_depth, "--point-depth"},
+                      {&a.mask, "--mask"}, {&a.stats, "--stats"}};
+  bool any_output = false;
+  for (const Out& o : outs) {
+    if (o.path->empty()) continue;
+    any_output = true;
+    const size_t nviews = cams.empty() ? 1 : cams.size();
+    if (nviews > 1 && o.path->find("{view}") == std::string::npos)
+      fail_usage(std::string(o.flag) + " '" + *o.path + "': " + std::to_string(nviews) + " views need {view} in the path");
+    if (params.size() > 1 && o.path->find("{param}") == std::string::npos)
+      fail_usage(std::string(o.flag) + " '" + *o.path + "': several --param values need {param} in the path");
+  }
+  if (!any_output && !a.quiet)
+    std::cerr << "note: no output requested (--color, --depth, --point-depth, --mask, --stats); rendering only\n";
+
+  Timer load_timer;
+  PointCloud cloud = read_cloud(a.input);
+  if (!a.quiet)
+    std::cerr << "loaded " << a.input << ": " << cloud.size() << " points in "
+              << int(load_timer.ms()) << " ms\n";
+  if (cams.empty()) cams.push_back(frame_cloud(cloud, a.camera.width, a.camera.height));
+  if (!a.save_camera.empty()) write_cameras(a.save_camera, cams);
+
+  Renderer renderer(cloud);
+  const size_t total = cams.size() * params.size();
+  size_t done = 0;
+  for (size_t v = 0; v < cams.size(); ++v) {
+    for (double p : params) {
+      RenderOptions o = a.options;
+      o.param = p;
+      const Frame& f = renderer.render(cams[v], o);
+      const RenderStats& st = renderer.stats();
+      auto path = [&](const std::string& pat) {
+        std::string s = expand_path(pat, v, st.param);
+        ensure_parent(s);
+        return s;
+      };
+      if (!a.color.empty()) write_png(path(a.color), f.color);
+      if (!a.depth.empty()) write_pfm(path(a.depth), f.depth);
+      if (!a.point_depth.empty()) write_pfm(path(a.point_depth), f.point_depth);
+      if (!a.mask.empty()) write_png(path(a.mask), f.mask);
+      if (!a.stats.empty()) write_json(path(a.stats), stats_json(st, o, cams[v], a.input, v));
+      ++done;
+      if (!a.quiet) {
+        std::fprintf(stderr, "[%zu/%zu] view %zu %s param %s: %zu points, %zu removed, %.1f ms\n",
+                     done, total, v, method_name(st.method),
+                     std::isnan(st.param) ? "-" : format_param(st.param).c_str(),
+                     st.project.projected, st.removed, st.ms_total);
+      }
+    }
+  }
+  return 0;
+}
+
+int run_info(const std::string& path) {
+  Timer t;
+  PointCloud c = read_cloud(path);
+  const double ms = t.ms();
+  const Bounds b = c.bounds();
+  std::printf("file:       %s\n", path.c_str());
+  std::printf("points:     %zu\n", c.size());
+  std::printf("attributes: xyz%s%s\n", c.has_color() ? " rgb" : "", c.has_intensity() ? " intensity" : "");
+  std::printf("bounds min: %.6f %.6f %.6f\n", b.min[0], b.min[1], b.min[2]);
+  std::printf("bounds max: %.6f %.6f %.6f\n", b.max[0], b.max[1], b.max[2]);
+  std::printf("size:       %.6f %.6f %.6f\n", b.max[0] - b.min[0], b.max[1] - b.min[1], b.max[2] - b.min[2]);
+  std::printf("offset:     %.3f %.3f %.3f (positions are stored as float relative to it)\n",
+              c.offset[0], c.offset[1], c.offset[2]);
+  if (c.has_intensity()) {
+    auto [lo, hi] = std::minmax_element(c.intensity.begin(), c.intensity.end());
+    std::printf("intensity:  %g .. %g\n", double(*lo), double(*hi));
+  }
+  std::printf("memory:     %.1f MiB\n",
+              double(c.positions.size() * sizeof(Vec3f) + c.colors.size() * 4 + c.intensity.size() * 4) / (1 << 20));
+  std::printf("load time:  %.0f ms\n", ms);
+  return 0;
+}
+
+int run_convert(const std::string& in, const std::string& out) {
+  std::string ext = std::filesystem::path(out).extension().string();
+  for (char& ch : ext) ch = char(std::tolower(static_cast<unsigned char>(ch)));
+  if (ext != ".ply") fail_usage("convert writes PLY only: '" + out + "' does not end in .ply");
+  PointCloud c = read_cloud(in);
+  ensure_parent(out);
+  write_ply(out, c);
+  std::fprintf(stderr, "wrote %s: %zu points\n", out.c_str(), c.size());
+  return 0;
+}
+
+int run_demo(const DemoArgs& a) {
+  std::error_code ec;
+  std::filesystem::create_directories(a.out, ec);
+  if (ec) fail_output(a.out + ": cannot create directory: " + ec.message());
+  Timer t;
+  const Scene scene = make_indoor_scene();
+  ScanOptions so;
+  so.points = a.points;
+  so.seed = a.seed;
+  const PointCloud cloud = scan_scene(scene, so);
+  std::printf("scanned the built-in room: %zu points in %.0f ms\n", cloud.size(), t.ms());
+  if (!a.save_cloud.empty()) write_ply(a.save_cloud, cloud);
+
+  const Method methods[] = {Method::None, Method::Fixed, Method::Depth, Method::Density};
+  Renderer renderer(cloud);
+  // Side by side: rows = views, columns = methods, at half size.
+  const int hw = std::max(1, a.width / 2), hh = std::max(1, a.height / 2);
+  Image<Rgb8> side(hw * 4, hh * 2);
+  std::printf("\n%-5s %-8s %8s %9s %9s %12s %12s %9s\n", "view", "method", "param", "pixels",
+              "removed", "see-through", "wrong-remove", "ms");
+  int row = 0;
+  for (char view : {'A', 'B'}) {
+    const Camera cam = demo_view(view, a.width, a.height);
+    write_cameras(a.out + "/camera_" + view + ".json", {cam});
+    const std::vector<uint8_t> truth = true_occluded(scene, cloud, cam);
+    int col = 0;
+    for (Method m : methods) {
+      RenderOptions o;
+      o.method = m;
+      const Frame& f = renderer.render(cam, o);
+      const RenderStats& st = renderer.stats();
+      const std::string base = a.out + "/" + view + "_" + method_name(m);
+      write_png(base + ".png", f.color);
+      write_png(base + "_mask.png", f.mask);
+      write_pfm(base + "_depth.pfm", f.depth);
+      // Against the scene's true surfaces: occluded points kept (see-through)
+      // and visible points removed.
+      size_t occluded = 0, see_through = 0, wrong = 0;
+      const auto& idx = renderer.points().index.data;
+      for (size_t i = 0; i < idx.size(); ++i) {
+        if (idx[i] == kNoPoint) continue;
+        const bool occ = truth[idx[i]] != 0;
+        occluded += occ;
+        if (occ && f.mask.data[i] == kMaskKept) ++see_through;
+        if (!occ && f.mask.data[i] == kMaskRemoved) ++wrong;
+      }
+      std::printf("%-5c %-8s %8s %9zu %9zu %11.1f%% %11.2f%% %9.1f\n", view, method_name(m),
+                  std::isnan(st.param) ? "-" : format_param(st.param).c_str(), st.project.pixels,
+                  st.removed, occluded ? 100.0 * double(see_through) / double(occluded) : 0.0,
+                  100.0 * double(wrong) / double(std::max<size_t>(1, st.project.pixels - occluded)),
+                  st.ms_total);
+      for (int y = 0; y < hh; ++y)
+        for (int x = 0; x < hw; ++x) {
+          // 2x2 box filter down to half size.
+          int acc[3] = {0, 0, 0}, n = 0;
+          for (int dy = 0; dy < 2; ++dy)
+            for (int dx = 0; dx < 2; ++dx) {
+              const int sx = std::min(f.color.width - 1, 2 * x + dx), sy = std::min(f.color.height - 1, 2 * y + dy);
+              const Rgb8 c = f.color.at(sx, sy);
+              acc[0] += c.r, acc[1] += c.g, acc[2] += c.b, ++n;
+            }
+          side.at(col * hw + x, row * hh + y) = Rgb8{uint8_t(acc[0] / n), uint8_t(acc[1] / n), uint8_t(acc[2] / n)};
+        }
+      ++col;
+    }
+    ++row;
+  }
+  write_png(a.out + "/side_by_side.png", side);
+  std::printf("\nsee-through: truly occluded points left visible, as a share of the occluded\n"
+              "points that won a pixel; wrong-remove: visible points removed, as a share of\n"
+              "the visible ones. Images in %s/ (side_by_side.png: rows A, B; columns\n"
+              "none, fixed, depth, density).\n", a.out.c_str());
+  return 0;
+}
+
+}  // namespace ssvis::cli

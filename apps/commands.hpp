@@ -1,0 +1,54 @@
+// The ssvis subcommands. Each takes its settings struct and returns an exit
+// code; errors are thrown as ssvis::Error and mapped to exit codes by main.
+#pragma once
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "ssvis/camera.hpp"
+#include "ssvis/render.hpp"
+
+namespace ssvis::cli {
+
+struct CameraArgs {
+  std::string camera_file;           // Open3D JSON (one camera or a trajectory)
+  std::optional<Vec3d> eye, target;  // --eye/--target
+  Vec3d up{0, 0, 1};
+  double fov = 60;                   // degrees, vertical
+  int width = 1024, height = 1024;   // --size
+  bool size_given = false;
+};
+
+struct RenderArgs {
+  std::string input;
+  CameraArgs camera;
+  RenderOptions options;
+  std::vector<double> params;  // --param list; empty: the method's default
+  std::string color, depth, point_depth, mask, stats;
+  std::string save_camera;     // writes the cameras used (Open3D JSON)
+  bool quiet = false;
+};
+
+struct DemoArgs {
+  std::string out = "out/demo";
+  size_t points = 1'000'000;
+  int width = 1024, height = 1024;
+  uint64_t seed = 1;
+  std::string save_cloud;  // optional PLY of the scanned scene
+};
+
+int run_render(const RenderArgs& a);
+int run_info(const std::string& path);
+int run_convert(const std::string& in, const std::string& out);
+int run_demo(const DemoArgs& a);
+
+// Parsers shared with main: "WxH", "x,y,z", "R,G,B". Throw Error(Usage).
+void parse_size(const std::string& s, int& w, int& h);
+Vec3d parse_vec3(const std::string& s, const std::string& what);
+Rgb8 parse_rgb(const std::string& s);
+std::vector<double> parse_list(const std::string& s, const std::string& what);
+
+// Replaces {view} and {param} in an output path.
+std::string expand_path(const std::string& pattern, size_t view, double param);
+
+}  // namespace ssvis::cli

@@ -1,0 +1,162 @@
+// ssvis: render raw point clouds with screen-space occlusion.
+// Thin front end: parses the command line into settings structs and calls the
+// subcommands (commands.cpp). Exit codes: 0 ok, 1 internal error, 2 bad
+// usage, 3 bad input, 4 output failure.
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <iostream>
+
+#include "commands.hpp"
+#include "ssvis/error.hpp"
+
+using namespace ssvis;
+
+namespace {
+
+const char* kMethodHelp =
+    "occlusion rule: none (plain points + fill), fixed (one level, Pintus et al.), "
+    "depth (L = p / z, Bouchiba et al.), density (L = p' / sqrt(sigma), Morishima & Ogawa)";
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "ssvis: renders raw point clouds with correct occlusion, without meshing.\n"
+      "Each point is projected to one pixel, points seen through gaps between nearer\n"
+      "points are removed, holes are filled by pull-push, and the image is shaded."};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "ssvis 0.1.0");
+
+  cli::RenderArgs r;
+  std::string method = "density", params, size, eye, target, up = "0,0,1", shade = "auto",
+              background;
+  int threads = 0;
+  auto* render = app.add_subcommand("render", "render a point cloud to images");
+  render->add_option("input", r.input, "point cloud: .ply .pcd .las .xyz .txt .pts .csv")
+      ->required();
+  auto* gcam = render->add_option_group("Camera", "default: frames the whole cloud");
+  gcam->add_option("--camera", r.camera.camera_file,
+                   "Open3D PinholeCameraParameters or PinholeCameraTrajectory JSON");
+  gcam->add_option("--eye", eye, "camera centre x,y,z (world units)");
+  gcam->add_option("--target", target, "point looked at x,y,z");
+  gcam->add_option("--up", up, "up direction x,y,z")->capture_default_str();
+  gcam->add_option("--fov", r.camera.fov, "vertical field of view, degrees")->capture_default_str();
+  gcam->add_option("--size", size, "image size WxH for --eye and the default camera [1024x1024]");
+  auto* gm = render->add_option_group("Occlusion");
+  gm->add_option("--method", method, kMethodHelp)->capture_default_str();
+  gm->add_option("--param", params,
+                 "the rule's parameter, or a comma list (use {param} in output paths): "
+                 "fixed: level 0..max-level [3]; depth: p, pixels x scene units [600]; "
+                 "density: p', dimensionless [5]");
+  gm->add_option("--threshold", r.options.threshold,
+                 "mean sector openness below which a point is occluded, 0..2")
+      ->capture_default_str();
+  gm->add_option("--e", r.options.e,
+                 "density rule: front-point depth threshold, scene units")
+      ->capture_default_str();
+  gm->add_option("--cell", r.options.density_cell, "density rule: grid cell, pixels")
+      ->capture_default_str();
+  gm->add_flag("!--no-median", r.options.median, "density rule: skip the 3x3 median of levels");
+  gm->add_option("--max-level", r.options.max_level,
+                 "largest neighbourhood level (3 * 2^level pixels), 0..12")
+      ->capture_default_str();
+  auto* gf = render->add_option_group("Fill and shading");
+  gf->add_option("--fill-levels", r.options.fill.levels,
+                 "pull-push levels: holes up to about 2^levels pixels are filled, 0..16")
+      ->capture_default_str();
+  gf->add_option("--shade", shade,
+                 "auto (colors, else intensity, else eye-dome lighting), color, intensity, edl")
+      ->capture_default_str();
+  gf->add_option("--edl-strength", r.options.shading.edl_strength, "eye-dome lighting strength")
+      ->capture_default_str();
+  gf->add_option("--edl-radius", r.options.shading.edl_radius, "eye-dome lighting radius, pixels")
+      ->capture_default_str();
+  gf->add_option("--background", background, "background color R,G,B, 0..255 [0,0,0]");
+  auto* go = render->add_option_group("Outputs", "paths may contain {view} and {param}");
+  go->add_option("--color", r.color, "final image, 8-bit RGB PNG");
+  go->add_option("--depth", r.depth,
+                 "final filled depth, PFM float32, view-space z in scene units, 0 = unfilled");
+  go->add_option("--point-depth", r.point_depth,
+                 "depth of the projected points before removal and fill, PFM, 0 = no point");
+  go->add_option("--mask", r.mask, "8-bit PNG: 0 no point, 128 removed as occluded, 255 kept");
+  go->add_option("--stats", r.stats, "JSON: resolved options, point counts, ms per stage");
+  go->add_option("--save-camera", r.save_camera, "write the camera(s) used as Open3D JSON");
+  render->add_option("--threads", threads, "worker threads, 0 = all cores")->capture_default_str();
+  render->add_flag("-q,--quiet", r.quiet, "no progress output");
+
+  std::string info_path;
+  auto* info = app.add_subcommand("info", "print a point cloud's size, bounds and attributes");
+  info->add_option("file", info_path, "point cloud file")->required();
+
+  std::string conv_in, conv_out;
+  auto* convert = app.add_subcommand("convert", "convert any supported cloud to binary PLY");
+  convert->add_option("input", conv_in, "input point cloud")->required();
+  convert->add_option("output", conv_out, "output .ply")->required();
+
+  cli::DemoArgs d;
+  std::string demo_size;
+  int demo_threads = 0;
+  auto* demo = app.add_subcommand(
+      "demo", "scan the built-in room, render views A and B with every method");
+  demo->add_option("--out", d.out, "output folder")->capture_default_str();
+  demo->add_option("--points", d.points, "points scanned")->capture_default_str();
+  demo->add_option("--size", demo_size, "image size WxH [1024x1024]");
+  demo->add_option("--seed", d.seed, "scanner seed")->capture_default_str();
+  demo->add_option("--save-cloud", d.save_cloud, "also write the scanned cloud as PLY");
+  demo->add_option("--threads", demo_threads, "worker threads, 0 = all cores")->capture_default_str();
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::fprintf(stderr, "Error: %s\nRun 'ssvis --help' or 'ssvis SUBCOMMAND --help'.\n", e.what());
+    return int(ErrorKind::Usage);
+  }
+
+  try {
+    if (*render) {
+      set_thread_count(threads);
+      r.options.method = parse_method(method);
+      if (!params.empty()) r.params = cli::parse_list(params, "--param");
+      if (!size.empty()) {
+        cli::parse_size(size, r.camera.width, r.camera.height);
+        r.camera.size_given = true;
+      }
+      if (!r.camera.camera_file.empty() && r.camera.size_given)
+        fail_usage("--size does not apply to --camera (the file gives the size)");
+      if (!eye.empty()) r.camera.eye = cli::parse_vec3(eye, "--eye");
+      if (!target.empty()) r.camera.target = cli::parse_vec3(target, "--target");
+      r.camera.up = cli::parse_vec3(up, "--up");
+      if (shade == "auto") r.options.shade = ShadeMode::Auto;
+      else if (shade == "color") r.options.shade = ShadeMode::Color;
+      else if (shade == "intensity") r.options.shade = ShadeMode::Intensity;
+      else if (shade == "edl") r.options.shade = ShadeMode::Edl;
+      else fail_usage("--shade '" + shade + "' is not auto, color, intensity or edl");
+      if (!background.empty()) r.options.shading.background = cli::parse_rgb(background);
+      return cli::run_render(r);
+    }
+    if (*info) return cli::run_info(info_path);
+    if (*convert) return cli::run_convert(conv_in, conv_out);
+    if (*demo) {
+      set_thread_count(demo_threads);
+      if (!demo_size.empty()) cli::parse_size(demo_size, d.width, d.height);
+      if (d.points < 1 || d.points > 200'000'000) fail_usage("--points must be in 1..200000000");
+      return cli::run_demo(d);
+    }
+  } catch (const Error& e) {
+    std::fprintf(stderr, "Error: %s\n", e.what());
+    return int(e.kind());
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr, "Error: out of memory\n");
+    return int(ErrorKind::Internal);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "Error: internal: %s\n", e.what());
+    return int(ErrorKind::Internal);
+  }
+  return 0;
+}

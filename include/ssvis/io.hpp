@@ -1,0 +1,50 @@
+// Point cloud files: readers by extension, a PLY writer, PNG and PFM images.
+#pragma once
+#include <string>
+
+#include "ssvis/cloud.hpp"
+#include "ssvis/image.hpp"
+
+namespace ssvis {
+
+// Reads a point cloud, choosing the reader by extension (.ply .pcd .las .xyz
+// .txt .pts .csv, any case) and checking the content against it. Formats:
+//  - PLY: ascii, binary_little_endian, binary_big_endian; vertex x/y/z of any
+//    scalar type; colors red/green/blue (or r/g/b, diffuse_*) as uchar, ushort
+//    (scaled by 1/257) or float (0..1); intensity (or scalar_intensity);
+//    other properties, list properties and elements are skipped.
+//  - PCD: ascii, binary, binary_compressed (LZF); fields x y z, rgb or rgba
+//    (packed), intensity; points with a NaN coordinate (organized clouds) are
+//    skipped.
+//  - LAS 1.0-1.4, uncompressed, point formats 0-10; scale and offset applied;
+//    RGB (16 bit, or 8 bit stored in 16 bit fields), intensity.
+//  - Text (.xyz .txt .pts .csv): x y z [intensity] [r g b] separated by
+//    spaces, tabs, commas or semicolons; leading non-numeric lines (headers,
+//    the PTS point count) are skipped; with a header naming the columns,
+//    the names choose them.
+// The offset of the returned cloud is the centre of the bounds, rounded to a
+// whole number, so positions stay small.
+// Throws Error(Input) naming the file and the byte offset or line on bad
+// input: truncated data, wrong counts, bad headers, NaN/inf coordinates,
+// unknown types, an empty cloud.
+PointCloud read_cloud(const std::string& path);
+
+// Writes binary little endian PLY: double x y z (world coordinates, so the
+// offset is kept exactly), uchar red green blue if present, float intensity
+// if present. Throws Error(Output).
+void write_ply(const std::string& path, const PointCloud& cloud);
+
+// 8-bit RGB PNG. Throws Error(Output).
+void write_png(const std::string& path, const Image<Rgb8>& image);
+// 8-bit gray PNG. Throws Error(Output).
+void write_png(const std::string& path, const Image<uint8_t>& image);
+// Reads an 8-bit RGB or gray PNG (gray is expanded to RGB). Throws Error(Input).
+Image<Rgb8> read_png_rgb(const std::string& path);
+
+// PFM, one float channel ("Pf"), rows stored bottom to top as the format
+// defines, scale -1 (little endian). Throws Error(Output).
+void write_pfm(const std::string& path, const Image<float>& image);
+// Reads a one-channel PFM of either endianness. Throws Error(Input).
+Image<float> read_pfm(const std::string& path);
+
+}  // namespace ssvis

@@ -1,0 +1,123 @@
+// The ssvis renderer: the whole pipeline in one call, with options and stats.
+//
+//   Renderer r(cloud);                 // prepares per-cloud data once
+//   const Frame& f = r.render(camera, options);
+//   r.stats().ms_total ...
+//
+// Buffers live in the Renderer and are reused across frames and views.
+#pragma once
+#include <string>
+
+#include "ssvis/camera.hpp"
+#include "ssvis/cloud.hpp"
+#include "ssvis/image.hpp"
+#include "ssvis/stages.hpp"
+
+namespace ssvis {
+
+// The rule that sizes the occlusion neighbourhood.
+enum class Method {
+  None,     // no occlusion estimation: one-pixel points plus fill
+  Fixed,    // one level for the whole image (Pintus et al. 2011); param = level
+  Depth,    // L = p / z (Bouchiba et al. 2018); param = p, pixels x scene units
+  Density,  // L = p' / sqrt(sigma) (Morishima & Ogawa); param = p', dimensionless
+};
+
+const char* method_name(Method m);
+// Parses "none", "fixed", "depth", "density"; throws Error(Usage).
+Method parse_method(const std::string& name);
+
+// Defaults, calibrated on the built-in scene (docs/calibration.md).
+constexpr double kDefaultFixedLevel = 3;
+constexpr double kDefaultDepthP = 600;      // pixels x scene units
+constexpr double kDefaultDensityP = 5.0;    // p'
+constexpr double kDefaultThreshold = 0.12;  // mean openness below which a point is occluded
+constexpr double kDefaultFrontE = 0.04;     // scene units
+
+// The default parameter of a method (the fixed level, p or p'); NaN for None.
+double default_param(Method m);
+
+// How the final color is made.
+enum class ShadeMode {
+  Auto,       // point colors, else intensity as gray, else eye-dome lighting
+  Color,      // point colors (Error(Usage) at render when the cloud has none)
+  Intensity,  // intensity as gray (Error(Usage) when the cloud has none)
+  Edl,        // eye-dome lighting over the albedo that Auto would choose
+};
+
+struct RenderOptions {
+  Method method = Method::Density;
+  double param = 0;                     // 0: default_param(method)
+  double threshold = kDefaultThreshold; // 0 .. 1
+  double e = kDefaultFrontE;            // density rule's front threshold, scene units
+  int density_cell = 16;                // density grid cell, pixels
+  bool median = true;                   // density rule's 3x3 median
+  int max_level = 7;                    // largest neighbourhood level (3 * 2^7 = 384 px)
+  FillOptions fill;
+  ShadeMode shade = ShadeMode::Auto;
+  ShadeOptions shading;                 // edl flag is set from `shade`
+};
+
+// Throws Error(Usage) naming the option when a value is out of range.
+void validate(const RenderOptions& options);
+
+struct RenderStats {
+  // resolved options
+  Method method = Method::Density;
+  double param = 0;  // the value the rule used; NaN for None
+  double threshold = 0;
+  double e = 0;
+  // counts
+  ProjectStats project;
+  size_t removed = 0;  // points removed as occluded
+  size_t kept = 0;
+  // milliseconds per stage
+  double ms_project = 0, ms_pyramid = 0, ms_levels = 0, ms_occlusion = 0, ms_fill = 0,
+         ms_shade = 0, ms_total = 0;
+};
+
+struct Frame {
+  Image<Rgb8> color;        // final image
+  Image<float> depth;       // final filled depth, view-space z; 0 where unfilled
+  Image<float> point_depth; // depth of the projected points before removal; 0 where none
+  Image<uint8_t> mask;      // MaskCode per pixel
+};
+
+class Renderer {
+ public:
+  // Keeps a reference to `cloud`, which must outlive the renderer.
+  explicit Renderer(const PointCloud& cloud);
+
+  // Renders one view. The returned frame stays valid until the next call.
+  // Throws Error(Usage) for invalid options or camera.
+  const Frame& render(const Camera& camera, const RenderOptions& options);
+
+  const RenderStats& stats() const { return stats_; }
+  // Intermediate results of the last render, for tests and debugging.
+  const PointImage& points() const { return points_; }
+  const DepthPyramid& pyramid() const { return pyramid_; }
+  const LevelMap& levels() const { return levels_; }
+  const DensityGrid& density_grid() const { return grid_; }
+  const OcclusionMask& occlusion() const { return mask_; }
+  const FilledImage& filled() const { return filled_; }
+
+ private:
+  const PointCloud& cloud_;
+  float intensity_min_ = 0, intensity_max_ = 1;
+  PointImage points_;
+  DepthPyramid pyramid_;
+  LevelMap levels_;
+  DensityGrid grid_;
+  OcclusionMask mask_;
+  Image<Vec3f> albedo_;
+  FillScratch fill_scratch_;
+  FilledImage filled_;
+  Frame frame_;
+  RenderStats stats_;
+};
+
+// Number of threads the stages use (0: all cores). Results do not depend on it.
+void set_thread_count(int threads);
+int thread_count();
+
+}  // namespace ssvis

@@ -1,0 +1,61 @@
+// The built-in indoor scene: a room of boxes with known surfaces, scanned like
+// a LiDAR. It serves the demo, the tests and the evaluation, which need
+// ground truth: every surface is an axis-aligned box, so visibility is exact.
+// Scene units are metres; z is up; the room spans [0, 8] x [0, 6] x [0, 3].
+#pragma once
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "ssvis/camera.hpp"
+#include "ssvis/cloud.hpp"
+
+namespace ssvis {
+
+struct SceneBox {
+  Vec3d min, max;
+  uint32_t color;      // pack_rgb
+  std::string label;   // "wall", "floor", "table", "desk", "display", "chair" ...
+};
+
+struct Scene {
+  std::vector<SceneBox> boxes;
+
+  // Distance along the unit direction `dir` from `origin` to the first box
+  // surface, +infinity when none; `hit` receives the box index (or -1).
+  double raycast(const Vec3d& origin, const Vec3d& dir, int* hit = nullptr) const;
+  // Index of the first box whose label is `label`, or -1.
+  int find(const std::string& label) const;
+};
+
+// The room: floor, ceiling, four walls, a table, a desk with a display, four
+// chairs, a shelf with books, a cabinet.
+Scene make_indoor_scene();
+
+struct ScanOptions {
+  size_t points = 1'000'000;  // exact number of points produced
+  uint64_t seed = 1;
+  double range_noise = 0.001;  // standard deviation along the ray, metres
+  // Scanner stations (metres, inside the room); empty: the default three.
+  std::vector<Vec3d> stations;
+};
+
+// Scans the scene from each station with an equal-angle grid of rays (a
+// little jitter, so density falls with distance and incidence), splitting the
+// points evenly between stations. Colors are the box colors with a pattern.
+// `labels`, when given, receives the box index of each point.
+// Deterministic for a given seed, whatever the thread count.
+PointCloud scan_scene(const Scene& scene, const ScanOptions& options,
+                      std::vector<uint16_t>* labels = nullptr);
+
+// The demo's two viewpoints: A looks across the table toward the desk, B
+// looks at the desk and display from the side.
+Camera demo_view(char which, int width, int height);
+
+// Ground truth: 1 for each point of `cloud` hidden from the camera centre by
+// a scene surface nearer than its distance minus `eps` (metres), else 0.
+std::vector<uint8_t> true_occluded(const Scene& scene, const PointCloud& cloud,
+                                   const Camera& camera, double eps = 0.005);
+
+}  // namespace ssvis

@@ -1,0 +1,196 @@
+// The stages of the ssvis pipeline, each a function from its input types to
+// its own output type, so the compiler enforces their order:
+//
+//   project   PointCloud + Camera        -> PointImage
+//   pyramid   PointImage                 -> DepthPyramid
+//   levels    PointImage / DepthPyramid  -> LevelMap     (fixed, depth, density)
+//   occlusion DepthPyramid + LevelMap    -> OcclusionMask
+//   fill      PointImage + OcclusionMask -> FilledImage
+//   shade     FilledImage                -> Image<Rgb8>
+//
+// Renderer (render.hpp) calls them in that order. Outputs are passed by
+// reference and reuse their storage across frames: no stage allocates once
+// the image size is stable. Every stage gives the same result for any number
+// of threads.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include "ssvis/camera.hpp"
+#include "ssvis/cloud.hpp"
+#include "ssvis/image.hpp"
+
+namespace ssvis {
+
+// ---- 1. project (src/cpu/project.cpp) --------------------------------------
+
+constexpr uint32_t kNoPoint = 0xffffffffu;
+
+// One pixel per point: the nearest point wins, ties go to the lowest index.
+struct PointImage {
+  // (bits of the float depth) << 32 | point index; UINT64_MAX where no point.
+  // Positive floats order like their bits, so the smallest key is the nearest
+  // point, then the lowest index.
+  Image<uint64_t> key;
+  Image<float> depth;       // view-space z of the winning point, 0 where none
+  Image<uint32_t> index;    // its index in the cloud, kNoPoint where none
+  Image<Vec3f> position;    // its camera-space position (x right, y down, z fwd)
+};
+
+struct ProjectStats {
+  size_t points_in = 0;   // points in the cloud
+  size_t culled = 0;      // behind the near plane, outside the image, or not finite
+  size_t projected = 0;   // landed on a pixel (points_in - culled)
+  size_t pixels = 0;      // pixels that hold a point
+};
+
+void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
+             ProjectStats* stats = nullptr);
+
+// ---- 2. depth pyramid (src/cpu/pyramid.cpp) --------------------------------
+
+// Level 0 is the point image; each texel of level k+1 keeps the child of its
+// 2x2 block (of level k) with the smallest depth: conservative toward the
+// front surface (Bouchiba et al. 2018). Level k has ceil(W / 2^k) columns.
+struct DepthPyramid {
+  std::vector<Image<float>> z;    // depth; +infinity where the block is empty
+  std::vector<Image<Vec3f>> pos;  // camera-space position of that point
+  int levels() const { return int(z.size()); }
+};
+
+// Builds levels 0 .. levels-1 (levels >= 1).
+void build_depth_pyramid(const PointImage& points, int levels, DepthPyramid& out);
+
+// ---- 3. neighbourhood level map (src/cpu/level_map.cpp) --------------------
+
+// A neighbourhood of level l is the 3x3 block of cells of 2^l x 2^l pixels
+// around the pixel's own cell: L = 3 * 2^l pixels wide. A rule gives the side
+// L in pixels; the level is l = round(log2(L / 3)), clamped to
+// [0, max_level]. (The papers write l = log2 L; the factor 3 and the rounding
+// are absorbed by the parameters p and p'.)
+struct LevelMap {
+  Image<uint8_t> level;  // per pixel; 0 where no point (never tested)
+};
+
+int level_from_side(double side_px, int max_level);
+
+// Fixed (Pintus et al. 2011): the same level everywhere.
+void level_map_fixed(const PointImage& points, int level, LevelMap& out);
+
+// Depth-based (Bouchiba et al. 2018): L = p / z, z the smoothed depth: the
+// nearest depth of the pixel's 8x8 block (pyramid level 3, or the top level
+// when the pyramid is lower). p in pixels x scene units.
+void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, double p,
+                     int max_level, LevelMap& out);
+
+// Density-based (Morishima & Ogawa): the image is cut into cells of
+// `cell` x `cell` pixels (the paper: 16). In each cell, zmin is the nearest
+// depth and the front points are those with z - zmin < e (scene units).
+// sigma = front points / cell area (points per pixel), L = p' / sqrt(sigma),
+// so that a neighbourhood holds about C = p'^2 front points. The level grid
+// is then median filtered over 3x3 cells (levels jump up at object borders).
+// Cells with no point have no level; the median takes only the cells that
+// have one (the middle one of an even count is the lower). Partial cells at
+// the right and bottom edges use their real area.
+struct DensityOptions {
+  double p = 5.0;        // p' (dimensionless: sqrt of front points per neighbourhood)
+  double e = 0.04;       // front-point threshold, scene units
+  int cell = 16;         // cell side, pixels
+  bool median = true;    // 3x3 median over the cell levels
+  int max_level = 7;
+};
+
+struct DensityGrid {
+  int cell = 16;
+  Image<float> zmin;             // nearest depth in the cell; +inf when empty
+  Image<uint32_t> front_count;   // points with z - zmin < e
+  Image<float> sigma;            // front_count / cell area
+  Image<int8_t> raw_level;       // level before the median; -1 when empty
+  Image<int8_t> cell_level;      // level after the median; -1 when empty
+};
+
+void level_map_density(const PointImage& points, const DensityOptions& options,
+                       DensityGrid& grid, LevelMap& out);
+
+// 3x3 median over a grid of levels, ignoring cells at -1 (exposed for tests).
+void median_filter_levels(const Image<int8_t>& in, Image<int8_t>& out);
+
+// ---- 4. occlusion (src/cpu/occlusion.cpp) ----------------------------------
+
+// Mask codes, as written by `ssvis render --mask`.
+enum MaskCode : uint8_t { kMaskEmpty = 0, kMaskRemoved = 128, kMaskKept = 255 };
+
+struct OcclusionMask {
+  Image<uint8_t> code;  // MaskCode per pixel
+  size_t removed = 0;
+  size_t kept = 0;
+};
+
+// The pyramidal 8-sector horizon test (Bouchiba et al. 2018, after Pintus et
+// al. 2011). For pixel i with camera-space point x and level l[i]: on each
+// pyramid level k = 0..l[i], the 8 cells around x's cell are the 8 sectors;
+// for a cell's point y, openness = 1 - dot(normalize(y - x), normalize(-x))
+// (the eye is the origin). Each sector keeps its smallest openness, starting
+// at 1 (an empty sector is open; a point behind x cannot close it). The point
+// is occluded when the mean over the 8 sectors is below `threshold`.
+// Background pixels are not tested.
+void estimate_occlusion(const DepthPyramid& pyramid, const LevelMap& levels,
+                        double threshold, OcclusionMask& out);
+
+// Marks every point kept (method `none`).
+void keep_all(const PointImage& points, OcclusionMask& out);
+
+// ---- 5. fill (src/cpu/fill.cpp) --------------------------------------------
+
+// Pull-push interpolation (Gortler et al. 1996; Marroquim et al. 2007) of
+// depth and color from the kept pixels, confidence weighted. Pull: each
+// coarser texel averages its 2x2 children by weight, weight = min(1, sum).
+// Push: from the top down, v = w v + (1 - w) up(v'), where up() is the
+// bilinear (9/3/3/1) blend of the 4 nearest parents by weight; the final
+// weight is w + (1 - w) up(w'). A pixel whose final weight is 0 (no kept
+// point within about 2^levels pixels) is unfilled.
+struct FillOptions {
+  int levels = 8;  // pull-push levels above the image; larger fills larger holes
+};
+
+struct FilledImage {
+  Image<float> depth;   // filled view-space z; 0 where unfilled
+  Image<float> weight;  // final confidence in [0, 1]; 0 where unfilled
+  Image<Vec3f> color;   // filled albedo, 0..1 per channel
+};
+
+struct FillScratch {
+  std::vector<Image<float>> w;                    // per level
+  std::vector<Image<std::array<float, 4>>> v;     // r, g, b, z per level
+};
+
+// `albedo` holds the 0..1 RGB color of each pixel's point (see
+// pixel_albedo()); only pixels coded kMaskKept in `mask` are sources.
+void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f>& albedo,
+          const FillOptions& options, FillScratch& scratch, FilledImage& out);
+
+// Per-pixel albedo of the point image: the point's color, else its intensity
+// as gray mapped from [intensity_min, intensity_max] to [0, 1], else a light
+// gray (0.8), depending on `source`.
+enum class AlbedoSource { Color, Intensity, Gray };
+void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSource source,
+                  float intensity_min, float intensity_max, Image<Vec3f>& out);
+
+// ---- 6. shade (src/cpu/shade.cpp) -------------------------------------------
+
+// Eye-dome lighting (Boucheny 2009): for each filled pixel, the sum over its
+// 8 neighbours at `radius` pixels of max(0, log2 z - log2 z_n) (unfilled
+// neighbours count as far), and shade = exp(-strength * sum / 8).
+struct ShadeOptions {
+  bool edl = false;
+  double edl_strength = 80.0;
+  int edl_radius = 1;     // pixels
+  Rgb8 background{0, 0, 0};
+};
+
+// color = background * (1 - weight) + albedo * weight * edl factor.
+void shade(const FilledImage& filled, const ShadeOptions& options, Image<Rgb8>& out);
+
+}  // namespace ssvis

@@ -1,0 +1,126 @@
+// Stage 5: pull-push interpolation of depth and color (Gortler, Grzeszczuk,
+// Szeliski, Cohen 1996, "The Lumigraph"; Marroquim, Kraus, Cavalcanti 2007,
+// "Efficient point-based rendering using image reconstruction").
+#include <algorithm>
+#include <array>
+
+#include "ssvis/stages.hpp"
+
+namespace ssvis {
+
+using V4 = std::array<float, 4>;  // r, g, b, z
+
+void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f>& albedo,
+          const FillOptions& options, FillScratch& s, FilledImage& out) {
+  const int W = points.depth.width, H = points.depth.height;
+  // Levels: 0 is the image; stop at 1x1 or at options.levels.
+  int levels = 1;
+  for (int w = W, h = H; levels <= std::max(0, options.levels) && (w > 1 || h > 1); ++levels)
+    w = (w + 1) / 2, h = (h + 1) / 2;
+  s.w.resize(size_t(levels));
+  s.v.resize(size_t(levels));
+  s.w[0].resize(W, H, 0.0f);
+  s.v[0].resize(W, H, V4{0, 0, 0, 0});
+  const int64_t n = int64_t(W) * H;
+#pragma omp parallel for schedule(static)
+  for (int64_t i = 0; i < n; ++i) {
+    if (mask.code.data[i] == kMaskKept) {
+      const Vec3f c = albedo.data[i];
+      s.w[0].data[i] = 1.0f;
+      s.v[0].data[i] = V4{c.x, c.y, c.z, points.depth.data[i]};
+    }
+  }
+
+  // Pull: weighted mean of the 2x2 children, weight min(1, sum).
+  for (int k = 1; k < levels; ++k) {
+    const Image<float>& cw = s.w[size_t(k - 1)];
+    const Image<V4>& cv = s.v[size_t(k - 1)];
+    const int w = (cw.width + 1) / 2, h = (cw.height + 1) / 2;
+    s.w[size_t(k)].resize(w, h, 0.0f);
+    s.v[size_t(k)].resize(w, h, V4{0, 0, 0, 0});
+    Image<float>& pw = s.w[size_t(k)];
+    Image<V4>& pv = s.v[size_t(k)];
+#pragma omp parallel for schedule(static)
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        float sw = 0;
+        V4 acc{0, 0, 0, 0};
+        for (int dy = 0; dy < 2; ++dy) {
+          const int yy = 2 * y + dy;
+          if (yy >= cw.height) break;
+          for (int dx = 0; dx < 2; ++dx) {
+            const int xx = 2 * x + dx;
+            if (xx >= cw.width) break;
+            const float wc = cw.at(xx, yy);
+            if (wc <= 0) continue;
+            const V4& c = cv.at(xx, yy);
+            for (int ch = 0; ch < 4; ++ch) acc[ch] += wc * c[ch];
+            sw += wc;
+          }
+        }
+        if (sw > 0) {
+          for (int ch = 0; ch < 4; ++ch) acc[ch] /= sw;
+          pw.at(x, y) = std::min(1.0f, sw);
+          pv.at(x, y) = acc;
+        }
+      }
+  }
+
+  // Push: blend each level with the bilinear interpolation of its parents.
+  for (int k = levels - 2; k >= 0; --k) {
+    const Image<float>& pw = s.w[size_t(k + 1)];
+    const Image<V4>& pv = s.v[size_t(k + 1)];
+    Image<float>& cw = s.w[size_t(k)];
+    Image<V4>& cv = s.v[size_t(k)];
+#pragma omp parallel for schedule(static)
+    for (int y = 0; y < cw.height; ++y)
+      for (int x = 0; x < cw.width; ++x) {
+        const float w0 = cw.at(x, y);
+        if (w0 >= 1.0f) continue;
+        // Nearest parent and the one beside it in each axis: 9/16, 3/16,
+        // 3/16, 1/16 weights; parents outside the image are dropped and the
+        // rest renormalized.
+        const int px = x >> 1, py = y >> 1;
+        const int qx = (x & 1) ? px + 1 : px - 1, qy = (y & 1) ? py + 1 : py - 1;
+        const int xs[2] = {px, qx}, ys[2] = {py, qy};
+        const float bw[2] = {0.75f, 0.25f};
+        float sb = 0, swb = 0;
+        V4 acc{0, 0, 0, 0};
+        for (int j = 0; j < 2; ++j) {
+          if (ys[j] < 0 || ys[j] >= pw.height) continue;
+          for (int i = 0; i < 2; ++i) {
+            if (xs[i] < 0 || xs[i] >= pw.width) continue;
+            const float b = bw[i] * bw[j];
+            sb += b;
+            const float wp = pw.at(xs[i], ys[j]);
+            if (wp <= 0) continue;
+            const V4& c = pv.at(xs[i], ys[j]);
+            for (int ch = 0; ch < 4; ++ch) acc[ch] += b * wp * c[ch];
+            swb += b * wp;
+          }
+        }
+        if (!(swb > 0)) continue;
+        const float wup = swb / sb;  // parents' weight, 0..1
+        const float a = (1.0f - w0) * wup;
+        const float total = w0 + a;
+        V4& v = cv.at(x, y);
+        for (int ch = 0; ch < 4; ++ch) v[ch] = (w0 * v[ch] + (1.0f - w0) * acc[ch] / sb) / total;
+        cw.at(x, y) = total;
+      }
+  }
+
+  out.depth.resize(W, H, 0.0f);
+  out.weight.resize(W, H, 0.0f);
+  out.color.resize(W, H, Vec3f{});
+#pragma omp parallel for schedule(static)
+  for (int64_t i = 0; i < n; ++i) {
+    const float w = s.w[0].data[i];
+    if (!(w > 0)) continue;
+    const V4& v = s.v[0].data[i];
+    out.weight.data[i] = std::min(1.0f, w);
+    out.depth.data[i] = v[3];
+    out.color.data[i] = Vec3f{v[0], v[1], v[2]};
+  }
+}
+
+}  // namespace ssvis

@@ -1,0 +1,126 @@
+// Stage 3: the neighbourhood level map, one per rule.
+//  - fixed: Pintus, Gobbetti, Agus 2011, "Real-time rendering of massive
+//    unstructured raw point clouds using screen-space operators".
+//  - depth: Bouchiba, Deschaud, Goulette 2018, L = p / z.
+//  - density: Morishima & Ogawa, "A Study on Occlusion Estimation for Fast and
+//    High-Quality Rendering of 3D Point Clouds Considering Density" (IPSJ SIG
+//    Technical Report), L = p' / sqrt(sigma), 3x3 median over the levels.
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "ssvis/stages.hpp"
+
+namespace ssvis {
+
+int level_from_side(double side_px, int max_level) {
+  if (!(side_px > 3)) return 0;  // also NaN
+  double l = std::round(std::log2(side_px / 3.0));
+  if (!(l < max_level)) return max_level;  // also +inf
+  return std::max(0, int(l));
+}
+
+void level_map_fixed(const PointImage& points, int level, LevelMap& out) {
+  const int W = points.depth.width, H = points.depth.height;
+  out.level.resize(W, H, 0);
+  const uint8_t l = uint8_t(std::clamp(level, 0, 255));
+  for (size_t i = 0; i < out.level.size(); ++i)
+    if (points.index.data[i] != kNoPoint) out.level.data[i] = l;
+}
+
+void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, double p,
+                     int max_level, LevelMap& out) {
+  const int W = points.depth.width, H = points.depth.height;
+  out.level.resize(W, H, 0);
+  const int k = std::min(3, pyramid.levels() - 1);
+  const Image<float>& zs = pyramid.z[size_t(k)];
+#pragma omp parallel for schedule(static)
+  for (int y = 0; y < H; ++y) {
+    for (int x = 0; x < W; ++x) {
+      const size_t i = size_t(y) * size_t(W) + size_t(x);
+      if (points.index.data[i] == kNoPoint) continue;
+      const float z = zs.at(x >> k, y >> k);  // finite: this pixel is in the block
+      out.level.data[i] = uint8_t(level_from_side(p / double(z), max_level));
+    }
+  }
+}
+
+void median_filter_levels(const Image<int8_t>& in, Image<int8_t>& out) {
+  out.resize(in.width, in.height, -1);
+  for (int y = 0; y < in.height; ++y) {
+    for (int x = 0; x < in.width; ++x) {
+      if (in.at(x, y) < 0) continue;
+      int8_t v[9];
+      int n = 0;
+      for (int dy = -1; dy <= 1; ++dy) {
+        const int yy = y + dy;
+        if (yy < 0 || yy >= in.height) continue;
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int xx = x + dx;
+          if (xx < 0 || xx >= in.width) continue;
+          if (in.at(xx, yy) >= 0) v[n++] = in.at(xx, yy);
+        }
+      }
+      // Insertion sort of at most 9 values.
+      for (int a = 1; a < n; ++a)
+        for (int b = a; b > 0 && v[b - 1] > v[b]; --b) std::swap(v[b - 1], v[b]);
+      out.at(x, y) = v[(n - 1) / 2];
+    }
+  }
+}
+
+void level_map_density(const PointImage& points, const DensityOptions& o, DensityGrid& g,
+                       LevelMap& out) {
+  const int W = points.depth.width, H = points.depth.height;
+  const int c = std::max(1, o.cell);
+  const int gw = (W + c - 1) / c, gh = (H + c - 1) / c;
+  const float inf = std::numeric_limits<float>::infinity();
+  g.cell = c;
+  g.zmin.resize(gw, gh, inf);
+  g.front_count.resize(gw, gh, 0);
+  g.sigma.resize(gw, gh, 0.0f);
+  g.raw_level.resize(gw, gh, -1);
+  const float e = float(o.e);
+
+#pragma omp parallel for schedule(static)
+  for (int cy = 0; cy < gh; ++cy) {
+    const int y0 = cy * c, y1 = std::min(H, y0 + c);
+    for (int cx = 0; cx < gw; ++cx) {
+      const int x0 = cx * c, x1 = std::min(W, x0 + c);
+      float zmin = inf;
+      for (int y = y0; y < y1; ++y)
+        for (int x = x0; x < x1; ++x) {
+          const size_t i = size_t(y) * size_t(W) + size_t(x);
+          if (points.index.data[i] != kNoPoint) zmin = std::min(zmin, points.depth.data[i]);
+        }
+      if (zmin == inf) continue;  // empty cell: no level
+      uint32_t count = 0;
+      for (int y = y0; y < y1; ++y)
+        for (int x = x0; x < x1; ++x) {
+          const size_t i = size_t(y) * size_t(W) + size_t(x);
+          if (points.index.data[i] != kNoPoint && points.depth.data[i] - zmin < e) ++count;
+        }
+      const float sigma = float(count) / float((x1 - x0) * (y1 - y0));
+      g.zmin.at(cx, cy) = zmin;
+      g.front_count.at(cx, cy) = count;
+      g.sigma.at(cx, cy) = sigma;
+      // count >= 1 (the nearest point itself), so sigma > 0.
+      g.raw_level.at(cx, cy) = int8_t(level_from_side(o.p / std::sqrt(double(sigma)), o.max_level));
+    }
+  }
+  if (o.median)
+    median_filter_levels(g.raw_level, g.cell_level);
+  else
+    g.cell_level = g.raw_level;
+
+  out.level.resize(W, H, 0);
+#pragma omp parallel for schedule(static)
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const size_t i = size_t(y) * size_t(W) + size_t(x);
+      if (points.index.data[i] != kNoPoint)
+        out.level.data[i] = uint8_t(std::max<int8_t>(0, g.cell_level.at(x / c, y / c)));
+    }
+}
+
+}  // namespace ssvis

@@ -1,0 +1,77 @@
+// Stage 4: the pyramidal 8-sector occlusion test (Bouchiba, Deschaud,
+// Goulette 2018, after the horizon-based visibility of Pintus, Gobbetti,
+// Agus 2011). See stages.hpp for the exact rule.
+#include <algorithm>
+#include <cmath>
+
+#include "ssvis/stages.hpp"
+
+namespace ssvis {
+namespace {
+
+constexpr int kDx[8] = {-1, 0, 1, 1, 1, 0, -1, -1};
+constexpr int kDy[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
+
+}  // namespace
+
+void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double threshold,
+                        OcclusionMask& out) {
+  const Image<float>& z0 = pyr.z[0];
+  const int W = z0.width, H = z0.height;
+  out.code.resize(W, H, kMaskEmpty);
+  const int top = pyr.levels() - 1;
+  const float thr8 = float(threshold * 8.0);
+  size_t removed = 0, kept = 0;
+
+#pragma omp parallel for schedule(dynamic, 8) reduction(+ : removed, kept)
+  for (int y = 0; y < H; ++y) {
+    for (int x = 0; x < W; ++x) {
+      const size_t i = size_t(y) * size_t(W) + size_t(x);
+      if (!(z0.data[i] < INFINITY)) continue;  // background: not tested
+      const Vec3f p = pyr.pos[0].data[i];
+      const float il = 1.0f / std::sqrt(p.x * p.x + p.y * p.y + p.z * p.z);
+      const float ex = -p.x * il, ey = -p.y * il, ez = -p.z * il;  // toward the eye
+      float sector[8] = {1, 1, 1, 1, 1, 1, 1, 1};
+      const int l = std::min(int(levels.level.data[i]), top);
+      for (int k = 0; k <= l; ++k) {
+        const Image<float>& zk = pyr.z[size_t(k)];
+        const Image<Vec3f>& pk = pyr.pos[size_t(k)];
+        const int cx = x >> k, cy = y >> k;
+        for (int s = 0; s < 8; ++s) {
+          const int nx = cx + kDx[s], ny = cy + kDy[s];
+          if (nx < 0 || ny < 0 || nx >= zk.width || ny >= zk.height) continue;
+          const size_t j = size_t(ny) * size_t(zk.width) + size_t(nx);
+          if (!(zk.data[j] < INFINITY)) continue;
+          const Vec3f q = pk.data[j];
+          const float dx = q.x - p.x, dy = q.y - p.y, dz = q.z - p.z;
+          const float d2 = dx * dx + dy * dy + dz * dz;
+          if (!(d2 > 0)) continue;  // the same point: no direction
+          const float open = 1.0f - (dx * ex + dy * ey + dz * ez) / std::sqrt(d2);
+          sector[s] = std::min(sector[s], open);
+        }
+      }
+      float sum = 0;
+      for (float v : sector) sum += v;
+      if (sum < thr8) {
+        out.code.data[i] = kMaskRemoved;
+        ++removed;
+      } else {
+        out.code.data[i] = kMaskKept;
+        ++kept;
+      }
+    }
+  }
+  out.removed = removed;
+  out.kept = kept;
+}
+
+void keep_all(const PointImage& points, OcclusionMask& out) {
+  out.code.resize(points.index.width, points.index.height, kMaskEmpty);
+  size_t kept = 0;
+  for (size_t i = 0; i < out.code.size(); ++i)
+    if (points.index.data[i] != kNoPoint) out.code.data[i] = kMaskKept, ++kept;
+  out.removed = 0;
+  out.kept = kept;
+}
+
+}  // namespace ssvis

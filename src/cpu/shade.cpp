@@ -1,0 +1,71 @@
+// Stage 6: the final color, with optional eye-dome lighting (Boucheny 2009,
+// "Interactive scientific visualization of large datasets: towards a
+// perceptive-based approach", PhD thesis; as used in CloudCompare and Potree).
+#include <algorithm>
+#include <cmath>
+
+#include "ssvis/stages.hpp"
+
+namespace ssvis {
+
+void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSource source,
+                  float imin, float imax, Image<Vec3f>& out) {
+  const int W = points.index.width, H = points.index.height;
+  out.resize(W, H, Vec3f{});
+  const int64_t n = int64_t(W) * H;
+  const float iscale = imax > imin ? 1.0f / (imax - imin) : 0.0f;
+#pragma omp parallel for schedule(static)
+  for (int64_t i = 0; i < n; ++i) {
+    const uint32_t idx = points.index.data[i];
+    if (idx == kNoPoint) continue;
+    Vec3f a{0.8f, 0.8f, 0.8f};
+    if (source == AlbedoSource::Color) {
+      const uint32_t c = cloud.colors[idx];
+      a = Vec3f{red(c) / 255.0f, green(c) / 255.0f, blue(c) / 255.0f};
+    } else if (source == AlbedoSource::Intensity) {
+      const float g = std::clamp((cloud.intensity[idx] - imin) * iscale, 0.0f, 1.0f);
+      a = Vec3f{g, g, g};
+    }
+    out.data[i] = a;
+  }
+}
+
+namespace {
+
+uint8_t to8(float v) { return uint8_t(std::clamp(v * 255.0f + 0.5f, 0.0f, 255.0f)); }
+
+}  // namespace
+
+void shade(const FilledImage& f, const ShadeOptions& o, Image<Rgb8>& out) {
+  const int W = f.depth.width, H = f.depth.height;
+  out.resize(W, H, o.background);
+  const float bg[3] = {o.background.r / 255.0f, o.background.g / 255.0f, o.background.b / 255.0f};
+  const int r = std::max(1, o.edl_radius);
+  const int dx[8] = {-r, 0, r, r, r, 0, -r, -r};
+  const int dy[8] = {-r, -r, -r, 0, r, r, r, 0};
+  const float strength = float(o.edl_strength);
+#pragma omp parallel for schedule(static)
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const float w = f.weight.at(x, y);
+      if (!(w > 0)) continue;
+      float k = 1.0f;
+      if (o.edl) {
+        const float lz = std::log2(f.depth.at(x, y));
+        float sum = 0;
+        for (int s = 0; s < 8; ++s) {
+          const int xx = x + dx[s], yy = y + dy[s];
+          if (xx < 0 || yy < 0 || xx >= W || yy >= H) continue;
+          const float zn = f.depth.at(xx, yy);
+          if (!(zn > 0)) continue;  // unfilled: far, no shadow
+          sum += std::max(0.0f, lz - std::log2(zn));
+        }
+        k = std::exp(-strength * sum / 8.0f);
+      }
+      const Vec3f a = f.color.at(x, y);
+      out.at(x, y) = Rgb8{to8(bg[0] * (1 - w) + a.x * k * w), to8(bg[1] * (1 - w) + a.y * k * w),
+                          to8(bg[2] * (1 - w) + a.z * k * w)};
+    }
+}
+
+}  // namespace ssvis

@@ -1,0 +1,97 @@
+#include "io_common.hpp"
+
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+
+#include "ssvis/io.hpp"
+
+namespace ssvis {
+namespace io {
+
+MappedFile::MappedFile(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY);
+  if (fd < 0) fail_input(path + ": cannot open: " + std::strerror(errno));
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    fail_input(path + ": not a regular file");
+  }
+  size_ = size_t(st.st_size);
+  if (size_ > 0) {
+    void* p = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE, fd, 0);
+    if (p == MAP_FAILED) {
+      ::close(fd);
+      fail_input(path + ": cannot map: " + std::strerror(errno));
+    }
+    ::madvise(p, size_, MADV_SEQUENTIAL);
+    data_ = static_cast<const uint8_t*>(p);
+  }
+  ::close(fd);
+}
+
+MappedFile::~MappedFile() {
+  if (data_) ::munmap(const_cast<uint8_t*>(data_), size_);
+}
+
+int scalar_size(Scalar t) {
+  switch (t) {
+    case Scalar::I8: case Scalar::U8: return 1;
+    case Scalar::I16: case Scalar::U16: return 2;
+    case Scalar::I32: case Scalar::U32: case Scalar::F32: return 4;
+    case Scalar::I64: case Scalar::U64: case Scalar::F64: return 8;
+  }
+  return 1;
+}
+
+bool lzf_decompress(const uint8_t* in, size_t in_size, uint8_t* out, size_t out_size) {
+  size_t ip = 0, op = 0;
+  while (ip < in_size) {
+    const unsigned ctrl = in[ip++];
+    if (ctrl < 32) {  // literal run of ctrl + 1 bytes
+      const size_t len = ctrl + 1;
+      if (ip + len > in_size || op + len > out_size) return false;
+      std::memcpy(out + op, in + ip, len);
+      ip += len, op += len;
+    } else {  // back reference
+      size_t len = ctrl >> 5;
+      if (len == 7) {
+        if (ip >= in_size) return false;
+        len += in[ip++];
+      }
+      len += 2;
+      if (ip >= in_size) return false;
+      const size_t back = ((ctrl & 0x1f) << 8) + in[ip++] + 1;
+      if (back > op || op + len > out_size) return false;
+      for (size_t k = 0; k < len; ++k, ++op) out[op] = out[op - back];  // may overlap
+    }
+  }
+  return op == out_size;
+}
+
+}  // namespace io
+
+PointCloud read_cloud(const std::string& path) {
+  std::string ext;
+  const size_t dot = path.find_last_of('.');
+  const size_t slash = path.find_last_of('/');
+  if (dot != std::string::npos && (slash == std::string::npos || dot > slash))
+    ext = path.substr(dot + 1);
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  PointCloud c;
+  if (ext == "ply") c = io::read_ply(path);
+  else if (ext == "pcd") c = io::read_pcd(path);
+  else if (ext == "las") c = io::read_las(path);
+  else if (ext == "laz") fail_input(path + ": LAZ (compressed LAS) is not supported; decompress it to .las first");
+  else if (ext == "xyz" || ext == "txt" || ext == "pts" || ext == "csv") c = io::read_text(path);
+  else fail_input(path + ": unknown extension '." + ext + "' (expected .ply .pcd .las .xyz .txt .pts .csv)");
+  if (c.size() == 0) fail_input(path + ": the cloud has no points");
+  return c;
+}
+
+}  // namespace ssvis

@@ -1,0 +1,127 @@
+// Shared pieces of the point cloud readers: a read-only file mapping, bounds-
+// checked little/big endian loads, number parsing, and the cloud builder.
+#pragma once
+#include <bit>
+#include <charconv>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <string>
+#include <string_view>
+
+#include "ssvis/cloud.hpp"
+#include "ssvis/error.hpp"
+
+namespace ssvis::io {
+
+// The whole file, read-only, memory-mapped (nothing is copied).
+class MappedFile {
+ public:
+  explicit MappedFile(const std::string& path);
+  ~MappedFile();
+  MappedFile(const MappedFile&) = delete;
+  MappedFile& operator=(const MappedFile&) = delete;
+  const uint8_t* data() const { return data_; }
+  size_t size() const { return size_; }
+  std::string_view view() const { return {reinterpret_cast<const char*>(data_), size_}; }
+
+ private:
+  const uint8_t* data_ = nullptr;
+  size_t size_ = 0;
+};
+
+[[noreturn]] inline void fail_at(const std::string& path, size_t byte, const std::string& msg) {
+  fail_input(path + ": byte " + std::to_string(byte) + ": " + msg);
+}
+[[noreturn]] inline void fail_line(const std::string& path, size_t line, const std::string& msg) {
+  fail_input(path + ": line " + std::to_string(line) + ": " + msg);
+}
+
+// Scalar types found in PLY, PCD and LAS.
+enum class Scalar { I8, U8, I16, U16, I32, U32, I64, U64, F32, F64 };
+int scalar_size(Scalar t);
+
+// Loads a scalar at p (unaligned) in the given byte order and widens it.
+inline double load_scalar(const uint8_t* p, Scalar t, bool big_endian) {
+  uint8_t b[8];
+  const int n = scalar_size(t);
+  if (big_endian)
+    for (int i = 0; i < n; ++i) b[i] = p[n - 1 - i];
+  else
+    std::memcpy(b, p, size_t(n));
+  switch (t) {
+    case Scalar::I8: return double(int8_t(b[0]));
+    case Scalar::U8: return double(b[0]);
+    case Scalar::I16: { int16_t v; std::memcpy(&v, b, 2); return v; }
+    case Scalar::U16: { uint16_t v; std::memcpy(&v, b, 2); return v; }
+    case Scalar::I32: { int32_t v; std::memcpy(&v, b, 4); return v; }
+    case Scalar::U32: { uint32_t v; std::memcpy(&v, b, 4); return v; }
+    case Scalar::I64: { int64_t v; std::memcpy(&v, b, 8); return double(v); }
+    case Scalar::U64: { uint64_t v; std::memcpy(&v, b, 8); return double(v); }
+    case Scalar::F32: { float v; std::memcpy(&v, b, 4); return v; }
+    case Scalar::F64: { double v; std::memcpy(&v, b, 8); return v; }
+  }
+  return 0;
+}
+
+template <class T>
+T load_le(const uint8_t* p) {
+  T v;
+  std::memcpy(&v, p, sizeof(T));
+  return v;
+}
+
+// Parses a whole token as a number (decimal, exponent, inf, nan allowed).
+inline bool parse_double(std::string_view s, double& out) {
+  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
+  auto r = std::from_chars(s.data(), s.data() + s.size(), out);
+  return r.ec == std::errc() && r.ptr == s.data() + s.size() && !s.empty();
+}
+inline bool parse_u64(std::string_view s, uint64_t& out) {
+  auto r = std::from_chars(s.data(), s.data() + s.size(), out);
+  return r.ec == std::errc() && r.ptr == s.data() + s.size() && !s.empty();
+}
+
+inline uint8_t clamp8(double v) {
+  if (!(v > 0)) return 0;
+  if (v >= 255) return 255;
+  return uint8_t(v + 0.5);
+}
+
+// Collects points: keeps positions relative to the first point's coordinates
+// rounded to whole units, so large coordinates stay precise in float.
+class CloudBuilder {
+ public:
+  CloudBuilder(PointCloud& cloud, bool color, bool intensity)
+      : c_(cloud), color_(color), intensity_(intensity) {}
+  void reserve(size_t n) {
+    c_.positions.reserve(n);
+    if (color_) c_.colors.reserve(n);
+    if (intensity_) c_.intensity.reserve(n);
+  }
+  // False when a coordinate is not finite (the caller reports where).
+  bool add(double x, double y, double z) {
+    if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) return false;
+    if (c_.positions.empty()) c_.offset = {std::round(x), std::round(y), std::round(z)};
+    c_.positions.push_back(
+        Vec3f{float(x - c_.offset[0]), float(y - c_.offset[1]), float(z - c_.offset[2])});
+    return true;
+  }
+  void color(uint32_t rgb) { c_.colors.push_back(rgb); }
+  void intensity(float v) { c_.intensity.push_back(v); }
+
+ private:
+  PointCloud& c_;
+  bool color_, intensity_;
+};
+
+PointCloud read_ply(const std::string& path);
+PointCloud read_pcd(const std::string& path);
+PointCloud read_las(const std::string& path);
+PointCloud read_text(const std::string& path);
+
+// LZF decompression (the format of PCD's binary_compressed). False when the
+// stream is malformed or does not produce exactly `out_size` bytes.
+bool lzf_decompress(const uint8_t* in, size_t in_size, uint8_t* out, size_t out_size);
+
+}  // namespace ssvis::io

@@ -1,0 +1,175 @@
+// The ssvis pipeline in one place: project -> pyramid -> level map ->
+// occlusion -> fill -> shade. One call and one timer per stage.
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "ssvis/timer.hpp"
+#include "ssvis/error.hpp"
+#include "ssvis/render.hpp"
+
+namespace ssvis {
+
+const char* method_name(Method m) {
+  switch (m) {
+    case Method::None: return "none";
+    case Method::Fixed: return "fixed";
+    case Method::Depth: return "depth";
+    case Method::Density: return "density";
+  }
+  return "?";
+}
+
+Method parse_method(const std::string& s) {
+  if (s == "none") return Method::None;
+  if (s == "fixed") return Method::Fixed;
+  if (s == "depth") return Method::Depth;
+  if (s == "density") return Method::Density;
+  fail_usage("unknown method '" + s + "' (expected none, fixed, depth or density)");
+}
+
+double default_param(Method m) {
+  switch (m) {
+    case Method::None: return std::numeric_limits<double>::quiet_NaN();
+    case Method::Fixed: return kDefaultFixedLevel;
+    case Method::Depth: return kDefaultDepthP;
+    case Method::Density: return kDefaultDensityP;
+  }
+  return 0;
+}
+
+void validate(const RenderOptions& o) {
+  auto bad = [](const std::string& what) { fail_usage(what); };
+  if (o.method == Method::Fixed && o.param != 0 &&
+      !(o.param >= 0 && o.param <= o.max_level && o.param == std::floor(o.param)))
+    bad("--param for the fixed method is a level, a whole number in 0.." +
+        std::to_string(o.max_level));
+  if ((o.method == Method::Depth || o.method == Method::Density) &&
+      !(o.param >= 0 && std::isfinite(o.param)))
+    bad("--param must be a positive number");
+  if (!(o.threshold >= 0 && o.threshold <= 2)) bad("--threshold must be in 0..2");
+  if (!(o.e > 0 && std::isfinite(o.e))) bad("--e must be a positive number (scene units)");
+  if (o.density_cell < 1 || o.density_cell > 256) bad("--cell must be in 1..256 pixels");
+  if (o.max_level < 0 || o.max_level > 12) bad("--max-level must be in 0..12");
+  if (o.fill.levels < 0 || o.fill.levels > 16) bad("--fill-levels must be in 0..16");
+  if (o.shading.edl_radius < 1 || o.shading.edl_radius > 8) bad("--edl-radius must be in 1..8");
+  if (!(o.shading.edl_strength >= 0 && std::isfinite(o.shading.edl_strength)))
+    bad("--edl-strength must be a non-negative number");
+}
+
+void set_thread_count(int threads) {
+  omp_set_num_threads(threads > 0 ? threads : omp_get_num_procs());
+}
+int thread_count() { return omp_get_max_threads(); }
+
+Renderer::Renderer(const PointCloud& cloud) : cloud_(cloud) {
+  if (cloud.size() >= kNoPoint)
+    fail_usage("the cloud has " + std::to_string(cloud.size()) +
+               " points; ssvis renders at most 4294967294");
+  if (cloud.has_intensity()) {
+    auto [lo, hi] = std::minmax_element(cloud.intensity.begin(), cloud.intensity.end());
+    intensity_min_ = *lo;
+    intensity_max_ = *hi;
+  }
+}
+
+const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
+  validate(o);
+  if (camera.width < 1 || camera.height < 1 || camera.width > 16384 || camera.height > 16384)
+    fail_usage("camera size must be in 1x1 .. 16384x16384");
+  AlbedoSource source = cloud_.has_color()       ? AlbedoSource::Color
+                        : cloud_.has_intensity() ? AlbedoSource::Intensity
+                                                 : AlbedoSource::Gray;
+  bool edl = source == AlbedoSource::Gray;
+  switch (o.shade) {
+    case ShadeMode::Auto: break;
+    case ShadeMode::Color:
+      if (!cloud_.has_color()) fail_usage("--shade color: the cloud has no colors");
+      source = AlbedoSource::Color, edl = false;
+      break;
+    case ShadeMode::Intensity:
+      if (!cloud_.has_intensity()) fail_usage("--shade intensity: the cloud has no intensity");
+      source = AlbedoSource::Intensity, edl = false;
+      break;
+    case ShadeMode::Edl: edl = true; break;
+  }
+
+  RenderStats& st = stats_;
+  st = RenderStats{};
+  st.method = o.method;
+  st.param = o.method == Method::None ? std::numeric_limits<double>::quiet_NaN()
+             : o.param != 0           ? o.param
+                                      : default_param(o.method);
+  st.threshold = o.threshold;
+  st.e = o.e;
+  Timer total;
+
+  // 1. Project: one pixel per point, nearest wins.
+  Timer t;
+  project(cloud_, camera, points_, &st.project);
+  st.ms_project = t.ms();
+
+  if (o.method == Method::None) {
+    // Stages 2-4 skipped: every projected point is kept.
+    t = Timer();
+    keep_all(points_, mask_);
+    st.ms_occlusion = t.ms();
+  } else {
+    // 2. Min-depth pyramid, deep enough for the largest neighbourhood and
+    //    for the depth rule's 8x8 smoothing.
+    t = Timer();
+    build_depth_pyramid(points_, std::max(o.max_level, 3) + 1, pyramid_);
+    st.ms_pyramid = t.ms();
+
+    // 3. Neighbourhood level map, by the chosen rule.
+    t = Timer();
+    switch (o.method) {
+      case Method::Fixed: level_map_fixed(points_, int(st.param), levels_); break;
+      case Method::Depth: level_map_depth(points_, pyramid_, st.param, o.max_level, levels_); break;
+      case Method::Density: {
+        DensityOptions d;
+        d.p = st.param;
+        d.e = o.e;
+        d.cell = o.density_cell;
+        d.median = o.median;
+        d.max_level = o.max_level;
+        level_map_density(points_, d, grid_, levels_);
+        break;
+      }
+      case Method::None: break;
+    }
+    st.ms_levels = t.ms();
+
+    // 4. Occlusion: the 8-sector test at each pixel's level; removal is the
+    //    mask itself (removed pixels are no fill sources).
+    t = Timer();
+    estimate_occlusion(pyramid_, levels_, o.threshold, mask_);
+    st.ms_occlusion = t.ms();
+  }
+  st.removed = mask_.removed;
+  st.kept = mask_.kept;
+
+  // 5. Fill: pull-push of depth and albedo from the kept points.
+  t = Timer();
+  pixel_albedo(cloud_, points_, source, intensity_min_, intensity_max_, albedo_);
+  fill(points_, mask_, albedo_, o.fill, fill_scratch_, filled_);
+  st.ms_fill = t.ms();
+
+  // 6. Shade.
+  t = Timer();
+  ShadeOptions so = o.shading;
+  so.edl = edl;
+  shade(filled_, so, frame_.color);
+  st.ms_shade = t.ms();
+
+  // The frame's other outputs are views of the stage results.
+  frame_.depth = filled_.depth;
+  frame_.point_depth = points_.depth;
+  frame_.mask = mask_.code;
+  st.ms_total = total.ms();
+  return frame_;
+}
+
+}  // namespace ssvis
