@@ -1,3 +1,561 @@
+// Per-stage tests on tiny inputs with answers computed by hand.
 #include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "helpers.hpp"
+#include "ssvis/error.hpp"
 #include "ssvis/render.hpp"
-TEST(Placeholder, Compiles) { EXPECT_EQ(std::string(ssvis::method_name(ssvis::Method::Depth)), "depth"); }
+#include "ssvis/stages.hpp"
+
+using namespace ssvis;
+using ssvis::test::add_plane;
+using ssvis::test::axis_camera;
+
+// ---- project
+
+TEST(Project, OnePointLandsOnItsPixel) {
+  // u = 100 * 0.1 / 2 + 50 = 55, v = 100 * -0.2 / 2 + 50 = 40.
+  PointCloud c;
+  c.positions = {{0.1f, -0.2f, 2.0f}};
+  PointImage img;
+  ProjectStats st;
+  project(c, axis_camera(100, 100, 100), img, &st);
+  EXPECT_EQ(img.index.at(55, 40), 0u);
+  EXPECT_FLOAT_EQ(img.depth.at(55, 40), 2.0f);
+  EXPECT_EQ(st.pixels, 1u);
+  EXPECT_EQ(st.projected, 1u);
+  size_t filled = 0;
+  for (uint32_t i : img.index.data) filled += i != kNoPoint;
+  EXPECT_EQ(filled, 1u);
+}
+
+TEST(Project, OffsetIsApplied) {
+  // A georeferenced point: world (589500.1, 4.2e6 - 0.2, 102) seen from a
+  // camera at (589500, 4.2e6, 100).
+  PointCloud c;
+  c.offset = {589500.0, 4200000.0, 100.0};
+  c.positions = {{0.1f, -0.2f, 2.0f}};
+  Camera cam = axis_camera(100, 100, 100);
+  for (int r = 0; r < 3; ++r) cam.world_to_camera[r * 4 + 3] = -c.offset[r];
+  PointImage img;
+  project(c, cam, img);
+  EXPECT_EQ(img.index.at(55, 40), 0u);
+}
+
+TEST(Project, NearerOfTwoPointsWins) {
+  PointCloud c;
+  c.positions = {{0, 0, 3.0f}, {0, 0, 2.0f}, {0, 0, 4.0f}};
+  PointImage img;
+  project(c, axis_camera(10, 10, 10), img);
+  EXPECT_EQ(img.index.at(5, 5), 1u);
+  EXPECT_FLOAT_EQ(img.depth.at(5, 5), 2.0f);
+}
+
+TEST(Project, TiesGoToTheLowestIndex) {
+  PointCloud c;
+  c.positions = {{0.01f, 0, 2.0f}, {0, 0, 2.0f}, {0.02f, 0, 2.0f}};
+  PointImage img;
+  project(c, axis_camera(10, 10, 10), img);
+  EXPECT_EQ(img.index.at(5, 5), 0u);
+}
+
+TEST(Project, CullsBehindNearOutsideAndNonFinite) {
+  PointCloud c;
+  c.positions = {{0, 0, -1.0f}, {0, 0, 0.0f},  {100, 0, 1.0f},
+                 {0, 0, NAN},   {INFINITY, 0, 1}, {0, 0, 1.0f}};
+  PointImage img;
+  ProjectStats st;
+  project(c, axis_camera(10, 10, 10), img, &st);
+  EXPECT_EQ(st.culled, 5u);
+  EXPECT_EQ(st.projected, 1u);
+  EXPECT_EQ(img.index.at(5, 5), 5u);
+}
+
+TEST(Project, PointsOnTheImageBorder) {
+  // u exactly W is outside; u just below W is the last column.
+  PointCloud c;
+  c.positions = {{0.5f, 0, 1.0f}, {0.4999f, 0, 1.0f}, {-0.5f, -0.5f, 1.0f}};
+  PointImage img;
+  ProjectStats st;
+  project(c, axis_camera(10, 10, 10), img, &st);
+  EXPECT_EQ(st.culled, 1u);
+  EXPECT_EQ(img.index.at(9, 5), 1u);
+  EXPECT_EQ(img.index.at(0, 0), 2u);
+}
+
+TEST(Project, SameResultForAnyThreadCount) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(-1, 1), z(1, 3);
+  PointCloud c;
+  for (int i = 0; i < 200000; ++i) c.positions.push_back({u(rng), u(rng), std::round(z(rng) * 4) / 4});
+  PointImage a, b;
+  set_thread_count(1);
+  project(c, axis_camera(64, 64, 40), a);
+  set_thread_count(2);
+  project(c, axis_camera(64, 64, 40), b);
+  set_thread_count(0);
+  EXPECT_EQ(a.key.data, b.key.data);
+}
+
+// ---- pyramid
+
+TEST(Pyramid, KeepsTheNearestChild) {
+  PointCloud c;
+  Camera cam = axis_camera(4, 4, 4);
+  add_plane(c, cam, 2.0, 1);
+  c.positions[5].z = 1.0f;  // pixel (1, 1) is nearer
+  c.positions[5].x *= 0.5f;
+  c.positions[5].y *= 0.5f;
+  PointImage img;
+  project(c, cam, img);
+  DepthPyramid pyr;
+  build_depth_pyramid(img, 3, pyr);
+  ASSERT_EQ(pyr.levels(), 3);
+  EXPECT_EQ(pyr.z[1].width, 2);
+  EXPECT_FLOAT_EQ(pyr.z[1].at(0, 0), 1.0f);
+  EXPECT_FLOAT_EQ(pyr.z[1].at(1, 0), 2.0f);
+  EXPECT_FLOAT_EQ(pyr.z[2].at(0, 0), 1.0f);
+  EXPECT_FLOAT_EQ(pyr.pos[2].at(0, 0).x, c.positions[5].x);
+}
+
+TEST(Pyramid, OddSizesAndEmptyBlocks) {
+  PointCloud c;
+  Camera cam = axis_camera(5, 3, 4);
+  add_plane(c, cam, 2.0, 1, 4, 2, 5, 3);  // only pixel (4, 2)
+  PointImage img;
+  project(c, cam, img);
+  DepthPyramid pyr;
+  build_depth_pyramid(img, 3, pyr);
+  EXPECT_EQ(pyr.z[1].width, 3);
+  EXPECT_EQ(pyr.z[1].height, 2);
+  EXPECT_FLOAT_EQ(pyr.z[1].at(2, 1), 2.0f);
+  EXPECT_TRUE(std::isinf(pyr.z[1].at(0, 0)));
+}
+
+// ---- level map
+
+TEST(LevelMap, LevelFromSide) {
+  EXPECT_EQ(level_from_side(3, 7), 0);
+  EXPECT_EQ(level_from_side(1, 7), 0);
+  EXPECT_EQ(level_from_side(6, 7), 1);
+  EXPECT_EQ(level_from_side(24, 7), 3);
+  EXPECT_EQ(level_from_side(24 * 1.4, 7), 3);   // log2 = 3.49 rounds down
+  EXPECT_EQ(level_from_side(24 * 1.42, 7), 4);  // log2 = 3.51 rounds up
+  EXPECT_EQ(level_from_side(1e9, 7), 7);
+  EXPECT_EQ(level_from_side(INFINITY, 5), 5);
+  EXPECT_EQ(level_from_side(NAN, 5), 0);
+}
+
+TEST(LevelMap, FixedSetsOnlyPointPixels) {
+  PointCloud c;
+  Camera cam = axis_camera(8, 8, 8);
+  add_plane(c, cam, 2.0, 2);
+  PointImage img;
+  project(c, cam, img);
+  LevelMap lm;
+  level_map_fixed(img, 4, lm);
+  EXPECT_EQ(lm.level.at(0, 0), 4);
+  EXPECT_EQ(lm.level.at(1, 1), 0);
+}
+
+TEST(LevelMap, DepthRuleIsPOverZ) {
+  // z = 2, p = 48: L = 24 pixels = 3 * 2^3, level 3. z = 4: L = 12, level 2.
+  PointCloud c;
+  Camera cam = axis_camera(32, 16, 32);
+  add_plane(c, cam, 2.0, 1, 0, 0, 16, 16);
+  add_plane(c, cam, 4.0, 1, 16, 0, 32, 16);
+  PointImage img;
+  project(c, cam, img);
+  DepthPyramid pyr;
+  build_depth_pyramid(img, 4, pyr);
+  LevelMap lm;
+  level_map_depth(img, pyr, 48, 7, lm);
+  EXPECT_EQ(lm.level.at(3, 3), 3);
+  EXPECT_EQ(lm.level.at(20, 3), 2);
+}
+
+TEST(LevelMap, DensityGridCountsOnlyFrontPoints) {
+  // One 16x16 cell: 64 points at z = 1 (every 2nd pixel in a 16x8 half)...
+  PointCloud c;
+  Camera cam = axis_camera(16, 16, 16);
+  add_plane(c, cam, 1.0, 2, 0, 0, 16, 8);     // 8 x 4 = 32 front points
+  add_plane(c, cam, 1.03, 2, 1, 1, 16, 8);    // 32 more within e = 0.04
+  add_plane(c, cam, 1.5, 1, 0, 8, 16, 16);    // 128 back points
+  PointImage img;
+  project(c, cam, img);
+  DensityOptions o;
+  DensityGrid g;
+  LevelMap lm;
+  level_map_density(img, o, g, lm);
+  ASSERT_EQ(g.front_count.width, 1);
+  EXPECT_FLOAT_EQ(g.zmin.at(0, 0), 1.0f);
+  EXPECT_EQ(g.front_count.at(0, 0), 64u);
+  EXPECT_FLOAT_EQ(g.sigma.at(0, 0), 64.0f / 256.0f);
+  // L = 5 / sqrt(0.25) = 10 px: log2(10 / 3) = 1.74, level 2.
+  EXPECT_EQ(g.raw_level.at(0, 0), 2);
+  EXPECT_EQ(lm.level.at(0, 0), 2);
+}
+
+TEST(LevelMap, DensityEmptyCellsHaveNoLevel) {
+  PointCloud c;
+  Camera cam = axis_camera(48, 16, 16);
+  add_plane(c, cam, 1.0, 1, 0, 0, 16, 16);  // cell 0 full, cells 1 and 2 empty
+  add_plane(c, cam, 1.0, 4, 32, 0, 48, 16);  // cell 2: 16 points
+  PointImage img;
+  project(c, cam, img);
+  DensityGrid g;
+  LevelMap lm;
+  level_map_density(img, DensityOptions{}, g, lm);
+  EXPECT_EQ(g.raw_level.at(1, 0), -1);
+  EXPECT_EQ(g.cell_level.at(1, 0), -1);
+  // cell 0: sigma = 1, L = 5, level round(log2(5/3)) = 1; cell 2: sigma =
+  // 1/16, L = 20, level round(2.74) = 3. The median of {1, 3} is 1 for both.
+  EXPECT_EQ(g.raw_level.at(0, 0), 1);
+  EXPECT_EQ(g.raw_level.at(2, 0), 3);
+  EXPECT_EQ(g.cell_level.at(0, 0), 1);
+  EXPECT_EQ(g.cell_level.at(2, 0), 3);  // its only neighbours: itself (cell 1 empty)
+}
+
+TEST(LevelMap, MedianRemovesASpike) {
+  Image<int8_t> in(5, 5, 2), out;
+  in.at(2, 2) = 6;
+  median_filter_levels(in, out);
+  for (int8_t v : out.data) EXPECT_EQ(v, 2);
+}
+
+TEST(LevelMap, MedianKeepsAStepAndSkipsEmpty) {
+  Image<int8_t> in(4, 3, 1), out;
+  for (int y = 0; y < 3; ++y) in.at(2, y) = in.at(3, y) = 4;
+  in.at(0, 0) = -1;
+  median_filter_levels(in, out);
+  EXPECT_EQ(out.at(0, 0), -1);
+  EXPECT_EQ(out.at(0, 1), 1);
+  EXPECT_EQ(out.at(1, 1), 1);  // 3 x 1, 3 x 4 (and 1 empty... no: 6 of 1, 3 of 4)
+  EXPECT_EQ(out.at(3, 1), 4);
+}
+
+// ---- occlusion
+
+namespace {
+
+struct Planes {
+  PointCloud cloud;
+  size_t front = 0;  // points [0, front) are the front plane
+};
+
+// A dense back plane at z = 4 seen through a sparse front plane at z = 2
+// covering the middle of the image, with every `step`-th pixel holding a
+// front point.
+Planes plane_behind_plane(const Camera& cam, int step) {
+  Planes p;
+  add_plane(p.cloud, cam, 2.0, step, 16, 16, cam.width - 16, cam.height - 16);
+  p.front = p.cloud.size();
+  add_plane(p.cloud, cam, 4.0, 1);
+  return p;
+}
+
+}  // namespace
+
+class OcclusionByMethod : public ::testing::TestWithParam<Method> {};
+
+TEST_P(OcclusionByMethod, BackPlaneThroughSparseFrontPlaneIsRemoved) {
+  const Camera cam = axis_camera(128, 128, 128);
+  for (int step : {2, 3, 4}) {
+    Planes pl = plane_behind_plane(cam, step);
+    Renderer r(pl.cloud);
+    RenderOptions o;
+    o.method = GetParam();
+    // The depth rule's p depends on the setup: here L must reach ~2 steps.
+    if (o.method == Method::Depth) o.param = 2.0 * 3 * step * 2;
+    if (o.method == Method::Fixed) o.param = step <= 2 ? 1 : 2;
+    const Frame& f = r.render(cam, o);
+    // The front plane spans [16, 112); its interior [32, 96) keeps clear of
+    // the corner cells, whose density level the 3x3 median lowers.
+    size_t front_kept = 0, back_in_gaps = 0, back_removed = 0;
+    const auto& idx = r.points().index;
+    for (int y = 32; y < cam.height - 32; ++y)
+      for (int x = 32; x < cam.width - 32; ++x) {
+        const uint32_t i = idx.at(x, y);
+        ASSERT_NE(i, kNoPoint);
+        const uint8_t code = f.mask.at(x, y);
+        if (i < pl.front) {
+          front_kept += code == kMaskKept;
+        } else {
+          ++back_in_gaps;
+          back_removed += code == kMaskRemoved;
+        }
+      }
+    size_t front_inner = 0;
+    for (int y = 32; y < cam.height - 32; ++y)
+      for (int x = 32; x < cam.width - 32; ++x) front_inner += idx.at(x, y) < pl.front;
+    EXPECT_GE(double(back_removed), 0.99 * double(back_in_gaps))
+        << method_name(o.method) << " step " << step << ": removed " << back_removed << " of "
+        << back_in_gaps << " back points in the gaps";
+    EXPECT_GE(double(front_kept), 0.99 * double(front_inner))
+        << method_name(o.method) << " step " << step << ": kept " << front_kept << " of "
+        << front_inner << " front points";
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Rules, OcclusionByMethod,
+                         ::testing::Values(Method::Fixed, Method::Depth, Method::Density),
+                         [](const auto& info) { return std::string(method_name(info.param)); });
+
+TEST(Occlusion, SinglePlaneKeepsItsPointsUnderDensityDefaults) {
+  // Frontal and tilted planes at many densities: at least 99% kept.
+  const Camera cam = axis_camera(160, 120, 140);
+  for (int step : {1, 2, 3, 5, 8}) {
+    for (double tilt : {0.0, 0.8, 1.6}) {
+      PointCloud c;
+      add_plane(c, cam, 3.0, step);
+      for (Vec3f& p : c.positions) p.z = float(3.0 + tilt * p.x + 0.3 * tilt * p.y);
+      Renderer r(c);
+      RenderOptions o;  // density, defaults
+      r.render(cam, o);
+      const RenderStats& st = r.stats();
+      EXPECT_GE(double(st.kept), 0.99 * double(st.project.pixels))
+          << "step " << step << " tilt " << tilt << ": removed " << st.removed << " of "
+          << st.project.pixels;
+    }
+  }
+}
+
+TEST(Occlusion, BackgroundIsNotTested) {
+  PointCloud c;
+  const Camera cam = axis_camera(32, 32, 32);
+  add_plane(c, cam, 2.0, 1, 8, 8, 24, 24);
+  PointImage img;
+  project(c, cam, img);
+  DepthPyramid pyr;
+  build_depth_pyramid(img, 4, pyr);
+  LevelMap lm;
+  level_map_fixed(img, 3, lm);
+  OcclusionMask m;
+  estimate_occlusion(pyr, lm, 0.12, m);
+  EXPECT_EQ(m.code.at(0, 0), kMaskEmpty);
+  EXPECT_EQ(m.code.at(16, 16), kMaskKept);
+  EXPECT_EQ(m.removed + m.kept, 16u * 16u);
+}
+
+TEST(Occlusion, IsolatedPointBehindACrossIsRemovedOnlyWhenSurrounded) {
+  // A point at z = 4 with nearer points at z = 2 in all 8 neighbours: removed.
+  // With 3 of 8 neighbours nearer: kept.
+  const Camera cam = axis_camera(9, 9, 9);
+  for (int nearer : {8, 3}) {
+    PointCloud c;
+    add_plane(c, cam, 4.0, 1, 4, 4, 5, 5);
+    int n = 0;
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx) {
+        if (!dx && !dy) continue;
+        add_plane(c, cam, n++ < nearer ? 2.0 : 4.0, 1, 4 + dx, 4 + dy, 5 + dx, 5 + dy);
+      }
+    PointImage img;
+    project(c, cam, img);
+    DepthPyramid pyr;
+    build_depth_pyramid(img, 1, pyr);
+    LevelMap lm;
+    level_map_fixed(img, 0, lm);
+    OcclusionMask m;
+    estimate_occlusion(pyr, lm, 0.12, m);
+    EXPECT_EQ(m.code.at(4, 4), nearer == 8 ? kMaskRemoved : kMaskKept) << nearer << " nearer";
+  }
+}
+
+// ---- fill
+
+TEST(Fill, KeepsKnownPixelsAndFillsAHole) {
+  // A constant plane (depth 2, albedo 0.5) with a 6x6 hole: the hole gets the
+  // same depth and color; known pixels keep theirs exactly.
+  PointCloud c;
+  const Camera cam = axis_camera(32, 32, 32);
+  add_plane(c, cam, 2.0, 1);
+  std::vector<Vec3f> kept;
+  PointCloud holed;
+  for (size_t i = 0; i < c.size(); ++i) {
+    const int x = int(i % 32), y = int(i / 32);
+    if (x >= 10 && x < 16 && y >= 12 && y < 18) continue;
+    holed.positions.push_back(c.positions[i]);
+    holed.colors.push_back(pack_rgb(128, 128, 128));
+  }
+  PointImage img;
+  project(holed, cam, img);
+  OcclusionMask m;
+  keep_all(img, m);
+  Image<Vec3f> albedo;
+  pixel_albedo(holed, img, AlbedoSource::Color, 0, 1, albedo);
+  FillScratch s;
+  FilledImage out;
+  fill(img, m, albedo, FillOptions{}, s, out);
+  for (int y = 0; y < 32; ++y)
+    for (int x = 0; x < 32; ++x) {
+      ASSERT_NEAR(out.depth.at(x, y), 2.0f, 1e-5) << x << "," << y;
+      ASSERT_NEAR(out.color.at(x, y).x, 128 / 255.0f, 1e-5) << x << "," << y;
+      ASSERT_NEAR(out.weight.at(x, y), 1.0f, 1e-5) << x << "," << y;
+    }
+}
+
+TEST(Fill, InterpolatesBetweenTwoValues) {
+  // Left half depth 2, right half depth 4, a gap column between: the gap gets
+  // a value between them; removed pixels are not sources.
+  PointCloud c;
+  const Camera cam = axis_camera(16, 8, 16);
+  add_plane(c, cam, 2.0, 1, 0, 0, 7, 8);
+  add_plane(c, cam, 4.0, 1, 9, 0, 16, 8);
+  add_plane(c, cam, 9.0, 1, 7, 0, 9, 8);  // will be marked removed
+  PointImage img;
+  project(c, cam, img);
+  OcclusionMask m;
+  keep_all(img, m);
+  for (int y = 0; y < 8; ++y) m.code.at(7, y) = m.code.at(8, y) = kMaskRemoved;
+  Image<Vec3f> albedo;
+  pixel_albedo(c, img, AlbedoSource::Gray, 0, 1, albedo);
+  FillScratch s;
+  FilledImage out;
+  fill(img, m, albedo, FillOptions{}, s, out);
+  EXPECT_FLOAT_EQ(out.depth.at(3, 3), 2.0f);
+  EXPECT_FLOAT_EQ(out.depth.at(12, 3), 4.0f);
+  for (int x : {7, 8}) {
+    EXPECT_GT(out.depth.at(x, 3), 2.0f);
+    EXPECT_LT(out.depth.at(x, 3), 4.0f);
+  }
+}
+
+TEST(Fill, NothingKeptMeansNothingFilled) {
+  PointCloud c;
+  const Camera cam = axis_camera(8, 8, 8);
+  add_plane(c, cam, 2.0, 1);
+  PointImage img;
+  project(c, cam, img);
+  OcclusionMask m;
+  keep_all(img, m);
+  for (auto& v : m.code.data) v = kMaskRemoved;
+  Image<Vec3f> albedo;
+  pixel_albedo(c, img, AlbedoSource::Gray, 0, 1, albedo);
+  FillScratch s;
+  FilledImage out;
+  fill(img, m, albedo, FillOptions{}, s, out);
+  for (float d : out.depth.data) EXPECT_EQ(d, 0.0f);
+  for (float w : out.weight.data) EXPECT_EQ(w, 0.0f);
+}
+
+TEST(Fill, FillLevelsBoundTheReach) {
+  // One point in a 64x64 image: with 2 levels only pixels within a few
+  // pixels are reached; with 8 levels, the whole image.
+  PointCloud c;
+  const Camera cam = axis_camera(64, 64, 64);
+  add_plane(c, cam, 2.0, 1, 0, 0, 1, 1);
+  PointImage img;
+  project(c, cam, img);
+  OcclusionMask m;
+  keep_all(img, m);
+  Image<Vec3f> albedo;
+  pixel_albedo(c, img, AlbedoSource::Gray, 0, 1, albedo);
+  FillScratch s;
+  FilledImage out;
+  fill(img, m, albedo, FillOptions{2}, s, out);
+  EXPECT_GT(out.weight.at(1, 1), 0.0f);
+  EXPECT_EQ(out.weight.at(20, 20), 0.0f);
+  EXPECT_EQ(out.depth.at(63, 63), 0.0f);
+  fill(img, m, albedo, FillOptions{8}, s, out);
+  EXPECT_FLOAT_EQ(out.depth.at(63, 63), 2.0f);
+}
+
+// ---- shade
+
+TEST(Shade, EdlDarkensTheFarSideOfAStepOnly) {
+  FilledImage f;
+  f.depth.resize(8, 4, 2.0f);
+  f.weight.resize(8, 4, 1.0f);
+  f.color.resize(8, 4, Vec3f{1, 1, 1});
+  for (int y = 0; y < 4; ++y)
+    for (int x = 4; x < 8; ++x) f.depth.at(x, y) = 4.0f;
+  ShadeOptions o;
+  o.edl = true;
+  Image<Rgb8> out;
+  shade(f, o, out);
+  EXPECT_EQ(out.at(1, 1).r, 255);  // flat near side
+  EXPECT_EQ(out.at(3, 1).r, 255);  // near side of the step: no shadow
+  EXPECT_LT(out.at(4, 1).r, 128);  // far side of the step: dark
+  EXPECT_EQ(out.at(6, 1).r, 255);  // flat far side
+}
+
+TEST(Shade, BlendsWithTheBackgroundByWeight) {
+  FilledImage f;
+  f.depth.resize(2, 1, 1.0f);
+  f.weight.resize(2, 1, 0.0f);
+  f.color.resize(2, 1, Vec3f{1, 0, 0});
+  f.weight.at(1, 0) = 0.5f;
+  ShadeOptions o;
+  o.background = Rgb8{0, 0, 200};
+  Image<Rgb8> out;
+  shade(f, o, out);
+  EXPECT_EQ(out.at(0, 0), (Rgb8{0, 0, 200}));
+  EXPECT_EQ(out.at(1, 0), (Rgb8{128, 0, 100}));
+}
+
+// ---- the whole renderer
+
+TEST(Renderer, MethodNoneRemovesNothing) {
+  const Camera cam = axis_camera(64, 64, 64);
+  Planes pl = plane_behind_plane(cam, 3);
+  Renderer r(pl.cloud);
+  RenderOptions o;
+  o.method = Method::None;
+  const Frame& f = r.render(cam, o);
+  EXPECT_EQ(r.stats().removed, 0u);
+  for (uint8_t v : f.mask.data) EXPECT_NE(v, kMaskRemoved);
+  EXPECT_TRUE(std::isnan(r.stats().param));
+}
+
+TEST(Renderer, SameFrameForOneAndTwoThreads) {
+  const Camera cam = axis_camera(96, 80, 90);
+  Planes pl = plane_behind_plane(cam, 3);
+  for (Method m : {Method::None, Method::Fixed, Method::Depth, Method::Density}) {
+    RenderOptions o;
+    o.method = m;
+    Renderer r(pl.cloud);
+    set_thread_count(1);
+    const Frame a = r.render(cam, o);
+    set_thread_count(2);
+    const Frame b = r.render(cam, o);
+    set_thread_count(0);
+    EXPECT_EQ(a.color.data, b.color.data) << method_name(m);
+    EXPECT_EQ(a.depth.data, b.depth.data) << method_name(m);
+    EXPECT_EQ(a.mask.data, b.mask.data) << method_name(m);
+  }
+}
+
+TEST(Renderer, RejectsBadOptions) {
+  PointCloud c;
+  c.positions = {{0, 0, 1}};
+  Renderer r(c);
+  const Camera cam = axis_camera(8, 8, 8);
+  RenderOptions o;
+  o.threshold = -1;
+  EXPECT_THROW(r.render(cam, o), Error);
+  o = RenderOptions{};
+  o.method = Method::Fixed;
+  o.param = 2.5;
+  EXPECT_THROW(r.render(cam, o), Error);
+  o = RenderOptions{};
+  o.shade = ShadeMode::Color;  // no colors
+  EXPECT_THROW(r.render(cam, o), Error);
+  o = RenderOptions{};
+  o.e = 0;
+  EXPECT_THROW(r.render(cam, o), Error);
+}
+
+TEST(Renderer, ReusesItsBuffersAcrossFrames) {
+  const Camera cam = axis_camera(64, 64, 64);
+  Planes pl = plane_behind_plane(cam, 3);
+  Renderer r(pl.cloud);
+  RenderOptions o;
+  r.render(cam, o);
+  const void* p0 = r.points().key.data.data();
+  const void* p1 = r.filled().depth.data.data();
+  r.render(cam, o);
+  EXPECT_EQ(p0, r.points().key.data.data());
+  EXPECT_EQ(p1, r.filled().depth.data.data());
+}

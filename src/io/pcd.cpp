@@ -174,9 +174,9 @@ PointCloud read_pcd(const std::string& path) {
           uint64_t u;
           if (parse_u64(s, u) && fields[i].type != 'F') rgb_bits = uint32_t(u);
           else if (parse_double(s, v)) rgb_bits = std::bit_cast<uint32_t>(float(v));
-          else fail_line(path, line_no, "'" + std::string(s) + "' is not a number");
+          else fail_line(path, line_no, std::string("'").append(s) + "' is not a number");
         } else if (!parse_double(s, vals[i]) && !(s == "nan" || s == "NaN")) {
-          fail_line(path, line_no, "'" + std::string(s) + "' is not a number");
+          fail_line(path, line_no, std::string("'").append(s) + "' is not a number");
         }
         if (s == "nan" || s == "NaN") vals[i] = NAN;
         t += size_t(fields[i].count);

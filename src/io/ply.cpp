@@ -193,7 +193,7 @@ PointCloud read_ply(const std::string& path) {
           continue;
         }
         if (t >= tok.size()) fail_line(path, line_no, "too few values (expected " + std::to_string(vert.props.size()) + ")");
-        if (!parse_double(tok[t], vals[k])) fail_line(path, line_no, "'" + std::string(tok[t]) + "' is not a number");
+        if (!parse_double(tok[t], vals[k])) fail_line(path, line_no, std::string("'").append(tok[t]) + "' is not a number");
         ++t;
       }
       if (t != tok.size()) fail_line(path, line_no, "too many values on the line");

@@ -32,9 +32,10 @@ void split(std::string_view line, std::vector<std::string_view>& out) {
 }
 
 std::string lower(std::string_view s) {
-  std::string o(s);
-  std::transform(o.begin(), o.end(), o.begin(), [](unsigned char c) { return std::tolower(c); });
-  if (o.size() >= 2 && o.front() == '"' && o.back() == '"') o = o.substr(1, o.size() - 2);
+  if (s.size() >= 2 && s.front() == '"' && s.back() == '"') s = s.substr(1, s.size() - 2);
+  std::string o;
+  o.reserve(s.size());
+  for (char c : s) o.push_back(char(std::tolower(static_cast<unsigned char>(c))));
   return o;
 }
 
@@ -103,7 +104,7 @@ PointCloud read_text(const std::string& path) {
       }
       const int maxc = std::max({col.x, col.y, col.z, col.r, col.g, col.b, col.i});
       if (maxc >= int(ncols))
-        fail_line(path, line_no, "the header names " + std::to_string(maxc + 1) + " columns, the line has " + std::to_string(ncols));
+        fail_line(path, line_no, std::string("the header names ") + std::to_string(maxc + 1) + " columns, the line has " + std::to_string(ncols));
       out = std::make_unique<CloudBuilder>(cloud, false, col.i >= 0);
       // A rough count from the line length, to reserve once.
       const size_t guess = all.size() / std::max<size_t>(8, line.size() + 1) + 1;
@@ -112,9 +113,9 @@ PointCloud read_text(const std::string& path) {
       if (col.r >= 0) rgb.reserve(3 * guess);
     } else if (tok.size() != ncols || !numeric) {
       if (tok.size() != ncols)
-        fail_line(path, line_no, "expected " + std::to_string(ncols) + " values, found " + std::to_string(tok.size()));
+        fail_line(path, line_no, std::string("expected ") + std::to_string(ncols) + " values, found " + std::to_string(tok.size()));
       for (size_t k = 0; k < tok.size(); ++k)
-        if (!parse_double(tok[k], v[k])) fail_line(path, line_no, "'" + std::string(tok[k]) + "' is not a number");
+        if (!parse_double(tok[k], v[k])) fail_line(path, line_no, std::string("'").append(tok[k]) + "' is not a number");
     }
     if (!out->add(v[col.x], v[col.y], v[col.z])) fail_line(path, line_no, "coordinate is not finite");
     if (col.i >= 0) out->intensity(float(v[col.i]));
