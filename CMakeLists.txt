@@ -49,3 +49,6 @@ include(CTest)
 if(BUILD_TESTING)
   add_subdirectory(tests)
 endif()
+
+add_executable(ssvis_calibrate tools/calibrate.cpp)
+target_link_libraries(ssvis_calibrate PRIVATE ssvis)

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <limits>
 #include <sstream>
 
 #include "ssvis/error.hpp"
@@ -128,7 +129,7 @@ std::string expand_path(const std::string& pattern, size_t view, double param) {
 int run_render(const RenderArgs& a) {
   // Check every option before the (possibly long) load.
   std::vector<double> params = a.params;
-  if (params.empty()) params.push_back(0);
+  if (params.empty()) params.push_back(std::numeric_limits<double>::quiet_NaN());
   for (double p : params) {
     RenderOptions o = a.options;
     o.param = p;

@@ -5,6 +5,7 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <iostream>
+#include <sstream>
 
 #include "commands.hpp"
 #include "ssvis/error.hpp"
@@ -16,6 +17,12 @@ namespace {
 const char* kMethodHelp =
     "occlusion rule: none (plain points + fill), fixed (one level, Pintus et al.), "
     "depth (L = p / z, Bouchiba et al.), density (L = p' / sqrt(sigma), Morishima & Ogawa)";
+
+std::string fmt(double v) {
+  std::ostringstream o;
+  o << v;
+  return o.str();
+}
 
 }  // namespace
 
@@ -46,8 +53,9 @@ int main(int argc, char** argv) {
   gm->add_option("--method", method, kMethodHelp)->capture_default_str();
   gm->add_option("--param", params,
                  "the rule's parameter, or a comma list (use {param} in output paths): "
-                 "fixed: level 0..max-level [3]; depth: p, pixels x scene units [600]; "
-                 "density: p', dimensionless [5]");
+                 "fixed: level 0..max-level [" + fmt(kDefaultFixedLevel) +
+                     "]; depth: p, pixels x scene units [" + fmt(kDefaultDepthP) +
+                     "]; density: p', dimensionless [" + fmt(kDefaultDensityP) + "]");
   gm->add_option("--threshold", r.options.threshold,
                  "mean sector openness below which a point is occluded, 0..2")
       ->capture_default_str();

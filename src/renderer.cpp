@@ -42,12 +42,12 @@ double default_param(Method m) {
 
 void validate(const RenderOptions& o) {
   auto bad = [](const std::string& what) { fail_usage(what); };
-  if (o.method == Method::Fixed && o.param != 0 &&
+  if (o.method == Method::Fixed && !std::isnan(o.param) &&
       !(o.param >= 0 && o.param <= o.max_level && o.param == std::floor(o.param)))
     bad("--param for the fixed method is a level, a whole number in 0.." +
         std::to_string(o.max_level));
   if ((o.method == Method::Depth || o.method == Method::Density) &&
-      !(o.param >= 0 && std::isfinite(o.param)))
+      !std::isnan(o.param) && !(o.param > 0 && std::isfinite(o.param)))
     bad("--param must be a positive number");
   if (!(o.threshold >= 0 && o.threshold <= 2)) bad("--threshold must be in 0..2");
   if (!(o.e > 0 && std::isfinite(o.e))) bad("--e must be a positive number (scene units)");
@@ -100,8 +100,8 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   st = RenderStats{};
   st.method = o.method;
   st.param = o.method == Method::None ? std::numeric_limits<double>::quiet_NaN()
-             : o.param != 0           ? o.param
-                                      : default_param(o.method);
+             : std::isnan(o.param)    ? default_param(o.method)
+                                      : o.param;
   st.threshold = o.threshold;
   st.e = o.e;
   Timer total;

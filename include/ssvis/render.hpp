@@ -6,6 +6,7 @@
 //
 // Buffers live in the Renderer and are reused across frames and views.
 #pragma once
+#include <limits>
 #include <string>
 
 #include "ssvis/camera.hpp"
@@ -27,13 +28,6 @@ const char* method_name(Method m);
 // Parses "none", "fixed", "depth", "density"; throws Error(Usage).
 Method parse_method(const std::string& name);
 
-// Defaults, calibrated on the built-in scene (docs/calibration.md).
-constexpr double kDefaultFixedLevel = 3;
-constexpr double kDefaultDepthP = 600;      // pixels x scene units
-constexpr double kDefaultDensityP = 5.0;    // p'
-constexpr double kDefaultThreshold = 0.12;  // mean openness below which a point is occluded
-constexpr double kDefaultFrontE = 0.04;     // scene units
-
 // The default parameter of a method (the fixed level, p or p'); NaN for None.
 double default_param(Method m);
 
@@ -47,7 +41,7 @@ enum class ShadeMode {
 
 struct RenderOptions {
   Method method = Method::Density;
-  double param = 0;                     // 0: default_param(method)
+  double param = std::numeric_limits<double>::quiet_NaN();  // NaN: default_param(method)
   double threshold = kDefaultThreshold; // 0 .. 1
   double e = kDefaultFrontE;            // density rule's front threshold, scene units
   int density_cell = 16;                // density grid cell, pixels

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "ssvis/camera.hpp"
+#include "ssvis/defaults.hpp"
 #include "ssvis/cloud.hpp"
 #include "ssvis/image.hpp"
 
@@ -95,8 +96,8 @@ void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, doub
 // have one (the middle one of an even count is the lower). Partial cells at
 // the right and bottom edges use their real area.
 struct DensityOptions {
-  double p = 5.0;        // p' (dimensionless: sqrt of front points per neighbourhood)
-  double e = 0.04;       // front-point threshold, scene units
+  double p = kDefaultDensityP;  // p' (dimensionless: sqrt of front points per neighbourhood)
+  double e = kDefaultFrontE;    // front-point threshold, scene units
   int cell = 16;         // cell side, pixels
   bool median = true;    // 3x3 median over the cell levels
   int max_level = 7;

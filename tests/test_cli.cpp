@@ -1,0 +1,222 @@
+// End-to-end: the ssvis executable on a generated scene.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cmath>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "helpers.hpp"
+#include "ssvis/defaults.hpp"
+#include "ssvis/io.hpp"
+#include "ssvis/scene.hpp"
+
+using namespace ssvis;
+using ssvis::test::read_file;
+using ssvis::test::temp_dir;
+using ssvis::test::write_file;
+
+namespace {
+
+struct CliRun {
+  int code = -1;
+  std::string out;  // stdout and stderr together
+};
+
+CliRun run(const std::string& args) {
+  static int n = 0;
+  const std::string log = std::filesystem::temp_directory_path() / ("ssvis_cli_" + std::to_string(n++) + ".log");
+  const int s = std::system((std::string(SSVIS_CLI) + " " + args + " > " + log + " 2>&1").c_str());
+  CliRun r;
+  r.code = WIFEXITED(s) ? WEXITSTATUS(s) : -1;
+  r.out = read_file(log);
+  std::filesystem::remove(log);
+  return r;
+}
+
+// The generated scene as a PLY file and the demo's view A as a camera file,
+// made once for all tests.
+struct Fixture {
+  std::string dir, cloud, camera;
+  Scene scene = make_indoor_scene();
+  Camera cam = demo_view('A', 192, 160);
+  Fixture() {
+    dir = temp_dir("cli");
+    cloud = dir + "/room.ply";
+    camera = dir + "/view.json";
+    ScanOptions so;
+    so.points = 150000;
+    write_ply(cloud, scan_scene(scene, so));
+    write_cameras(camera, {cam});
+  }
+};
+
+const Fixture& fx() {
+  static const Fixture f;
+  return f;
+}
+
+}  // namespace
+
+TEST(Cli, RenderWritesEveryOutputWithTheRightSizeAndCodes) {
+  const Fixture& f = fx();
+  const std::string o = f.dir + "/r1";
+  const CliRun r = run("render " + f.cloud + " --camera " + f.camera + " --method density --color " + o +
+                    "/c.png --depth " + o + "/d.pfm --point-depth " + o + "/p.pfm --mask " + o +
+                    "/m.png --stats " + o + "/s.json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const Image<Rgb8> color = read_png_rgb(o + "/c.png");
+  EXPECT_EQ(color.width, 192);
+  EXPECT_EQ(color.height, 160);
+  const Image<float> depth = read_pfm(o + "/d.pfm"), pdepth = read_pfm(o + "/p.pfm");
+  EXPECT_EQ(depth.width, 192);
+  EXPECT_EQ(pdepth.height, 160);
+  const Image<Rgb8> mask = read_png_rgb(o + "/m.png");
+  size_t codes[3] = {0, 0, 0};
+  for (size_t i = 0; i < mask.size(); ++i) {
+    const uint8_t m = mask.data[i].r;
+    ASSERT_TRUE(m == 0 || m == 128 || m == 255) << "mask value " << int(m);
+    codes[m == 0 ? 0 : m == 128 ? 1 : 2]++;
+    // The mask agrees with the point depth: 0 exactly where there is no point.
+    ASSERT_EQ(m == 0, pdepth.data[i] == 0.0f) << "pixel " << i;
+    // The room is closed: the fill reaches every pixel.
+    ASSERT_GT(depth.data[i], 0.0f) << "pixel " << i;
+  }
+  EXPECT_GT(codes[1], 0u);
+  EXPECT_GT(codes[2], codes[1]);
+  const auto s = nlohmann::json::parse(read_file(o + "/s.json"));
+  EXPECT_EQ(s["method"], "density");
+  EXPECT_EQ(s["param"], kDefaultDensityP);
+  EXPECT_EQ(s["threshold"], kDefaultThreshold);
+  EXPECT_EQ(s["e"], kDefaultFrontE);
+  EXPECT_EQ(s["points"]["in"], 150000);
+  EXPECT_EQ(s["points"]["removed"], codes[1]);
+  EXPECT_EQ(s["points"]["in"].get<size_t>(), s["points"]["culled"].get<size_t>() + s["points"]["projected"].get<size_t>());
+  for (const char* k : {"project", "pyramid", "levels", "occlusion", "fill", "shade", "total"})
+    EXPECT_TRUE(s["ms"][k].is_number()) << k;
+}
+
+TEST(Cli, DensityRemovesMostSeeThroughPointsAndNoneRemovesNone) {
+  // Truth per pixel from the CLI's own outputs: the point depth against the
+  // scene's true surface along the pixel's centre ray. A point is clearly
+  // see-through when it lies 5 cm (or 2%) behind the true surface.
+  const Fixture& f = fx();
+  const std::string o = f.dir + "/r2";
+  for (const char* m : {"none", "density"}) {
+    const CliRun r = run("render " + f.cloud + " --camera " + f.camera + " --method " + m + " --point-depth " + o +
+                      "/p.pfm --mask " + o + "/" + m + ".png -q");
+    ASSERT_EQ(r.code, 0) << r.out;
+  }
+  const Image<float> pd = read_pfm(o + "/p.pfm");
+  const Image<Rgb8> none = read_png_rgb(o + "/none.png"), dens = read_png_rgb(o + "/density.png");
+  const Camera& c = f.cam;
+  const Vec3d eye = c.eye();
+  const Mat4d& w2c = c.world_to_camera;
+  size_t see = 0, see_kept_none = 0, see_kept_density = 0, removed_none = 0;
+  for (int y = 0; y < c.height; ++y)
+    for (int x = 0; x < c.width; ++x) {
+      const float zp = pd.at(x, y);
+      if (zp == 0) continue;
+      const double dc[3] = {(x + 0.5 - c.cx) / c.fx, (y + 0.5 - c.cy) / c.fy, 1.0};
+      Vec3d dw{};  // camera ray in world coordinates: R^T dc
+      for (int k = 0; k < 3; ++k) dw[size_t(k)] = w2c[k] * dc[0] + w2c[4 + k] * dc[1] + w2c[8 + k] * dc[2];
+      const double len = std::sqrt(dw[0] * dw[0] + dw[1] * dw[1] + dw[2] * dw[2]);
+      const double t = f.scene.raycast(eye, {dw[0] / len, dw[1] / len, dw[2] / len});
+      const double zm = t / len;  // view-space depth of the true surface
+      removed_none += none.at(x, y).r == 128;
+      if (zp - zm > std::max(0.05, 0.02 * zm)) {
+        ++see;
+        see_kept_none += none.at(x, y).r == 255;
+        see_kept_density += dens.at(x, y).r == 255;
+      }
+    }
+  ASSERT_GT(see, 200u) << "the view must show see-through points";
+  EXPECT_EQ(removed_none, 0u);
+  EXPECT_EQ(see_kept_none, see);
+  EXPECT_LT(double(see_kept_density), 0.25 * double(see))
+      << see_kept_density << " of " << see << " see-through points kept";
+}
+
+TEST(Cli, ManyViewsAndParamsInOneCall) {
+  const Fixture& f = fx();
+  write_cameras(f.dir + "/traj.json", {f.cam, demo_view('B', 64, 48)});
+  const std::string o = f.dir + "/r3";
+  const CliRun r = run("render " + f.cloud + " --camera " + f.dir + "/traj.json --method depth --param 300,600 --color " +
+                    o + "/v{view}_p{param}.png --stats " + o + "/v{view}_p{param}.json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* v : {"0", "1"})
+    for (const char* p : {"300", "600"}) {
+      const std::string base = o + "/v" + v + "_p" + p;
+      ASSERT_TRUE(std::filesystem::exists(base + ".png")) << base;
+      const auto s = nlohmann::json::parse(read_file(base + ".json"));
+      EXPECT_EQ(s["param"], std::stod(p));
+      EXPECT_EQ(s["width"], std::string(v) == "0" ? 192 : 64);
+    }
+  // Several views without {view} would overwrite: a usage error before work.
+  EXPECT_EQ(run("render " + f.cloud + " --camera " + f.dir + "/traj.json --color " + o + "/x.png").code, 2);
+}
+
+TEST(Cli, EyeTargetAndDefaultCamera) {
+  const Fixture& f = fx();
+  const std::string o = f.dir + "/r4";
+  CliRun r = run("render " + f.cloud + " --eye 1,1,1.6 --target 4,3,0.8 --fov 70 --size 80x60 --color " + o + "/e.png -q");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(read_png_rgb(o + "/e.png").width, 80);
+  r = run("render " + f.cloud + " --size 50x40 --shade edl --mask " + o + "/d.png --save-camera " + o + "/cam.json -q");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(read_png_rgb(o + "/d.png").height, 40);
+  EXPECT_EQ(read_cameras(o + "/cam.json")[0].width, 50);
+}
+
+TEST(Cli, ExitCodesAndErrors) {
+  const Fixture& f = fx();
+  CliRun r = run("render " + f.dir + "/missing.ply --color x.png");
+  EXPECT_EQ(r.code, 3);
+  EXPECT_NE(r.out.find("Error: "), std::string::npos);
+  EXPECT_NE(r.out.find("missing.ply"), std::string::npos);
+  write_file(f.dir + "/broken.ply", read_file(f.cloud).substr(0, 5000));
+  r = run("info " + f.dir + "/broken.ply");
+  EXPECT_EQ(r.code, 3);
+  EXPECT_NE(r.out.find("byte"), std::string::npos) << r.out;
+  EXPECT_EQ(run("render " + f.cloud + " --method magic").code, 2);
+  EXPECT_EQ(run("render " + f.cloud + " --threshold -1").code, 2);
+  EXPECT_EQ(run("render " + f.cloud + " --method fixed --param 2.5").code, 2);
+  EXPECT_EQ(run("render " + f.cloud + " --size 10").code, 2);
+  EXPECT_EQ(run("render " + f.cloud + " --eye 1,2 --target 0,0,0").code, 2);
+  EXPECT_EQ(run("frobnicate").code, 2);
+  EXPECT_EQ(run("render " + f.cloud + " --size 8x8 --color " + f.cloud + "/x.png -q").code, 4)
+      << "the parent of the output is a file";
+  r = run("render --help");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("density"), std::string::npos);
+  EXPECT_NE(r.out.find("{view}"), std::string::npos);
+}
+
+TEST(Cli, InfoAndConvert) {
+  const Fixture& f = fx();
+  write_file(f.dir + "/small.xyz", "589500.5 4200000.25 10 255 0 0\n589501.5 4200001.25 11 0 255 0\n");
+  CliRun r = run("info " + f.dir + "/small.xyz");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("points:     2"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("589500.500000"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("rgb"), std::string::npos) << r.out;
+  r = run("convert " + f.dir + "/small.xyz " + f.dir + "/small.ply");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const PointCloud c = read_cloud(f.dir + "/small.ply");
+  ASSERT_EQ(c.size(), 2u);
+  EXPECT_NEAR(c.offset[1] + c.positions[1].y, 4200001.25, 1e-6);
+  EXPECT_EQ(c.colors[1], pack_rgb(0, 255, 0));
+  EXPECT_EQ(run("convert " + f.dir + "/small.xyz " + f.dir + "/small.las").code, 2);
+}
+
+TEST(Cli, DemoWritesItsImages) {
+  const Fixture& f = fx();
+  const std::string o = f.dir + "/demo";
+  const CliRun r = run("demo --out " + o + " --points 60000 --size 96x96");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(read_png_rgb(o + "/side_by_side.png").width, 4 * 48);
+  for (const char* v : {"A", "B"})
+    for (const char* m : {"none", "fixed", "depth", "density"})
+      EXPECT_TRUE(std::filesystem::exists(o + "/" + v + "_" + m + ".png")) << v << m;
+  EXPECT_NE(r.out.find("see-through"), std::string::npos);
+}

@@ -1,0 +1,109 @@
+// The built-in scene: its scanner and its ground truth, and how the rules do
+// against that truth.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "ssvis/render.hpp"
+#include "ssvis/scene.hpp"
+
+using namespace ssvis;
+
+TEST(Scene, RaycastHitsTheNearestBox) {
+  Scene s;
+  s.boxes.push_back({{2, -1, -1}, {3, 1, 1}, 0, "near"});
+  s.boxes.push_back({{5, -1, -1}, {6, 1, 1}, 0, "far"});
+  int hit = -1;
+  EXPECT_DOUBLE_EQ(s.raycast({0, 0, 0}, {1, 0, 0}, &hit), 2.0);
+  EXPECT_EQ(hit, 0);
+  EXPECT_TRUE(std::isinf(s.raycast({0, 0, 0}, {-1, 0, 0}, &hit)));
+  EXPECT_EQ(hit, -1);
+  EXPECT_DOUBLE_EQ(s.raycast({2.5, 0, 0}, {1, 0, 0}), 0.5) << "from inside: the far side";
+}
+
+TEST(Scene, ScanIsExactInCountDeterministicAndOnTheSurfaces) {
+  const Scene s = make_indoor_scene();
+  ScanOptions o;
+  o.points = 20011;
+  o.range_noise = 0;
+  std::vector<uint16_t> labels;
+  const PointCloud a = scan_scene(s, o, &labels);
+  const PointCloud b = scan_scene(s, o);
+  ASSERT_EQ(a.size(), 20011u);
+  ASSERT_TRUE(a.has_color());
+  for (size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a.positions[i].x, b.positions[i].x);
+    // Every point lies on (the surface of) the box it is labelled with.
+    const SceneBox& bx = s.boxes[labels[i]];
+    const Vec3f p = a.positions[i];
+    const double q[3] = {p.x, p.y, p.z};
+    for (int k = 0; k < 3; ++k) {
+      ASSERT_GE(q[k], bx.min[size_t(k)] - 1e-4) << i;
+      ASSERT_LE(q[k], bx.max[size_t(k)] + 1e-4) << i;
+    }
+  }
+  o.seed = 2;
+  const PointCloud c = scan_scene(s, o);
+  size_t same = 0;
+  for (size_t i = 0; i < a.size(); ++i) same += a.positions[i].x == c.positions[i].x;
+  EXPECT_LT(same, a.size() / 2) << "another seed gives another scan";
+}
+
+TEST(Scene, TrueOcclusionOfAPointBehindABox) {
+  Scene s;
+  s.boxes.push_back({{2, -1, -1}, {3, 1, 1}, 0, "wall"});
+  PointCloud c;
+  c.positions = {{4, 0, 0}, {2, 0, 0}, {4, 5, 0}};
+  const Camera cam = look_at({0, 0, 0}, {1, 0, 0}, {0, 0, 1}, 90, 8, 8);
+  const auto occ = true_occluded(s, c, cam);
+  EXPECT_EQ(occ, (std::vector<uint8_t>{1, 0, 0}));
+}
+
+// Against the generator's true surfaces, on both demo views at the demo's
+// size and density: `none` leaves every occluded point visible; every rule
+// with its default parameter removes most of them (at least 70%) while
+// removing few visible points (at most 5%; 8% for fixed). Visible points that are removed
+// lie mostly where a sparse surface is seen through a slot between nearer
+// ones (the floor under the table): the sector test cannot tell such a slot
+// from a gap in a surface.
+TEST(Scene, RulesRemoveMostSeeThroughPoints) {
+  const Scene s = make_indoor_scene();
+  ScanOptions so;
+  so.points = 1000000;
+  const PointCloud cloud = scan_scene(s, so);
+  Renderer r(cloud);
+  for (char view : {'A', 'B'}) {
+    const Camera cam = demo_view(view, 1024, 1024);
+    const auto truth = true_occluded(s, cloud, cam);
+    for (Method m : {Method::None, Method::Fixed, Method::Depth, Method::Density}) {
+      RenderOptions o;
+      o.method = m;
+      const Frame& f = r.render(cam, o);
+      size_t occluded = 0, see_through = 0, visible = 0, wrong = 0;
+      const auto& idx = r.points().index.data;
+      for (size_t i = 0; i < idx.size(); ++i) {
+        if (idx[i] == kNoPoint) continue;
+        if (truth[idx[i]]) {
+          ++occluded;
+          see_through += f.mask.data[i] == kMaskKept;
+        } else {
+          ++visible;
+          wrong += f.mask.data[i] == kMaskRemoved;
+        }
+      }
+      ASSERT_GT(occluded, 500u) << "the view must show see-through points";
+      const double st = double(see_through) / double(occluded), wr = double(wrong) / double(visible);
+      std::printf("view %c %-8s see-through %5.1f%%  wrong removals %5.2f%%\n", view,
+                  method_name(m), 100 * st, 100 * wr);
+      if (m == Method::None) {
+        EXPECT_EQ(see_through, occluded);
+        EXPECT_EQ(wrong, 0u);
+      } else {
+        EXPECT_LT(st, 0.3) << view << " " << method_name(m) << ": see-through " << st;
+        // One level for the whole image is too large where points are dense.
+        EXPECT_LT(wr, m == Method::Fixed ? 0.08 : 0.05) << view << " " << method_name(m) << ": wrong removals " << wr;
+      }
+    }
+  }
+}
