@@ -80,9 +80,9 @@ std::string replace_all(std::string s, const std::string& from, const std::strin
 }
 
 nlohmann::json stats_json(const RenderStats& s, const RenderOptions& o, const Camera& cam,
-                          const std::string& input, size_t view) {
+                          const std::vector<std::string>& inputs, size_t view) {
   nlohmann::json j;
-  j["input"] = input;
+  j["input"] = inputs.size() == 1 ? nlohmann::json(inputs[0]) : nlohmann::json(inputs);
   j["view"] = view;
   j["width"] = cam.width;
   j["height"] = cam.height;
@@ -166,9 +166,9 @@ int run_render(const RenderArgs& a) {
     std::cerr << "note: no output requested (--color, --depth, --point-depth, --mask, --stats); rendering only\n";
 
   Timer load_timer;
-  PointCloud cloud = read_cloud(a.input);
+  PointCloud cloud = read_clouds(a.inputs);
   if (!a.quiet)
-    std::cerr << "loaded " << a.input << ": " << cloud.size() << " points in "
+    std::cerr << "loaded " << a.inputs[0] << (a.inputs.size() > 1 ? " and " + std::to_string(a.inputs.size() - 1) + " more" : std::string()) << ": " << cloud.size() << " points in "
               << int(load_timer.ms()) << " ms\n";
   if (cams.empty()) cams.push_back(frame_cloud(cloud, a.camera.width, a.camera.height));
   if (!a.save_camera.empty()) write_cameras(a.save_camera, cams);
@@ -191,7 +191,7 @@ int run_render(const RenderArgs& a) {
       if (!a.depth.empty()) write_pfm(path(a.depth), f.depth);
       if (!a.point_depth.empty()) write_pfm(path(a.point_depth), f.point_depth);
       if (!a.mask.empty()) write_png(path(a.mask), f.mask);
-      if (!a.stats.empty()) write_json(path(a.stats), stats_json(st, o, cams[v], a.input, v));
+      if (!a.stats.empty()) write_json(path(a.stats), stats_json(st, o, cams[v], a.inputs, v));
       ++done;
       if (!a.quiet) {
         std::fprintf(stderr, "[%zu/%zu] view %zu %s param %s: %zu points, %zu removed, %.1f ms\n",
@@ -204,12 +204,15 @@ int run_render(const RenderArgs& a) {
   return 0;
 }
 
-int run_info(const std::string& path) {
+int run_info(const std::vector<std::string>& paths) {
   Timer t;
-  PointCloud c = read_cloud(path);
+  PointCloud c = read_clouds(paths);
   const double ms = t.ms();
   const Bounds b = c.bounds();
-  std::printf("file:       %s\n", path.c_str());
+  if (paths.size() == 1)
+    std::printf("file:       %s\n", paths[0].c_str());
+  else
+    std::printf("files:      %zu, merged\n", paths.size());
   std::printf("points:     %zu\n", c.size());
   std::printf("attributes: xyz%s%s\n", c.has_color() ? " rgb" : "", c.has_intensity() ? " intensity" : "");
   std::printf("bounds min: %.6f %.6f %.6f\n", b.min[0], b.min[1], b.min[2]);
@@ -227,11 +230,11 @@ int run_info(const std::string& path) {
   return 0;
 }
 
-int run_convert(const std::string& in, const std::string& out) {
+int run_convert(const std::vector<std::string>& in, const std::string& out) {
   std::string ext = std::filesystem::path(out).extension().string();
   for (char& ch : ext) ch = char(std::tolower(static_cast<unsigned char>(ch)));
   if (ext != ".ply") fail_usage("convert writes PLY only: '" + out + "' does not end in .ply");
-  PointCloud c = read_cloud(in);
+  PointCloud c = read_clouds(in);
   ensure_parent(out);
   write_ply(out, c);
   std::fprintf(stderr, "wrote %s: %zu points\n", out.c_str(), c.size());

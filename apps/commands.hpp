@@ -20,7 +20,7 @@ struct CameraArgs {
 };
 
 struct RenderArgs {
-  std::string input;
+  std::vector<std::string> inputs;  // one cloud, or tiles merged in order
   CameraArgs camera;
   RenderOptions options;
   std::vector<double> params;  // --param list; empty: the method's default
@@ -38,8 +38,8 @@ struct DemoArgs {
 };
 
 int run_render(const RenderArgs& a);
-int run_info(const std::string& path);
-int run_convert(const std::string& in, const std::string& out);
+int run_info(const std::vector<std::string>& paths);
+int run_convert(const std::vector<std::string>& in, const std::string& out);
 int run_demo(const DemoArgs& a);
 
 // Parsers shared with main: "WxH", "x,y,z", "R,G,B". Throw Error(Usage).

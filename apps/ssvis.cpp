@@ -39,7 +39,9 @@ int main(int argc, char** argv) {
               background;
   int threads = 0;
   auto* render = app.add_subcommand("render", "render a point cloud to images");
-  render->add_option("input", r.input, "point cloud: .ply .pcd .las .xyz .txt .pts .csv")
+  render->add_option("input", r.inputs,
+                     "point cloud(s): .ply .pcd .las .xyz .txt .pts .csv; several files (tiles) "
+                     "are merged")
       ->required();
   auto* gcam = render->add_option_group("Camera", "default: frames the whole cloud");
   gcam->add_option("--camera", r.camera.camera_file,
@@ -92,14 +94,15 @@ int main(int argc, char** argv) {
   render->add_option("--threads", threads, "worker threads, 0 = all cores")->capture_default_str();
   render->add_flag("-q,--quiet", r.quiet, "no progress output");
 
-  std::string info_path;
+  std::vector<std::string> info_paths;
   auto* info = app.add_subcommand("info", "print a point cloud's size, bounds and attributes");
-  info->add_option("file", info_path, "point cloud file")->required();
+  info->add_option("file", info_paths, "point cloud file(s); several are merged")->required();
 
-  std::string conv_in, conv_out;
-  auto* convert = app.add_subcommand("convert", "convert any supported cloud to binary PLY");
-  convert->add_option("input", conv_in, "input point cloud")->required();
-  convert->add_option("output", conv_out, "output .ply")->required();
+  std::vector<std::string> conv_args;
+  auto* convert = app.add_subcommand("convert", "convert any supported cloud(s) to binary PLY");
+  convert->add_option("files", conv_args, "INPUT... OUTPUT.ply: inputs are merged in order")
+      ->required()
+      ->expected(2, CLI::detail::expected_max_vector_size);
 
   cli::DemoArgs d;
   std::string demo_size;
@@ -148,8 +151,12 @@ int main(int argc, char** argv) {
       if (!background.empty()) r.options.shading.background = cli::parse_rgb(background);
       return cli::run_render(r);
     }
-    if (*info) return cli::run_info(info_path);
-    if (*convert) return cli::run_convert(conv_in, conv_out);
+    if (*info) return cli::run_info(info_paths);
+    if (*convert) {
+      const std::string out = conv_args.back();
+      conv_args.pop_back();
+      return cli::run_convert(conv_args, out);
+    }
     if (*demo) {
       set_thread_count(demo_threads);
       if (!demo_size.empty()) cli::parse_size(demo_size, d.width, d.height);

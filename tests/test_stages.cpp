@@ -454,12 +454,48 @@ TEST(Fill, FillLevelsBoundTheReach) {
   pixel_albedo(c, img, AlbedoSource::Gray, 0, 1, albedo);
   FillScratch s;
   FilledImage out;
-  fill(img, m, albedo, FillOptions{2}, s, out);
+  FillOptions fo;
+  fo.background_sectors = 0;  // no background test: reach only
+  fo.levels = 2;
+  fill(img, m, albedo, fo, s, out);
   EXPECT_GT(out.weight.at(1, 1), 0.0f);
   EXPECT_EQ(out.weight.at(20, 20), 0.0f);
   EXPECT_EQ(out.depth.at(63, 63), 0.0f);
-  fill(img, m, albedo, FillOptions{8}, s, out);
+  fo.levels = 8;
+  fill(img, m, albedo, fo, s, out);
   EXPECT_FLOAT_EQ(out.depth.at(63, 63), 2.0f);
+}
+
+TEST(Fill, BackgroundStaysEmptyHolesAreFilled) {
+  // A square object (pixels 16..47) with a 4x4 hole in it, on an empty
+  // background: the hole is filled, the background around stays unfilled.
+  PointCloud c;
+  const Camera cam = axis_camera(64, 64, 64);
+  for (int y = 16; y < 48; ++y)
+    for (int x = 16; x < 48; ++x)
+      if (!(x >= 30 && x < 34 && y >= 30 && y < 34)) add_plane(c, cam, 2.0, 1, x, y, x + 1, y + 1);
+  PointImage img;
+  project(c, cam, img);
+  OcclusionMask m;
+  keep_all(img, m);
+  Image<Vec3f> albedo;
+  pixel_albedo(c, img, AlbedoSource::Gray, 0, 1, albedo);
+  FillScratch s;
+  FilledImage out;
+  fill(img, m, albedo, FillOptions{}, s, out);
+  EXPECT_NEAR(out.depth.at(31, 31), 2.0f, 1e-5) << "the hole is filled";
+  for (int y = 0; y < 64; ++y)
+    for (int x = 0; x < 64; ++x) {
+      const bool inside = x >= 16 && x < 48 && y >= 16 && y < 48;
+      if (!inside) {
+        ASSERT_EQ(out.weight.at(x, y), 0.0f) << x << "," << y << " is background";
+      }
+    }
+  // The same empty pixels with the test off are filled.
+  FillOptions all;
+  all.background_sectors = 0;
+  fill(img, m, albedo, all, s, out);
+  EXPECT_GT(out.weight.at(10, 10), 0.0f);
 }
 
 // ---- shade

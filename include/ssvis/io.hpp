@@ -1,6 +1,7 @@
 // Point cloud files: readers by extension, a PLY writer, PNG and PFM images.
 #pragma once
 #include <string>
+#include <vector>
 
 #include "ssvis/cloud.hpp"
 #include "ssvis/image.hpp"
@@ -22,12 +23,17 @@ namespace ssvis {
 //    spaces, tabs, commas or semicolons; leading non-numeric lines (headers,
 //    the PTS point count) are skipped; with a header naming the columns,
 //    the names choose them.
-// The offset of the returned cloud is the centre of the bounds, rounded to a
-// whole number, so positions stay small.
+// The offset of the returned cloud is the first point's coordinates rounded
+// to whole units, so positions stay small and keep full precision.
 // Throws Error(Input) naming the file and the byte offset or line on bad
 // input: truncated data, wrong counts, bad headers, NaN/inf coordinates,
 // unknown types, an empty cloud.
 PointCloud read_cloud(const std::string& path);
+
+// Reads several files (e.g. the tiles of one scan) into one cloud, in order,
+// relative to the first file's offset. Colors and intensity are kept only
+// when every file has them. Throws like read_cloud().
+PointCloud read_clouds(const std::vector<std::string>& paths);
 
 // Writes binary little endian PLY: double x y z (world coordinates, so the
 // offset is kept exactly), uchar red green blue if present, float intensity

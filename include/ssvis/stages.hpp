@@ -152,8 +152,19 @@ void keep_all(const PointImage& points, OcclusionMask& out);
 // bilinear (9/3/3/1) blend of the 4 nearest parents by weight; the final
 // weight is w + (1 - w) up(w'). A pixel whose final weight is 0 (no kept
 // point within about 2^levels pixels) is unfilled.
+//
+// Background test: a pixel with no point at all is filled only when kept
+// points surround it: on each pull level k = 0..levels, the 8 cells around
+// the pixel's cell are 8 sectors, and a sector is closed when one of its
+// cells on some level up to `background_levels` holds a kept point. With fewer than
+// `background_sectors` of 8 closed (sectors that leave the image are not
+// counted, and the share is kept) the pixel is background (unfilled), so
+// the fill does not smear objects over an empty background. Removed
+// (occluded) pixels are always filled.
 struct FillOptions {
-  int levels = 8;  // pull-push levels above the image; larger fills larger holes
+  int levels = 8;              // pull-push levels above the image; larger fills larger holes
+  int background_sectors = 7;  // 1..8 closed sectors make an empty pixel a hole; 0 fills all
+  int background_levels = 4;   // levels the background test looks at (3 * 2^4 = 48 px)
 };
 
 struct FilledImage {
@@ -165,6 +176,7 @@ struct FilledImage {
 struct FillScratch {
   std::vector<Image<float>> w;                    // per level
   std::vector<Image<std::array<float, 4>>> v;     // r, g, b, z per level
+  Image<uint8_t> background;                      // 1 where an empty pixel is background
 };
 
 // `albedo` holds the 0..1 RGB color of each pixel's point (see

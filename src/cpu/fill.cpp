@@ -3,6 +3,7 @@
 // "Efficient point-based rendering using image reconstruction").
 #include <algorithm>
 #include <array>
+#include <bit>
 
 #include "ssvis/stages.hpp"
 
@@ -66,6 +67,37 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
       }
   }
 
+  // Background test on the pulled weights (before the push changes them).
+  s.background.resize(W, H, 0);
+  if (options.background_sectors > 0) {
+    constexpr int kDx[8] = {-1, 0, 1, 1, 1, 0, -1, -1};
+    constexpr int kDy[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
+#pragma omp parallel for schedule(dynamic, 8)
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const size_t i = size_t(y) * size_t(W) + size_t(x);
+        if (mask.code.data[i] != kMaskEmpty) continue;
+        // Sectors whose cell on the top level leaves the image are not
+        // counted: a pixel near the border needs the same share of its
+        // remaining sectors closed.
+        unsigned closed = 0, inside = 0;  // a bit per sector
+        const int top = std::min(levels - 1, options.background_levels);
+        for (int k = 0; k <= top; ++k) {
+          const Image<float>& wk = s.w[size_t(k)];
+          const int cx = x >> k, cy = y >> k;
+          for (int d = 0; d < 8; ++d) {
+            const int nx = cx + kDx[d], ny = cy + kDy[d];
+            if (nx < 0 || ny < 0 || nx >= wk.width || ny >= wk.height) continue;
+            if (k == top) inside |= 1u << d;
+            if (wk.at(nx, ny) > 0) closed |= 1u << d;
+          }
+        }
+        closed &= inside;
+        if (8 * std::popcount(closed) < options.background_sectors * std::popcount(inside))
+          s.background.data[i] = 1;
+      }
+  }
+
   // Push: blend each level with the bilinear interpolation of its parents.
   for (int k = levels - 2; k >= 0; --k) {
     const Image<float>& pw = s.w[size_t(k + 1)];
@@ -115,7 +147,7 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
 #pragma omp parallel for schedule(static)
   for (int64_t i = 0; i < n; ++i) {
     const float w = s.w[0].data[i];
-    if (!(w > 0)) continue;
+    if (!(w > 0) || s.background.data[i]) continue;
     const V4& v = s.v[0].data[i];
     out.weight.data[i] = std::min(1.0f, w);
     out.depth.data[i] = v[3];

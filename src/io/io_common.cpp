@@ -94,4 +94,26 @@ PointCloud read_cloud(const std::string& path) {
   return c;
 }
 
+PointCloud read_clouds(const std::vector<std::string>& paths) {
+  if (paths.empty()) fail_usage("no input file");
+  PointCloud out = read_cloud(paths[0]);
+  for (size_t f = 1; f < paths.size(); ++f) {
+    PointCloud c = read_cloud(paths[f]);
+    const size_t n0 = out.size();
+    const double d[3] = {c.offset[0] - out.offset[0], c.offset[1] - out.offset[1], c.offset[2] - out.offset[2]};
+    out.positions.reserve(n0 + c.size());
+    for (const Vec3f& p : c.positions)
+      out.positions.push_back(Vec3f{float(p.x + d[0]), float(p.y + d[1]), float(p.z + d[2])});
+    if (out.has_color() && c.has_color())
+      out.colors.insert(out.colors.end(), c.colors.begin(), c.colors.end());
+    else
+      out.colors.clear();
+    if (out.has_intensity() && c.has_intensity())
+      out.intensity.insert(out.intensity.end(), c.intensity.begin(), c.intensity.end());
+    else
+      out.intensity.clear();
+  }
+  return out;
+}
+
 }  // namespace ssvis
