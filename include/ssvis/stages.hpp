@@ -153,10 +153,11 @@ void keep_all(const PointImage& points, OcclusionMask& out);
 // weight is w + (1 - w) up(w'). A pixel whose final weight is 0 (no kept
 // point within about 2^levels pixels) is unfilled.
 //
-// Background test: a pixel with no point at all is filled only when kept
-// points surround it: on each pull level k = 0..levels, the 8 cells around
+// Background test: a pixel with no point at all is filled only when points
+// surround it: on each pull level k = 0..levels, the 8 cells around
 // the pixel's cell are 8 sectors, and a sector is closed when one of its
-// cells on some level up to `background_levels` holds a kept point. With fewer than
+// cells on some level up to `background_levels` holds a projected point
+// (kept or removed: either shows a surface that way). With fewer than
 // `background_sectors` of 8 closed (sectors that leave the image are not
 // counted, and the share is kept) the pixel is background (unfilled), so
 // the fill does not smear objects over an empty background. Removed
@@ -176,6 +177,7 @@ struct FilledImage {
 struct FillScratch {
   std::vector<Image<float>> w;                    // per level
   std::vector<Image<std::array<float, 4>>> v;     // r, g, b, z per level
+  std::vector<Image<uint8_t>> occupied;           // any projected point, per level
   Image<uint8_t> background;                      // 1 where an empty pixel is background
 };
 

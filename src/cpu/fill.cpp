@@ -67,9 +67,22 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
       }
   }
 
-  // Background test on the pulled weights (before the push changes them).
+  // Background test on an occupancy pyramid of the projected points, kept or
+  // removed: a removed point still shows that a surface lies that way.
   s.background.resize(W, H, 0);
   if (options.background_sectors > 0) {
+    const int top = std::min(levels - 1, options.background_levels);
+    s.occupied.resize(size_t(top + 1));
+    s.occupied[0].resize(W, H, 0);
+    for (size_t i = 0; i < size_t(n); ++i) s.occupied[0].data[i] = mask.code.data[i] != kMaskEmpty;
+    for (int k = 1; k <= top; ++k) {
+      const Image<uint8_t>& c = s.occupied[size_t(k - 1)];
+      Image<uint8_t>& p = s.occupied[size_t(k)];
+      p.resize((c.width + 1) / 2, (c.height + 1) / 2, 0);
+      for (int y = 0; y < c.height; ++y)
+        for (int x = 0; x < c.width; ++x)
+          if (c.at(x, y)) p.at(x >> 1, y >> 1) = 1;
+    }
     constexpr int kDx[8] = {-1, 0, 1, 1, 1, 0, -1, -1};
     constexpr int kDy[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
 #pragma omp parallel for schedule(dynamic, 8)
@@ -81,15 +94,14 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
         // counted: a pixel near the border needs the same share of its
         // remaining sectors closed.
         unsigned closed = 0, inside = 0;  // a bit per sector
-        const int top = std::min(levels - 1, options.background_levels);
         for (int k = 0; k <= top; ++k) {
-          const Image<float>& wk = s.w[size_t(k)];
+          const Image<uint8_t>& ok = s.occupied[size_t(k)];
           const int cx = x >> k, cy = y >> k;
           for (int d = 0; d < 8; ++d) {
             const int nx = cx + kDx[d], ny = cy + kDy[d];
-            if (nx < 0 || ny < 0 || nx >= wk.width || ny >= wk.height) continue;
+            if (nx < 0 || ny < 0 || nx >= ok.width || ny >= ok.height) continue;
             if (k == top) inside |= 1u << d;
-            if (wk.at(nx, ny) > 0) closed |= 1u << d;
+            if (ok.at(nx, ny)) closed |= 1u << d;
           }
         }
         closed &= inside;
