@@ -1,5 +1,6 @@
 #include "commands.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -91,6 +92,7 @@ nlohmann::json stats_json(const RenderStats& s, const RenderOptions& o, const Ca
   j["threshold"] = s.threshold;
   j["e"] = s.e;
   j["options"] = {{"cell", o.density_cell},
+                  {"background_sectors", o.fill.background_sectors},
                   {"median", o.median},
                   {"max_level", o.max_level},
                   {"fill_levels", o.fill.levels},
@@ -117,6 +119,21 @@ void ensure_parent(const std::string& path) {
   std::error_code ec;
   std::filesystem::create_directories(parent, ec);
   if (ec) fail_output(path + ": cannot create directory " + parent.string() + ": " + ec.message());
+}
+
+RenderStats median_stats(std::vector<RenderStats> runs) {
+  RenderStats m = runs.back();
+  double RenderStats::*fields[] = {&RenderStats::ms_project, &RenderStats::ms_pyramid,
+                                   &RenderStats::ms_levels,  &RenderStats::ms_occlusion,
+                                   &RenderStats::ms_fill,    &RenderStats::ms_shade,
+                                   &RenderStats::ms_total};
+  for (auto f : fields) {
+    std::vector<double> v;
+    for (const RenderStats& r : runs) v.push_back(r.*f);
+    std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
+    m.*f = v[v.size() / 2];
+  }
+  return m;
 }
 
 }  // namespace
@@ -180,8 +197,17 @@ int run_render(const RenderArgs& a) {
     for (double p : params) {
       RenderOptions o = a.options;
       o.param = p;
-      const Frame& f = renderer.render(cams[v], o);
-      const RenderStats& st = renderer.stats();
+      // With --repeat, the frame is rendered again and the stats take the
+      // median milliseconds of each stage (the first frame pays for
+      // allocating the buffers).
+      std::vector<RenderStats> runs;
+      const Frame* fp = nullptr;
+      for (int k = 0; k < std::max(1, a.repeat); ++k) {
+        fp = &renderer.render(cams[v], o);
+        runs.push_back(renderer.stats());
+      }
+      const Frame& f = *fp;
+      const RenderStats st = median_stats(runs);
       auto path = [&](const std::string& pat) {
         std::string s = expand_path(pat, v, st.param);
         ensure_parent(s);

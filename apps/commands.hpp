@@ -26,6 +26,7 @@ struct RenderArgs {
   std::vector<double> params;  // --param list; empty: the method's default
   std::string color, depth, point_depth, mask, stats;
   std::string save_camera;     // writes the cameras used (Open3D JSON)
+  int repeat = 1;              // renders each frame this many times; stats give the median ms
   bool quiet = false;
 };
 

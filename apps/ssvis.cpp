@@ -74,6 +74,11 @@ int main(int argc, char** argv) {
   gf->add_option("--fill-levels", r.options.fill.levels,
                  "pull-push levels: holes up to about 2^levels pixels are filled, 0..16")
       ->capture_default_str();
+  gf->add_option("--fill-background", r.options.fill.background_sectors,
+                 "an empty pixel is filled when points surround it in at least this many of 8 "
+                 "sectors (up to 48 px away); 0 fills every pixel")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 8));
   gf->add_option("--shade", shade,
                  "auto (colors, else intensity, else eye-dome lighting), color, intensity, edl")
       ->capture_default_str();
@@ -92,6 +97,10 @@ int main(int argc, char** argv) {
   go->add_option("--stats", r.stats, "JSON: resolved options, point counts, ms per stage");
   go->add_option("--save-camera", r.save_camera, "write the camera(s) used as Open3D JSON");
   render->add_option("--threads", threads, "worker threads, 0 = all cores")->capture_default_str();
+  render->add_option("--repeat", r.repeat,
+                     "render each frame N times; --stats then gives the median ms per stage")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
   render->add_flag("-q,--quiet", r.quiet, "no progress output");
 
   std::vector<std::string> info_paths;
