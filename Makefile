@@ -19,6 +19,7 @@ demo: build
 	$(BUILD)/ssvis demo --out out/demo
 
 test: build
+	@scripts/fetch-data
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
 
 clean:

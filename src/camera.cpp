@@ -1,6 +1,7 @@
 // Pinhole cameras: construction, framing, and Open3D JSON.
 #include "ssvis/camera.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -70,11 +71,26 @@ Camera frame_cloud(const PointCloud& cloud, int width, int height) {
   double radius = 0.5 * norm(sub(b.max, b.min));
   if (!(radius > 0)) radius = 1;
   const double fov_y = 60;
-  double half_y = 0.5 * fov_y * kPi / 180;
-  double half_x = std::atan(std::tan(half_y) * width / double(height));
-  double dist = radius / std::sin(std::min(half_x, half_y));
+  const double ty = std::tan(0.5 * fov_y * kPi / 180), tx = ty * width / double(height);
+  // Look at the centre from the -y, +z side; then move back until all eight
+  // corners of the bounds are inside the frustum (with a 5% margin).
   const double el = 30 * kPi / 180;
-  Vec3d eye{c[0], c[1] - dist * std::cos(el), c[2] + dist * std::sin(el)};
+  const Vec3d dir{0, -std::cos(el), std::sin(el)};  // from the centre toward the eye
+  Camera probe = look_at({c[0] + dir[0], c[1] + dir[1], c[2] + dir[2]}, c, {0, 0, 1}, fov_y, width, height);
+  const Mat4d& m = probe.world_to_camera;
+  double dist = 0;
+  for (int k = 0; k < 8; ++k) {
+    const Vec3d q{(k & 1 ? b.max : b.min)[0] - c[0], (k & 2 ? b.max : b.min)[1] - c[1],
+                  (k & 4 ? b.max : b.min)[2] - c[2]};
+    // Corner in camera axes relative to the centre; at eye distance d its
+    // depth is d + qz.
+    const double qx = m[0] * q[0] + m[1] * q[1] + m[2] * q[2];
+    const double qy = m[4] * q[0] + m[5] * q[1] + m[6] * q[2];
+    const double qz = m[8] * q[0] + m[9] * q[1] + m[10] * q[2];
+    dist = std::max({dist, 1.05 * std::abs(qx) / tx - qz, 1.05 * std::abs(qy) / ty - qz});
+  }
+  dist = std::max(dist, 1e-3 * radius);
+  const Vec3d eye{c[0] + dist * dir[0], c[1] + dist * dir[1], c[2] + dist * dir[2]};
   Camera cam = look_at(eye, c, {0, 0, 1}, fov_y, width, height);
   cam.near = std::max(1e-6, dist * 1e-4);
   return cam;

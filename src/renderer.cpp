@@ -69,9 +69,16 @@ Renderer::Renderer(const PointCloud& cloud) : cloud_(cloud) {
     fail_usage("the cloud has " + std::to_string(cloud.size()) +
                " points; ssvis renders at most 4294967294");
   if (cloud.has_intensity()) {
-    auto [lo, hi] = std::minmax_element(cloud.intensity.begin(), cloud.intensity.end());
-    intensity_min_ = *lo;
-    intensity_max_ = *hi;
+    // Gray from the 1st to the 99th percentile, so a few outliers do not
+    // darken the image; on an evenly strided sample of at most 65536 points.
+    const size_t n = cloud.size(), step = std::max<size_t>(1, n / 65536);
+    std::vector<float> v;
+    for (size_t i = 0; i < n; i += step) v.push_back(cloud.intensity[i]);
+    const size_t lo = v.size() / 100, hi = v.size() - 1 - v.size() / 100;
+    std::nth_element(v.begin(), v.begin() + long(lo), v.end());
+    intensity_min_ = v[lo];
+    std::nth_element(v.begin(), v.begin() + long(hi), v.end());
+    intensity_max_ = v[hi];
   }
 }
 

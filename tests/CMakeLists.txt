@@ -5,6 +5,7 @@ add_executable(ssvis_tests
   test_camera.cpp
   test_scene.cpp
   test_cli.cpp
+  test_real.cpp
 )
 target_link_libraries(ssvis_tests PRIVATE ssvis nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
 target_include_directories(ssvis_tests PRIVATE ${PROJECT_SOURCE_DIR}/src)
@@ -12,3 +13,4 @@ include(GoogleTest)
 gtest_discover_tests(ssvis_tests DISCOVERY_TIMEOUT 60)
 add_dependencies(ssvis_tests ssvis_cli)
 target_compile_definitions(ssvis_tests PRIVATE SSVIS_CLI="$<TARGET_FILE:ssvis_cli>")
+target_compile_definitions(ssvis_tests PRIVATE SSVIS_DATA_DIR="${PROJECT_SOURCE_DIR}/data")

@@ -41,8 +41,9 @@ Camera look_at(const Vec3d& eye, const Vec3d& target, const Vec3d& up, double fo
                int width, int height);
 
 // A camera that frames the whole cloud: looking at the centre of its bounds
-// from the -y, +z side (z up assumed), 60 degree vertical fov, far enough that
-// the bounding sphere fits.
+// from the -y, +z side, 30 degrees above the horizon (z up assumed), 60
+// degree vertical fov, just far enough that every corner of the bounds is
+// in view with a 5% margin.
 Camera frame_cloud(const PointCloud& cloud, int width, int height);
 
 // Reads Open3D JSON: a PinholeCameraParameters object (one camera) or a

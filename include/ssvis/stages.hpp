@@ -187,8 +187,9 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
           const FillOptions& options, FillScratch& scratch, FilledImage& out);
 
 // Per-pixel albedo of the point image: the point's color, else its intensity
-// as gray mapped from [intensity_min, intensity_max] to [0, 1], else a light
-// gray (0.8), depending on `source`.
+// as gray mapped from [intensity_min, intensity_max] to [0, 1] (clamped; the
+// Renderer uses the cloud's 1st and 99th percentiles), else a light gray
+// (0.8), depending on `source`.
 enum class AlbedoSource { Color, Intensity, Gray };
 void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSource source,
                   float intensity_min, float intensity_max, Image<Vec3f>& out);
