@@ -52,3 +52,13 @@ endif()
 
 add_executable(ssvis_calibrate tools/calibrate.cpp)
 target_link_libraries(ssvis_calibrate PRIVATE ssvis)
+
+# libFuzzer target for the readers (clang only): -DSSVIS_FUZZ=ON
+option(SSVIS_FUZZ "Build the libFuzzer reader target (needs clang)" OFF)
+if(SSVIS_FUZZ)
+  add_executable(fuzz_readers fuzz/fuzz_readers.cpp)
+  target_compile_options(fuzz_readers PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_options(fuzz_readers PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_compile_options(ssvis PRIVATE -fsanitize=fuzzer-no-link,address,undefined)
+  target_link_libraries(fuzz_readers PRIVATE ssvis)
+endif()

@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include <unistd.h>
+
 #include "ssvis/camera.hpp"
 #include "ssvis/cloud.hpp"
 
@@ -37,9 +39,11 @@ inline void add_plane(PointCloud& cloud, const Camera& cam, double depth, int st
     }
 }
 
-// A fresh empty folder under the system temp dir.
+// A fresh empty folder under the system temp dir, private to this process
+// (ctest runs tests in parallel processes).
 inline std::string temp_dir(const std::string& name) {
-  auto p = std::filesystem::temp_directory_path() / ("ssvis_test_" + name);
+  auto p = std::filesystem::temp_directory_path() /
+           ("ssvis_test_" + name + "_" + std::to_string(::getpid()));
   std::filesystem::remove_all(p);
   std::filesystem::create_directories(p);
   return p.string();

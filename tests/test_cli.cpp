@@ -25,7 +25,7 @@ struct CliRun {
 
 CliRun run(const std::string& args) {
   static int n = 0;
-  const std::string log = std::filesystem::temp_directory_path() / ("ssvis_cli_" + std::to_string(n++) + ".log");
+  const std::string log = std::filesystem::temp_directory_path() / ("ssvis_cli_" + std::to_string(::getpid()) + "_" + std::to_string(n++) + ".log");
   const int s = std::system((std::string(SSVIS_CLI) + " " + args + " > " + log + " 2>&1").c_str());
   CliRun r;
   r.code = WIFEXITED(s) ? WEXITSTATUS(s) : -1;

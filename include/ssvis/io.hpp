@@ -1,5 +1,6 @@
 // Point cloud files: readers by extension, a PLY writer, PNG and PFM images.
 #pragma once
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -29,6 +30,10 @@ namespace ssvis {
 // input: truncated data, wrong counts, bad headers, NaN/inf coordinates,
 // unknown types, an empty cloud.
 PointCloud read_cloud(const std::string& path);
+
+// The same, from bytes in memory; `name` chooses the format by its extension
+// and names the source in errors.
+PointCloud read_cloud_bytes(const std::string& name, const uint8_t* data, size_t size);
 
 // Reads several files (e.g. the tiles of one scan) into one cloud, in order,
 // relative to the first file's offset. Colors and intensity are kept only

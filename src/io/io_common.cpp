@@ -76,22 +76,37 @@ bool lzf_decompress(const uint8_t* in, size_t in_size, uint8_t* out, size_t out_
 
 }  // namespace io
 
-PointCloud read_cloud(const std::string& path) {
+namespace {
+
+std::string lower_extension(const std::string& path) {
   std::string ext;
   const size_t dot = path.find_last_of('.');
   const size_t slash = path.find_last_of('/');
   if (dot != std::string::npos && (slash == std::string::npos || dot > slash))
     ext = path.substr(dot + 1);
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  return ext;
+}
+
+}  // namespace
+
+PointCloud read_cloud_bytes(const std::string& name, const uint8_t* data, size_t size) {
+  const std::string ext = lower_extension(name);
+  const io::Bytes b{data, size};
   PointCloud c;
-  if (ext == "ply") c = io::read_ply(path);
-  else if (ext == "pcd") c = io::read_pcd(path);
-  else if (ext == "las") c = io::read_las(path);
-  else if (ext == "laz") fail_input(path + ": LAZ (compressed LAS) is not supported; decompress it to .las first");
-  else if (ext == "xyz" || ext == "txt" || ext == "pts" || ext == "csv") c = io::read_text(path);
-  else fail_input(path + ": unknown extension '." + ext + "' (expected .ply .pcd .las .xyz .txt .pts .csv)");
-  if (c.size() == 0) fail_input(path + ": the cloud has no points");
+  if (ext == "ply") c = io::read_ply(name, b);
+  else if (ext == "pcd") c = io::read_pcd(name, b);
+  else if (ext == "las") c = io::read_las(name, b);
+  else if (ext == "laz") fail_input(name + ": LAZ (compressed LAS) is not supported; decompress it to .las first");
+  else if (ext == "xyz" || ext == "txt" || ext == "pts" || ext == "csv") c = io::read_text(name, b);
+  else fail_input(name + ": unknown extension '." + ext + "' (expected .ply .pcd .las .xyz .txt .pts .csv)");
+  if (c.size() == 0) fail_input(name + ": the cloud has no points");
   return c;
+}
+
+PointCloud read_cloud(const std::string& path) {
+  io::MappedFile f(path);
+  return read_cloud_bytes(path, f.data(), f.size());
 }
 
 PointCloud read_clouds(const std::vector<std::string>& paths) {

@@ -115,10 +115,21 @@ class CloudBuilder {
   bool color_, intensity_;
 };
 
-PointCloud read_ply(const std::string& path);
-PointCloud read_pcd(const std::string& path);
-PointCloud read_las(const std::string& path);
-PointCloud read_text(const std::string& path);
+// A file's bytes as the readers see them.
+struct Bytes {
+  const uint8_t* ptr = nullptr;
+  size_t len = 0;
+  const uint8_t* data() const { return ptr; }
+  size_t size() const { return len; }
+  std::string_view view() const { return {reinterpret_cast<const char*>(ptr), len}; }
+};
+
+// The readers: `path` names the file in error messages; `bytes` is its
+// content. They never read outside `bytes`.
+PointCloud read_ply(const std::string& path, const Bytes& bytes);
+PointCloud read_pcd(const std::string& path, const Bytes& bytes);
+PointCloud read_las(const std::string& path, const Bytes& bytes);
+PointCloud read_text(const std::string& path, const Bytes& bytes);
 
 // LZF decompression (the format of PCD's binary_compressed). False when the
 // stream is malformed or does not produce exactly `out_size` bytes.

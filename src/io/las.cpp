@@ -14,8 +14,7 @@ constexpr int kRgbOffset[11] = {-1, -1, 20, 28, -1, 28, -1, 30, 30, -1, 30};
 
 }  // namespace
 
-PointCloud read_las(const std::string& path) {
-  MappedFile f(path);
+PointCloud read_las(const std::string& path, const Bytes& f) {
   const uint8_t* d = f.data();
   const size_t size = f.size();
   if (size < 227) fail_at(path, size, "file too short for a LAS header (227 bytes)");

@@ -51,8 +51,7 @@ uint32_t unpack_rgb(uint32_t bits) {
 
 }  // namespace
 
-PointCloud read_pcd(const std::string& path) {
-  MappedFile f(path);
+PointCloud read_pcd(const std::string& path, const Bytes& f) {
   const std::string_view all = f.view();
   size_t pos = 0, line_no = 0;
   std::string_view line;

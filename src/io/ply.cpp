@@ -90,8 +90,7 @@ uint8_t color_value(double v, Scalar t) {
 
 }  // namespace
 
-PointCloud read_ply(const std::string& path) {
-  MappedFile f(path);
+PointCloud read_ply(const std::string& path, const Bytes& f) {
   const std::string_view all = f.view();
   // ---- header
   size_t pos = 0, line_no = 0;

@@ -63,8 +63,7 @@ bool columns_from_header(const std::vector<std::string_view>& tok, Columns& c) {
 
 }  // namespace
 
-PointCloud read_text(const std::string& path) {
-  MappedFile f(path);
+PointCloud read_text(const std::string& path, const Bytes& f) {
   const std::string_view all = f.view();
   std::vector<std::string_view> tok, header;
   Columns col;
