@@ -32,6 +32,14 @@ int main(int argc, char** argv) {
       "Each point is projected to one pixel, points seen through gaps between nearer\n"
       "points are removed, holes are filled by pull-push, and the image is shaded."};
   app.require_subcommand(1);
+  app.footer(
+      "Examples:\n"
+      "  ssvis demo\n"
+      "  ssvis info scan.las\n"
+      "  ssvis render scan.ply --camera view.json --color out.png --stats stats.json\n"
+      "  ssvis render tiles/*.las --eye 2,1,1.6 --target 0,0,0.5 --method depth --param 100,150,200 "
+      "--color out_{param}.png\n"
+      "Exit codes: 0 ok, 1 internal error, 2 bad usage, 3 bad input, 4 output failure.");
   app.set_version_flag("--version", "ssvis 0.1.0");
 
   cli::RenderArgs r;

@@ -168,6 +168,28 @@ TEST(Cli, EyeTargetAndDefaultCamera) {
   EXPECT_EQ(read_cameras(o + "/cam.json")[0].width, 50);
 }
 
+TEST(Cli, FillBackgroundAndRepeat) {
+  // A 1 m square of points in front of an empty background: by default the
+  // image corners stay background (depth 0); --fill-background 0 fills them.
+  const Fixture& f = fx();
+  std::string xyz;
+  for (int i = 0; i < 60; ++i)
+    for (int j = 0; j < 60; ++j) xyz += std::to_string(i / 60.0) + " " + std::to_string(j / 60.0) + " 0\n";
+  write_file(f.dir + "/square.xyz", xyz);
+  const std::string o = f.dir + "/r5";
+  const std::string cam = " --eye 0.5,0.5,3 --target 0.5,0.5,0 --up 0,1,0 --fov 60 --size 64x64 -q";
+  ASSERT_EQ(run("render " + f.dir + "/square.xyz" + cam + " --depth " + o + "/bg.pfm --repeat 3 --stats " + o + "/s.json").code, 0);
+  ASSERT_EQ(run("render " + f.dir + "/square.xyz" + cam + " --depth " + o + "/all.pfm --fill-background 0").code, 0);
+  const Image<float> bg = read_pfm(o + "/bg.pfm"), all = read_pfm(o + "/all.pfm");
+  EXPECT_NEAR(bg.at(32, 32), 3.0f, 1e-3) << "the square is 3 m away";
+  EXPECT_EQ(bg.at(1, 1), 0.0f);
+  EXPECT_NEAR(all.at(1, 1), 3.0f, 1e-3);
+  const auto s = nlohmann::json::parse(read_file(o + "/s.json"));
+  EXPECT_GT(s["ms"]["total"].get<double>(), 0.0);
+  EXPECT_EQ(run("render " + f.dir + "/square.xyz" + cam + " --fill-background 9").code, 2);
+  EXPECT_EQ(run("render " + f.dir + "/square.xyz" + cam + " --repeat 0").code, 2);
+}
+
 TEST(Cli, ExitCodesAndErrors) {
   const Fixture& f = fx();
   CliRun r = run("render " + f.dir + "/missing.ply --color x.png");

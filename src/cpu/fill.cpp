@@ -94,14 +94,21 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
         // counted: a pixel near the border needs the same share of its
         // remaining sectors closed.
         unsigned closed = 0, inside = 0;  // a bit per sector
-        for (int k = 0; k <= top; ++k) {
+        {
+          const Image<uint8_t>& ot = s.occupied[size_t(top)];
+          const int cx = x >> top, cy = y >> top;
+          for (int d = 0; d < 8; ++d) {
+            const int nx = cx + kDx[d], ny = cy + kDy[d];
+            if (nx >= 0 && ny >= 0 && nx < ot.width && ny < ot.height) inside |= 1u << d;
+          }
+        }
+        for (int k = 0; k <= top && (closed & inside) != inside; ++k) {
           const Image<uint8_t>& ok = s.occupied[size_t(k)];
           const int cx = x >> k, cy = y >> k;
           for (int d = 0; d < 8; ++d) {
             const int nx = cx + kDx[d], ny = cy + kDy[d];
-            if (nx < 0 || ny < 0 || nx >= ok.width || ny >= ok.height) continue;
-            if (k == top) inside |= 1u << d;
-            if (ok.at(nx, ny)) closed |= 1u << d;
+            if (nx >= 0 && ny >= 0 && nx < ok.width && ny < ok.height && ok.at(nx, ny))
+              closed |= 1u << d;
           }
         }
         closed &= inside;
