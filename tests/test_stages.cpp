@@ -365,13 +365,35 @@ TEST(Occlusion, IsolatedPointBehindACrossIsRemovedOnlyWhenSurrounded) {
 
 // ---- fill
 
+namespace {
+
+// Projects `c`, keeps every point (then lets `edit` change the mask), and
+// fills with the points' colors (or gray when the cloud has none).
+struct FillRun {
+  PointImage img;
+  OcclusionMask mask;
+  Image<Vec3f> albedo;
+  FillScratch scratch;
+  FilledImage out;
+  FillRun(const PointCloud& c, const Camera& cam) {
+    project(c, cam, img);
+    keep_all(img, mask);
+    pixel_albedo(c, img, c.has_color() ? AlbedoSource::Color : AlbedoSource::Gray, 0, 1, albedo);
+  }
+  const FilledImage& run(const FillOptions& o = FillOptions{}) {
+    fill(img, mask, albedo, o, scratch, out);
+    return out;
+  }
+};
+
+}  // namespace
+
 TEST(Fill, KeepsKnownPixelsAndFillsAHole) {
   // A constant plane (depth 2, albedo 0.5) with a 6x6 hole: the hole gets the
   // same depth and color; known pixels keep theirs exactly.
   PointCloud c;
   const Camera cam = axis_camera(32, 32, 32);
   add_plane(c, cam, 2.0, 1);
-  std::vector<Vec3f> kept;
   PointCloud holed;
   for (size_t i = 0; i < c.size(); ++i) {
     const int x = int(i % 32), y = int(i / 32);
@@ -379,15 +401,8 @@ TEST(Fill, KeepsKnownPixelsAndFillsAHole) {
     holed.positions.push_back(c.positions[i]);
     holed.colors.push_back(pack_rgb(128, 128, 128));
   }
-  PointImage img;
-  project(holed, cam, img);
-  OcclusionMask m;
-  keep_all(img, m);
-  Image<Vec3f> albedo;
-  pixel_albedo(holed, img, AlbedoSource::Color, 0, 1, albedo);
-  FillScratch s;
-  FilledImage out;
-  fill(img, m, albedo, FillOptions{}, s, out);
+  FillRun f(holed, cam);
+  const FilledImage& out = f.run();
   for (int y = 0; y < 32; ++y)
     for (int x = 0; x < 32; ++x) {
       ASSERT_NEAR(out.depth.at(x, y), 2.0f, 1e-5) << x << "," << y;
@@ -404,16 +419,9 @@ TEST(Fill, InterpolatesBetweenTwoValues) {
   add_plane(c, cam, 2.0, 1, 0, 0, 7, 8);
   add_plane(c, cam, 4.0, 1, 9, 0, 16, 8);
   add_plane(c, cam, 9.0, 1, 7, 0, 9, 8);  // will be marked removed
-  PointImage img;
-  project(c, cam, img);
-  OcclusionMask m;
-  keep_all(img, m);
-  for (int y = 0; y < 8; ++y) m.code.at(7, y) = m.code.at(8, y) = kMaskRemoved;
-  Image<Vec3f> albedo;
-  pixel_albedo(c, img, AlbedoSource::Gray, 0, 1, albedo);
-  FillScratch s;
-  FilledImage out;
-  fill(img, m, albedo, FillOptions{}, s, out);
+  FillRun f(c, cam);
+  for (int y = 0; y < 8; ++y) f.mask.code.at(7, y) = f.mask.code.at(8, y) = kMaskRemoved;
+  const FilledImage& out = f.run();
   EXPECT_FLOAT_EQ(out.depth.at(3, 3), 2.0f);
   EXPECT_FLOAT_EQ(out.depth.at(12, 3), 4.0f);
   for (int x : {7, 8}) {
@@ -426,16 +434,9 @@ TEST(Fill, NothingKeptMeansNothingFilled) {
   PointCloud c;
   const Camera cam = axis_camera(8, 8, 8);
   add_plane(c, cam, 2.0, 1);
-  PointImage img;
-  project(c, cam, img);
-  OcclusionMask m;
-  keep_all(img, m);
-  for (auto& v : m.code.data) v = kMaskRemoved;
-  Image<Vec3f> albedo;
-  pixel_albedo(c, img, AlbedoSource::Gray, 0, 1, albedo);
-  FillScratch s;
-  FilledImage out;
-  fill(img, m, albedo, FillOptions{}, s, out);
+  FillRun f(c, cam);
+  for (auto& v : f.mask.code.data) v = kMaskRemoved;
+  const FilledImage& out = f.run();
   for (float d : out.depth.data) EXPECT_EQ(d, 0.0f);
   for (float w : out.weight.data) EXPECT_EQ(w, 0.0f);
 }
@@ -446,23 +447,16 @@ TEST(Fill, FillLevelsBoundTheReach) {
   PointCloud c;
   const Camera cam = axis_camera(64, 64, 64);
   add_plane(c, cam, 2.0, 1, 0, 0, 1, 1);
-  PointImage img;
-  project(c, cam, img);
-  OcclusionMask m;
-  keep_all(img, m);
-  Image<Vec3f> albedo;
-  pixel_albedo(c, img, AlbedoSource::Gray, 0, 1, albedo);
-  FillScratch s;
-  FilledImage out;
+  FillRun f(c, cam);
   FillOptions fo;
   fo.background_sectors = 0;  // no background test: reach only
   fo.levels = 2;
-  fill(img, m, albedo, fo, s, out);
+  const FilledImage& out = f.run(fo);
   EXPECT_GT(out.weight.at(1, 1), 0.0f);
   EXPECT_EQ(out.weight.at(20, 20), 0.0f);
   EXPECT_EQ(out.depth.at(63, 63), 0.0f);
   fo.levels = 8;
-  fill(img, m, albedo, fo, s, out);
+  f.run(fo);
   EXPECT_FLOAT_EQ(out.depth.at(63, 63), 2.0f);
 }
 
@@ -474,15 +468,8 @@ TEST(Fill, BackgroundStaysEmptyHolesAreFilled) {
   for (int y = 16; y < 48; ++y)
     for (int x = 16; x < 48; ++x)
       if (!(x >= 30 && x < 34 && y >= 30 && y < 34)) add_plane(c, cam, 2.0, 1, x, y, x + 1, y + 1);
-  PointImage img;
-  project(c, cam, img);
-  OcclusionMask m;
-  keep_all(img, m);
-  Image<Vec3f> albedo;
-  pixel_albedo(c, img, AlbedoSource::Gray, 0, 1, albedo);
-  FillScratch s;
-  FilledImage out;
-  fill(img, m, albedo, FillOptions{}, s, out);
+  FillRun f(c, cam);
+  const FilledImage& out = f.run();
   EXPECT_NEAR(out.depth.at(31, 31), 2.0f, 1e-5) << "the hole is filled";
   for (int y = 0; y < 64; ++y)
     for (int x = 0; x < 64; ++x) {
@@ -494,7 +481,7 @@ TEST(Fill, BackgroundStaysEmptyHolesAreFilled) {
   // The same empty pixels with the test off are filled.
   FillOptions all;
   all.background_sectors = 0;
-  fill(img, m, albedo, all, s, out);
+  f.run(all);
   EXPECT_GT(out.weight.at(10, 10), 0.0f);
 }
 

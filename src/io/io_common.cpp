@@ -39,6 +39,30 @@ MappedFile::~MappedFile() {
   if (data_) ::munmap(const_cast<uint8_t*>(data_), size_);
 }
 
+std::vector<std::string_view> split_ws(std::string_view line) {
+  std::vector<std::string_view> out;
+  size_t i = 0;
+  while (i < line.size()) {
+    while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
+    size_t j = i;
+    while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
+    if (j > i) out.push_back(line.substr(i, j - i));
+    i = j;
+  }
+  return out;
+}
+
+bool LineReader::next(std::string_view& line) {
+  if (pos_ >= all_.size()) return false;
+  size_t e = all_.find('\n', pos_);
+  if (e == std::string_view::npos) e = all_.size();
+  line = all_.substr(pos_, e - pos_);
+  if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+  pos_ = std::min(all_.size(), e + 1);
+  ++line_no_;
+  return true;
+}
+
 int scalar_size(Scalar t) {
   switch (t) {
     case Scalar::I8: case Scalar::U8: return 1;

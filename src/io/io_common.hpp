@@ -8,6 +8,7 @@
 #include <cstring>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "ssvis/cloud.hpp"
 #include "ssvis/error.hpp"
@@ -81,6 +82,22 @@ inline bool parse_u64(std::string_view s, uint64_t& out) {
   auto r = std::from_chars(s.data(), s.data() + s.size(), out);
   return r.ec == std::errc() && r.ptr == s.data() + s.size() && !s.empty();
 }
+
+// Splits a line at spaces, tabs and carriage returns.
+std::vector<std::string_view> split_ws(std::string_view line);
+
+// Walks the lines of a buffer ('\n' or "\r\n" endings), counting them from 1.
+class LineReader {
+ public:
+  explicit LineReader(std::string_view all) : all_(all) {}
+  bool next(std::string_view& line);
+  size_t line_no() const { return line_no_; }
+  size_t offset() const { return pos_; }  // byte after the last line read
+
+ private:
+  std::string_view all_;
+  size_t pos_ = 0, line_no_ = 0;
+};
 
 inline uint8_t clamp8(double v) {
   if (!(v > 0)) return 0;

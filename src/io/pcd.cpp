@@ -17,19 +17,6 @@ struct Field {
   Scalar scalar = Scalar::F32;
 };
 
-std::vector<std::string_view> split_ws(std::string_view line) {
-  std::vector<std::string_view> out;
-  size_t i = 0;
-  while (i < line.size()) {
-    while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
-    size_t j = i;
-    while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
-    if (j > i) out.push_back(line.substr(i, j - i));
-    i = j;
-  }
-  return out;
-}
-
 bool to_scalar(char type, int size, Scalar& s) {
   if (type == 'F' && size == 4) return s = Scalar::F32, true;
   if (type == 'F' && size == 8) return s = Scalar::F64, true;
@@ -53,25 +40,17 @@ uint32_t unpack_rgb(uint32_t bits) {
 
 PointCloud read_pcd(const std::string& path, const Bytes& f) {
   const std::string_view all = f.view();
-  size_t pos = 0, line_no = 0;
+  LineReader lines(all);
   std::string_view line;
-  auto next_line = [&]() {
-    if (pos >= all.size()) return false;
-    size_t e = all.find('\n', pos);
-    if (e == std::string_view::npos) e = all.size();
-    line = all.substr(pos, e - pos);
-    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
-    pos = std::min(all.size(), e + 1);
-    ++line_no;
-    return true;
-  };
+  auto next_line = [&]() { return lines.next(line); };
+
   std::vector<Field> fields;
   bool have_size = false, have_type = false, have_count = false;
   uint64_t width = 0, height = 1, points = 0;
   bool have_points = false, have_width = false;
   std::string data;
   while (next_line()) {
-    if (pos > (1u << 20)) fail_line(path, line_no, "PCD header longer than 1 MiB");
+    if (lines.offset() > (1u << 20)) fail_line(path, lines.line_no(), "PCD header longer than 1 MiB");
     auto tok = split_ws(line);
     if (tok.empty() || tok[0].front() == '#') continue;
     const std::string_view key = tok[0];
@@ -81,34 +60,34 @@ PointCloud read_pcd(const std::string& path, const Bytes& f) {
       for (size_t i = 1; i < tok.size(); ++i) fields.push_back(Field{std::string(tok[i])});
     } else if (key == "SIZE" || key == "TYPE" || key == "COUNT") {
       if (tok.size() != fields.size() + 1)
-        fail_line(path, line_no, std::string(key) + " has " + std::to_string(tok.size() - 1) + " entries for " + std::to_string(fields.size()) + " fields");
+        fail_line(path, lines.line_no(), std::string(key) + " has " + std::to_string(tok.size() - 1) + " entries for " + std::to_string(fields.size()) + " fields");
       for (size_t i = 0; i < fields.size(); ++i) {
         uint64_t v = 0;
         if (key == "TYPE") {
           if (tok[i + 1].size() != 1 || std::string_view("FIU").find(tok[i + 1][0]) == std::string_view::npos)
-            fail_line(path, line_no, "unknown TYPE '" + std::string(tok[i + 1]) + "'");
+            fail_line(path, lines.line_no(), "unknown TYPE '" + std::string(tok[i + 1]) + "'");
           fields[i].type = tok[i + 1][0];
         } else {
           if (!parse_u64(tok[i + 1], v) || v == 0 || v > 1024)
-            fail_line(path, line_no, "bad " + std::string(key) + " '" + std::string(tok[i + 1]) + "'");
+            fail_line(path, lines.line_no(), "bad " + std::string(key) + " '" + std::string(tok[i + 1]) + "'");
           (key == "SIZE" ? fields[i].size : fields[i].count) = int(v);
         }
       }
       (key == "SIZE" ? have_size : key == "TYPE" ? have_type : have_count) = true;
     } else if (key == "WIDTH" || key == "HEIGHT" || key == "POINTS") {
       uint64_t v;
-      if (tok.size() != 2 || !parse_u64(tok[1], v)) fail_line(path, line_no, "bad " + std::string(key));
+      if (tok.size() != 2 || !parse_u64(tok[1], v)) fail_line(path, lines.line_no(), "bad " + std::string(key));
       if (key == "WIDTH") width = v, have_width = true;
       else if (key == "HEIGHT") height = v;
       else points = v, have_points = true;
     } else if (key == "VIEWPOINT") {
       continue;
     } else if (key == "DATA") {
-      if (tok.size() != 2) fail_line(path, line_no, "bad DATA line");
+      if (tok.size() != 2) fail_line(path, lines.line_no(), "bad DATA line");
       data = std::string(tok[1]);
       break;
     } else {
-      fail_line(path, line_no, "unknown header keyword '" + std::string(key) + "'");
+      fail_line(path, lines.line_no(), "unknown header keyword '" + std::string(key) + "'");
     }
   }
   if (data.empty()) fail_input(path + ": PCD header has no DATA line");
@@ -160,10 +139,10 @@ PointCloud read_pcd(const std::string& path, const Bytes& f) {
     uint32_t rgb_bits = 0;
     for (uint64_t n = 0; n < points; ++n) {
       do {
-        if (!next_line()) fail_line(path, line_no + 1, "file ends after " + std::to_string(n) + " of " + std::to_string(points) + " points");
+        if (!next_line()) fail_line(path, lines.line_no() + 1, "file ends after " + std::to_string(n) + " of " + std::to_string(points) + " points");
       } while (split_ws(line).empty());
       auto tok = split_ws(line);
-      if (tok.size() != ntok) fail_line(path, line_no, "expected " + std::to_string(ntok) + " values, found " + std::to_string(tok.size()));
+      if (tok.size() != ntok) fail_line(path, lines.line_no(), "expected " + std::to_string(ntok) + " values, found " + std::to_string(tok.size()));
       size_t t = 0;
       for (size_t i = 0; i < fields.size(); ++i) {
         std::string_view s = tok[t];
@@ -173,20 +152,20 @@ PointCloud read_pcd(const std::string& path, const Bytes& f) {
           uint64_t u;
           if (parse_u64(s, u) && fields[i].type != 'F') rgb_bits = uint32_t(u);
           else if (parse_double(s, v)) rgb_bits = std::bit_cast<uint32_t>(float(v));
-          else fail_line(path, line_no, std::string("'").append(s) + "' is not a number");
+          else fail_line(path, lines.line_no(), std::string("'").append(s) + "' is not a number");
         } else if (!parse_double(s, vals[i]) && !(s == "nan" || s == "NaN")) {
-          fail_line(path, line_no, std::string("'").append(s) + "' is not a number");
+          fail_line(path, lines.line_no(), std::string("'").append(s) + "' is not a number");
         }
         if (s == "nan" || s == "NaN") vals[i] = NAN;
         t += size_t(fields[i].count);
       }
       emit(vals[size_t(fx)], vals[size_t(fy)], vals[size_t(fz)], rgb_bits, fint >= 0 ? vals[size_t(fint)] : 0,
-           [&](const std::string& m) { fail_line(path, line_no, m); });
+           [&](const std::string& m) { fail_line(path, lines.line_no(), m); });
     }
     return cloud;
   }
 
-  const size_t data_start = pos;
+  const size_t data_start = lines.offset();
   if (data == "binary") {
     if (rec == 0 || points > (size - data_start) / rec)
       fail_at(path, data_start, "file ends inside the point data: " + std::to_string(points) + " points of " + std::to_string(rec) + " bytes need " + std::to_string(points * rec) + " bytes, " + std::to_string(size - data_start) + " remain");
@@ -223,7 +202,7 @@ PointCloud read_pcd(const std::string& path, const Bytes& f) {
     }
     return cloud;
   }
-  fail_line(path, line_no, "unknown DATA type '" + data + "'");
+  fail_line(path, lines.line_no(), "unknown DATA type '" + data + "'");
 }
 
 }  // namespace ssvis::io

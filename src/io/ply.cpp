@@ -46,19 +46,6 @@ struct Element {
   }
 };
 
-std::vector<std::string_view> split_ws(std::string_view line) {
-  std::vector<std::string_view> out;
-  size_t i = 0;
-  while (i < line.size()) {
-    while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
-    size_t j = i;
-    while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
-    if (j > i) out.push_back(line.substr(i, j - i));
-    i = j;
-  }
-  return out;
-}
-
 // Indices of the vertex properties ssvis reads; -1 when absent.
 struct VertexLayout {
   int x = -1, y = -1, z = -1, r = -1, g = -1, b = -1, i = -1;
@@ -93,24 +80,16 @@ uint8_t color_value(double v, Scalar t) {
 PointCloud read_ply(const std::string& path, const Bytes& f) {
   const std::string_view all = f.view();
   // ---- header
-  size_t pos = 0, line_no = 0;
-  auto next_line = [&](std::string_view& line) {
-    if (pos >= all.size()) return false;
-    size_t e = all.find('\n', pos);
-    if (e == std::string_view::npos) e = all.size();
-    line = all.substr(pos, e - pos);
-    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
-    pos = std::min(all.size(), e + 1);
-    ++line_no;
-    return true;
-  };
+  LineReader lines(all);
+  auto next_line = [&](std::string_view& l) { return lines.next(l); };
+
   std::string_view line;
   if (!next_line(line) || line != "ply") fail_at(path, 0, "not a PLY file (no 'ply' magic)");
   enum { Ascii, LE, BE } format = Ascii;
   bool have_format = false, ended = false;
   std::vector<Element> elements;
   while (next_line(line)) {
-    if (pos > (1u << 20)) fail_line(path, line_no, "PLY header longer than 1 MiB");
+    if (lines.offset() > (1u << 20)) fail_line(path, lines.line_no(), "PLY header longer than 1 MiB");
     auto tok = split_ws(line);
     if (tok.empty()) continue;
     if (tok[0] == "comment" || tok[0] == "obj_info") continue;
@@ -119,36 +98,36 @@ PointCloud read_ply(const std::string& path, const Bytes& f) {
       break;
     }
     if (tok[0] == "format") {
-      if (tok.size() != 3) fail_line(path, line_no, "bad format line");
+      if (tok.size() != 3) fail_line(path, lines.line_no(), "bad format line");
       if (tok[1] == "ascii") format = Ascii;
       else if (tok[1] == "binary_little_endian") format = LE;
       else if (tok[1] == "binary_big_endian") format = BE;
-      else fail_line(path, line_no, "unknown PLY format '" + std::string(tok[1]) + "'");
+      else fail_line(path, lines.line_no(), "unknown PLY format '" + std::string(tok[1]) + "'");
       have_format = true;
     } else if (tok[0] == "element") {
       uint64_t n;
       if (tok.size() != 3 || !parse_u64(tok[2], n))
-        fail_line(path, line_no, "bad element line (expected: element NAME COUNT)");
+        fail_line(path, lines.line_no(), "bad element line (expected: element NAME COUNT)");
       elements.push_back(Element{std::string(tok[1]), n, {}});
     } else if (tok[0] == "property") {
-      if (elements.empty()) fail_line(path, line_no, "property before any element");
+      if (elements.empty()) fail_line(path, lines.line_no(), "property before any element");
       Property p;
       if (tok.size() == 5 && tok[1] == "list") {
         auto ct = ply_type(tok[2]), it = ply_type(tok[3]);
-        if (!ct || !it) fail_line(path, line_no, "unknown property type in list");
+        if (!ct || !it) fail_line(path, lines.line_no(), "unknown property type in list");
         if (*ct == Scalar::F32 || *ct == Scalar::F64)
-          fail_line(path, line_no, "list count type must be an integer");
+          fail_line(path, lines.line_no(), "list count type must be an integer");
         p.list = true, p.count_type = *ct, p.type = *it, p.name = std::string(tok[4]);
       } else if (tok.size() == 3) {
         auto t = ply_type(tok[1]);
-        if (!t) fail_line(path, line_no, "unknown property type '" + std::string(tok[1]) + "'");
+        if (!t) fail_line(path, lines.line_no(), "unknown property type '" + std::string(tok[1]) + "'");
         p.type = *t, p.name = std::string(tok[2]);
       } else {
-        fail_line(path, line_no, "bad property line");
+        fail_line(path, lines.line_no(), "bad property line");
       }
       elements.back().props.push_back(p);
     } else {
-      fail_line(path, line_no, "unknown header keyword '" + std::string(tok[0]) + "'");
+      fail_line(path, lines.line_no(), "unknown header keyword '" + std::string(tok[0]) + "'");
     }
   }
   if (!ended) fail_at(path, all.size(), "PLY header has no end_header");
@@ -166,43 +145,49 @@ PointCloud read_ply(const std::string& path, const Bytes& f) {
 
   PointCloud cloud;
   CloudBuilder out(cloud, has_rgb, has_int);
-  const size_t data_start = pos;
+  // Adds one vertex, `value(k)` giving its property k; false when a
+  // coordinate is not finite.
+  auto emit = [&](auto&& value) {
+    if (!out.add(value(L.x), value(L.y), value(L.z))) return false;
+    if (has_rgb)
+      out.color(pack_rgb(color_value(value(L.r), vert.props[size_t(L.r)].type),
+                         color_value(value(L.g), vert.props[size_t(L.g)].type),
+                         color_value(value(L.b), vert.props[size_t(L.b)].type)));
+    if (has_int) out.intensity(float(value(L.i)));
+    return true;
+  };
+  auto from_vals = [](const std::vector<double>& v) { return [&v](int k) { return v[size_t(k)]; }; };
+  const size_t data_start = lines.offset();
 
   if (format == Ascii) {
     // Skip the lines of the elements before the vertex element (one line per
     // item, as every writer does), then read tokens.
     for (int k = 0; k < vi; ++k)
       for (uint64_t n = 0; n < elements[size_t(k)].count; ++n)
-        if (!next_line(line)) fail_line(path, line_no, "file ends inside element '" + elements[size_t(k)].name + "'");
+        if (!next_line(line)) fail_line(path, lines.line_no(), "file ends inside element '" + elements[size_t(k)].name + "'");
     if (vert.count > all.size() / 2 + 1)
       fail_input(path + ": vertex count " + std::to_string(vert.count) + " cannot fit in the file");
     out.reserve(size_t(vert.count));
     std::vector<double> vals(vert.props.size());
     for (uint64_t n = 0; n < vert.count; ++n) {
-      if (!next_line(line)) fail_line(path, line_no + 1, "file ends after " + std::to_string(n) + " of " + std::to_string(vert.count) + " vertices");
+      if (!next_line(line)) fail_line(path, lines.line_no() + 1, "file ends after " + std::to_string(n) + " of " + std::to_string(vert.count) + " vertices");
       auto tok = split_ws(line);
       size_t t = 0;
       for (size_t k = 0; k < vert.props.size(); ++k) {
         const Property& p = vert.props[k];
         if (p.list) {
           uint64_t cnt;
-          if (t >= tok.size() || !parse_u64(tok[t], cnt)) fail_line(path, line_no, "bad list count for '" + p.name + "'");
+          if (t >= tok.size() || !parse_u64(tok[t], cnt)) fail_line(path, lines.line_no(), "bad list count for '" + p.name + "'");
           t += 1 + cnt;
-          if (t > tok.size()) fail_line(path, line_no, "list '" + p.name + "' runs past the line");
+          if (t > tok.size()) fail_line(path, lines.line_no(), "list '" + p.name + "' runs past the line");
           continue;
         }
-        if (t >= tok.size()) fail_line(path, line_no, "too few values (expected " + std::to_string(vert.props.size()) + ")");
-        if (!parse_double(tok[t], vals[k])) fail_line(path, line_no, std::string("'").append(tok[t]) + "' is not a number");
+        if (t >= tok.size()) fail_line(path, lines.line_no(), "too few values (expected " + std::to_string(vert.props.size()) + ")");
+        if (!parse_double(tok[t], vals[k])) fail_line(path, lines.line_no(), std::string("'").append(tok[t]) + "' is not a number");
         ++t;
       }
-      if (t != tok.size()) fail_line(path, line_no, "too many values on the line");
-      if (!out.add(vals[size_t(L.x)], vals[size_t(L.y)], vals[size_t(L.z)]))
-        fail_line(path, line_no, "coordinate is not finite");
-      if (has_rgb)
-        out.color(pack_rgb(color_value(vals[size_t(L.r)], vert.props[size_t(L.r)].type),
-                           color_value(vals[size_t(L.g)], vert.props[size_t(L.g)].type),
-                           color_value(vals[size_t(L.b)], vert.props[size_t(L.b)].type)));
-      if (has_int) out.intensity(float(vals[size_t(L.i)]));
+      if (t != tok.size()) fail_line(path, lines.line_no(), "too many values on the line");
+      if (!emit(from_vals(vals))) fail_line(path, lines.line_no(), "coordinate is not finite");
     }
     return cloud;
   }
@@ -249,13 +234,8 @@ PointCloud read_ply(const std::string& path, const Bytes& f) {
     auto get = [&](const uint8_t* rec, int k) { return load_scalar(rec + off[size_t(k)], vert.props[size_t(k)].type, be); };
     for (uint64_t n = 0; n < vert.count; ++n) {
       const uint8_t* rec = d + p + size_t(n) * stride;
-      if (!out.add(get(rec, L.x), get(rec, L.y), get(rec, L.z)))
+      if (!emit([&](int k) { return get(rec, k); }))
         fail_at(path, size_t(rec - d), "vertex " + std::to_string(n) + ": coordinate is not finite");
-      if (has_rgb)
-        out.color(pack_rgb(color_value(get(rec, L.r), vert.props[size_t(L.r)].type),
-                           color_value(get(rec, L.g), vert.props[size_t(L.g)].type),
-                           color_value(get(rec, L.b), vert.props[size_t(L.b)].type)));
-      if (has_int) out.intensity(float(get(rec, L.i)));
     }
     return cloud;
   }
@@ -281,13 +261,8 @@ PointCloud read_ply(const std::string& path, const Bytes& f) {
         p += s;
       }
     }
-    if (!out.add(vals[size_t(L.x)], vals[size_t(L.y)], vals[size_t(L.z)]))
+    if (!emit(from_vals(vals)))
       fail_at(path, rec, "vertex " + std::to_string(n) + ": coordinate is not finite");
-    if (has_rgb)
-      out.color(pack_rgb(color_value(vals[size_t(L.r)], vert.props[size_t(L.r)].type),
-                         color_value(vals[size_t(L.g)], vert.props[size_t(L.g)].type),
-                         color_value(vals[size_t(L.b)], vert.props[size_t(L.b)].type)));
-    if (has_int) out.intensity(float(vals[size_t(L.i)]));
   }
   return cloud;
 }
