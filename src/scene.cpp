@@ -159,6 +159,17 @@ PointCloud scan_scene(const Scene& scene, const ScanOptions& o, std::vector<uint
     int box = -1;
     double t = scene.raycast(org, dir, &box);
     if (!std::isfinite(t)) t = 0;  // cannot happen in the closed room
+    if (o.stray_probe > 0 && unit(mix(h + 5)) < o.stray_probe) {
+      // Mixed pixel: a beam partly on the near surface, partly beyond.
+      const double da = 0.3 * kPi / 180 * (unit(mix(h + 6)) < 0.5 ? 1 : -1);
+      const double el2 = el + (unit(mix(h + 7)) < 0.5 ? da : 0), az2 = az + (el2 == el ? da : 0);
+      const Vec3d d2{std::cos(el2) * std::cos(az2), std::cos(el2) * std::sin(az2), std::sin(el2)};
+      const double t2 = scene.raycast(org, d2);
+      if (std::isfinite(t2) && std::abs(t2 - t) > 0.05) {
+        const double near_t = std::min(t, t2), far_t = std::max(t, t2);
+        t = near_t + (0.1 + 0.8 * unit(mix(h + 8))) * (far_t - near_t);
+      }
+    }
     // Gaussian range noise (Box-Muller).
     const double u1 = std::max(1e-12, unit(mix(h + 2))), u2 = unit(mix(h + 3));
     t += o.range_noise * std::sqrt(-2 * std::log(u1)) * std::cos(2 * kPi * u2);

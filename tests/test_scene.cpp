@@ -27,6 +27,7 @@ TEST(Scene, ScanIsExactInCountDeterministicAndOnTheSurfaces) {
   ScanOptions o;
   o.points = 20011;
   o.range_noise = 0;
+  o.stray_probe = 0;
   std::vector<uint16_t> labels;
   const PointCloud a = scan_scene(s, o, &labels);
   const PointCloud b = scan_scene(s, o);
@@ -48,6 +49,31 @@ TEST(Scene, ScanIsExactInCountDeterministicAndOnTheSurfaces) {
   size_t same = 0;
   for (size_t i = 0; i < a.size(); ++i) same += a.positions[i].x == c.positions[i].x;
   EXPECT_LT(same, a.size() / 2) << "another seed gives another scan";
+}
+
+TEST(Scene, StrayPointsFloatNearEdges) {
+  // With mixed pixels on, a small share of the points leaves every surface.
+  const Scene s = make_indoor_scene();
+  ScanOptions o;
+  o.points = 200000;
+  o.range_noise = 0;
+  auto off_surface = [&](const PointCloud& c) {
+    size_t n = 0;
+    for (const Vec3f& p : c.positions) {
+      bool on = false;
+      for (const SceneBox& b : s.boxes)
+        on = on || (p.x >= b.min[0] - 1e-4 && p.x <= b.max[0] + 1e-4 && p.y >= b.min[1] - 1e-4 &&
+                    p.y <= b.max[1] + 1e-4 && p.z >= b.min[2] - 1e-4 && p.z <= b.max[2] + 1e-4);
+      n += !on;
+    }
+    return n;
+  };
+  o.stray_probe = 0;
+  EXPECT_EQ(off_surface(scan_scene(s, o)), 0u);
+  o.stray_probe = 0.05;
+  const size_t strays = off_surface(scan_scene(s, o));
+  EXPECT_GT(strays, 20u);
+  EXPECT_LT(strays, o.points / 100) << "a small share";
 }
 
 TEST(Scene, TrueOcclusionOfAPointBehindABox) {

@@ -37,13 +37,19 @@ struct ScanOptions {
   size_t points = 1'000'000;  // exact number of points produced
   uint64_t seed = 1;
   double range_noise = 0.001;  // standard deviation along the ray, metres
+  // Mixed pixels, as real scanners make at edges: this share of the rays
+  // also probe a ray 0.3 degrees beside them, and where the two ranges
+  // differ by more than 5 cm (an edge) the point lands at a random range
+  // between them: a stray point in the air near the edge. 0 turns it off.
+  double stray_probe = 0.05;
   // Scanner stations (metres, inside the room); empty: the default three.
   std::vector<Vec3d> stations;
 };
 
 // Scans the scene from each station with an equal-angle grid of rays (a
 // little jitter, so density falls with distance and incidence), splitting the
-// points evenly between stations. Colors are the box colors with a pattern.
+// points evenly between stations. Colors are the box colors with a pattern;
+// stray points (see ScanOptions::stray_probe) take the near box's color.
 // `labels`, when given, receives the box index of each point.
 // Deterministic for a given seed, whatever the thread count.
 PointCloud scan_scene(const Scene& scene, const ScanOptions& options,
