@@ -37,8 +37,12 @@ add_library(ssvis STATIC
   src/io/las.cpp
   src/io/text.cpp
   src/io/image_io.cpp
+  src/eval/metrics.cpp
+  src/eval/eval.cpp
 )
 target_include_directories(ssvis PUBLIC include PRIVATE src)
+# The evaluation runs tools/plot_eval.py from the source tree.
+set_source_files_properties(src/eval/eval.cpp PROPERTIES COMPILE_DEFINITIONS SSVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(ssvis PUBLIC OpenMP::OpenMP_CXX PRIVATE PNG::PNG nlohmann_json::nlohmann_json)
 
 add_executable(ssvis_cli apps/ssvis.cpp apps/commands.cpp)

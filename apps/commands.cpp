@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "ssvis/error.hpp"
+#include "ssvis/eval.hpp"
 #include "ssvis/io.hpp"
 #include "ssvis/scene.hpp"
 #include "ssvis/timer.hpp"
@@ -339,6 +340,22 @@ int run_demo(const DemoArgs& a) {
               "points that won a pixel; wrong-remove: visible points removed, as a share of\n"
               "the visible ones. Images in %s/ (side_by_side.png: rows A, B; columns\n"
               "none, fixed, depth, density).\n", a.out.c_str());
+  return 0;
+}
+
+int run_eval(const EvalArgs& a) {
+  EvalOptions o;
+  o.out = a.out;
+  o.quick = a.quick;
+  o.high_points = a.points;
+  o.timing_frames = a.frames;
+  o.plots = !a.no_plots;
+  o.seed = a.seed;
+  if (!a.size.empty()) parse_size(a.size, o.width, o.height);
+  Timer t;
+  o.progress = [&t](const std::string& s) { std::fprintf(stderr, "[%6.1f s] %s\n", t.ms() / 1000, s.c_str()); };
+  const EvalResult r = run_eval(o);
+  std::printf("%s\n", r.report_path.c_str());
   return 0;
 }
 

@@ -43,6 +43,17 @@ int run_info(const std::vector<std::string>& paths);
 int run_convert(const std::vector<std::string>& in, const std::string& out);
 int run_demo(const DemoArgs& a);
 
+struct EvalArgs {
+  std::string out = "out/eval";
+  bool quick = false;
+  size_t points = 0;       // dense cloud; 0: 10M (quick 1M)
+  std::string size;        // WxH; empty: 1024x1024 (quick 384x384)
+  int frames = 0;          // timing frames; 0: 30 (quick 5)
+  bool no_plots = false;
+  uint64_t seed = 1;
+};
+int run_eval(const EvalArgs& a);
+
 // Parsers shared with main: "WxH", "x,y,z", "R,G,B". Throw Error(Usage).
 void parse_size(const std::string& s, int& w, int& h);
 Vec3d parse_vec3(const std::string& s, const std::string& what);

@@ -133,6 +133,18 @@ int main(int argc, char** argv) {
   demo->add_option("--save-cloud", d.save_cloud, "also write the scanned cloud as PLY");
   demo->add_option("--threads", demo_threads, "worker threads, 0 = all cores")->capture_default_str();
 
+  cli::EvalArgs ev;
+  auto* eval = app.add_subcommand(
+      "eval", "reproduce the paper's experiment on the built-in room; writes REPORT.md");
+  eval->add_option("--out", ev.out, "output folder")->capture_default_str();
+  eval->add_flag("--quick", ev.quick, "small: 1M/100k points at 384x384, coarser sweeps (minutes)");
+  eval->add_option("--points", ev.points, "dense cloud size (the sparse one is a tenth) [10M; quick 1M]")
+      ->check(CLI::Range(size_t(1000), size_t(100'000'000)));
+  eval->add_option("--size", ev.size, "image size WxH [1024x1024; quick 384x384]");
+  eval->add_option("--frames", ev.frames, "frames timed per method [30; quick 5]")->check(CLI::Range(1, 100000));
+  eval->add_option("--seed", ev.seed, "scanner and sampling seed")->capture_default_str();
+  eval->add_flag("--no-plots", ev.no_plots, "skip tools/plot_eval.py (python3-matplotlib)");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -174,6 +186,7 @@ int main(int argc, char** argv) {
       conv_args.pop_back();
       return cli::run_convert(conv_args, out);
     }
+    if (*eval) return cli::run_eval(ev);
     if (*demo) {
       set_thread_count(demo_threads);
       if (!demo_size.empty()) cli::parse_size(demo_size, d.width, d.height);

@@ -6,6 +6,7 @@ add_executable(ssvis_tests
   test_scene.cpp
   test_cli.cpp
   test_real.cpp
+  test_eval.cpp
 )
 target_link_libraries(ssvis_tests PRIVATE ssvis nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
 target_include_directories(ssvis_tests PRIVATE ${PROJECT_SOURCE_DIR}/src)

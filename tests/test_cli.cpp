@@ -231,6 +231,16 @@ TEST(Cli, InfoAndConvert) {
   EXPECT_EQ(run("convert " + f.dir + "/small.xyz " + f.dir + "/small.las").code, 2);
 }
 
+TEST(Cli, EvalQuickWritesTheReport) {
+  const Fixture& f = fx();
+  const std::string o = f.dir + "/eval";
+  const CliRun r = run("eval --quick --points 100000 --size 96x96 --frames 1 --no-plots --out " + o);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("scene B4"), std::string::npos) << "progress names each scene";
+  EXPECT_NE(read_file(o + "/REPORT.md").find("## Findings"), std::string::npos);
+  EXPECT_EQ(run("eval --points 5 --out " + o).code, 2);
+}
+
 TEST(Cli, DemoWritesItsImages) {
   const Fixture& f = fx();
   const std::string o = f.dir + "/demo";
