@@ -454,6 +454,19 @@ EvalResult run_eval(const EvalOptions& opt) {
   md << "Peak spread over the ten scenes: depth p^ from " << fmtg(dmin) << " to " << fmtg(dmax) << " (a factor of "
      << fmtg(dmax / dmin) << "); density p'^ from " << fmtg(nmin) << " to " << fmtg(nmax) << " (a factor of "
      << fmtg(nmax / nmin) << ").\n\n";
+  // The same within each view: density changes only, the view held.
+  std::string per_view;
+  for (char view : {'A', 'B'}) {
+    double a = 1e9, b = 0, c = 1e9, d = 0;
+    for (const EvalScene& s : R.scenes) {
+      if (s.view != view) continue;
+      const double dp = R.depth_params[size_t(s.depth_peak)] / R.depth_p0, np = R.density_params[size_t(s.density_peak)] / R.density_p0;
+      a = std::min(a, dp), b = std::max(b, dp), c = std::min(c, np), d = std::max(d, np);
+    }
+    per_view += std::string(per_view.empty() ? "" : "; ") + "view " + view + ": depth " + fmtg(a) + " to " + fmtg(b) +
+                " (x" + fmtg(b / a) + "), density " + fmtg(c) + " to " + fmtg(d) + " (x" + fmtg(d / c) + ")";
+  }
+  md << "Within one view, where only the density changes: " << per_view << ".\n\n";
 
   md << "## Density at one fixed p'^ = " << opt.density_fixed << " against depth tuned per scene (Fig. 5)\n\n";
   if (R.plots_written) md << "![comparison](fig5_comparison.png)\n\n";
@@ -512,7 +525,7 @@ EvalResult run_eval(const EvalOptions& opt) {
       worst = &s;
   md << "\n## Findings\n\n"
      << "- **Peaks.** The depth rule's best p moves by a factor of " << fmtg(dmax / dmin)
-     << " across the scenes; the density rule's best p' by a factor of " << fmtg(nmax / nmin) << ". "
+     << " across the scenes; the density rule's best p' by a factor of " << fmtg(nmax / nmin) << " (" << per_view << "). "
      << (nmax / nmin < dmax / dmin ? "The density rule needs less re-tuning when the density changes, as the paper claims."
                                     : "On this run the density rule's peak moves as much as the depth rule's: the paper's claim does not hold here.")
      << "\n"
