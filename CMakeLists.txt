@@ -10,9 +10,26 @@ endif()
 
 option(SSVIS_SANITIZE "Build with address and undefined-behaviour sanitizers" OFF)
 add_compile_options(-Wall -Wextra)
+# No fused multiply-adds behind our back: a vectorized loop body and its
+# scalar remainder must round alike, or results would depend on where a
+# thread's range or a chunk starts.
+add_compile_options(-ffp-contract=off)
 if(SSVIS_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+endif()
+
+# The projection and the image stages vectorize well with AVX2. ssvis is
+# built where it runs (CI too), so use it when this machine has it.
+option(SSVIS_AVX2 "Build for x86-64-v3 (AVX2) when the build machine supports it" ON)
+if(SSVIS_AVX2 AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  include(CheckCXXSourceRuns)
+  set(CMAKE_REQUIRED_FLAGS "-march=x86-64-v3")
+  check_cxx_source_runs("int main() { return __builtin_cpu_supports(\"avx2\") && __builtin_cpu_supports(\"fma\") ? 0 : 1; }" SSVIS_HOST_HAS_AVX2)
+  unset(CMAKE_REQUIRED_FLAGS)
+  if(SSVIS_HOST_HAS_AVX2)
+    add_compile_options(-march=x86-64-v3)
+  endif()
 endif()
 
 find_package(OpenMP REQUIRED)
@@ -39,6 +56,7 @@ add_library(ssvis STATIC
   src/io/image_io.cpp
   src/eval/metrics.cpp
   src/eval/eval.cpp
+  src/bench/bench.cpp
 )
 target_include_directories(ssvis PUBLIC include PRIVATE src)
 # The evaluation runs tools/plot_eval.py from the source tree.

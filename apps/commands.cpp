@@ -10,6 +10,7 @@
 #include <limits>
 #include <sstream>
 
+#include "ssvis/bench.hpp"
 #include "ssvis/error.hpp"
 #include "ssvis/eval.hpp"
 #include "ssvis/io.hpp"
@@ -185,6 +186,7 @@ int run_render(const RenderArgs& a) {
 
   Timer load_timer;
   PointCloud cloud = read_clouds(a.inputs);
+  sort_morton(cloud);  // coherent order: faster projection
   if (!a.quiet)
     std::cerr << "loaded " << a.inputs[0] << (a.inputs.size() > 1 ? " and " + std::to_string(a.inputs.size() - 1) + " more" : std::string()) << ": " << cloud.size() << " points in "
               << int(load_timer.ms()) << " ms\n";
@@ -277,7 +279,8 @@ int run_demo(const DemoArgs& a) {
   ScanOptions so;
   so.points = a.points;
   so.seed = a.seed;
-  const PointCloud cloud = scan_scene(scene, so);
+  PointCloud cloud = scan_scene(scene, so);
+  sort_morton(cloud);
   std::printf("scanned the built-in room: %zu points in %.0f ms\n", cloud.size(), t.ms());
   if (!a.save_cloud.empty()) write_ply(a.save_cloud, cloud);
 
@@ -356,6 +359,89 @@ int run_eval(const EvalArgs& a) {
   o.progress = [&t](const std::string& s) { std::fprintf(stderr, "[%6.1f s] %s\n", t.ms() / 1000, s.c_str()); };
   const EvalResult r = run_eval(o);
   std::printf("%s\n", r.report_path.c_str());
+  return 0;
+}
+
+int run_bench(const BenchArgs& a) {
+  BenchOptions o;
+  parse_size(a.size, o.width, o.height);
+  o.frames = a.frames;
+  o.methods.clear();
+  std::stringstream ms(a.methods);
+  for (std::string m; std::getline(ms, m, ',');) o.methods.push_back(parse_method(m));
+  if (o.methods.empty()) fail_usage("--methods is empty");
+  PointCloud cloud;
+  std::string source;
+  Timer t;
+  if (a.inputs.empty()) {
+    ScanOptions so;
+    so.points = a.points;
+    cloud = scan_scene(make_indoor_scene(), so);
+    source = "built-in room, " + std::to_string(a.points) + " points";
+    o.room_path = true;
+  } else {
+    cloud = read_clouds(a.inputs);
+    source = a.inputs[0] + (a.inputs.size() > 1 ? " and " + std::to_string(a.inputs.size() - 1) + " more" : "");
+    o.room_path = false;
+  }
+  sort_morton(cloud);
+  std::fprintf(stderr, "%s: ready in %.0f ms; %d frames per method at %dx%d, %d threads\n", source.c_str(), t.ms(),
+               o.frames, o.width, o.height, thread_count());
+  const BenchResult r = ssvis::run_bench(cloud, o);
+  const BenchFloors& f = r.floors;
+  std::printf("floors: stream the points %.2f ms (%.0f MB, %.1f GB/s); touch the frame buffers %.2f ms (%.0f MB)\n\n",
+              f.stream_ms, f.stream_bytes / 1e6, f.stream_bytes / 1e6 / f.stream_ms, f.framebuffer_ms,
+              f.framebuffer_bytes / 1e6);
+  std::printf("%-8s %-10s %9s %9s %9s %8s\n", "method", "stage", "median", "p10", "p90", "x floor");
+  for (const BenchMethod& m : r.methods) {
+    struct Row {
+      const char* name;
+      const Spread* s;
+      double floor;
+    };
+    const Row rows[] = {{"project", &m.project, f.stream_ms},     {"pyramid", &m.pyramid, f.framebuffer_ms},
+                        {"levels", &m.levels, f.framebuffer_ms},  {"occlusion", &m.occlusion, f.framebuffer_ms},
+                        {"fill", &m.fill, f.framebuffer_ms},      {"shade", &m.shade, f.framebuffer_ms},
+                        {"frame", &m.total, f.stream_ms}};
+    for (const Row& row : rows)
+      std::printf("%-8s %-10s %9.2f %9.2f %9.2f %8.2f\n", method_name(m.method), row.name, row.s->median, row.s->p10,
+                  row.s->p90, row.s->median / row.floor);
+    std::printf("%-8s %.1f frames/s, %.0f Mpoints/s\n\n", method_name(m.method), m.fps, m.points_per_s / 1e6);
+  }
+  std::printf("x floor: project and frame against streaming the points once; image stages against\n"
+              "touching the frame buffers once.\n");
+  const BenchMethod* dn = nullptr;
+  const BenchMethod* dp = nullptr;
+  for (const BenchMethod& m : r.methods) {
+    if (m.method == Method::Density) dn = &m;
+    if (m.method == Method::Depth) dp = &m;
+  }
+  if (dn && dp) std::printf("density / depth frame time: %.3f\n", dn->total.median / dp->total.median);
+  if (!a.json.empty()) {
+    nlohmann::json j;
+    j["source"] = source;
+    j["points"] = r.points;
+    j["width"] = r.width;
+    j["height"] = r.height;
+    j["frames"] = r.frames;
+    j["threads"] = r.threads;
+    j["floors"] = {{"stream_ms", f.stream_ms}, {"stream_bytes", f.stream_bytes},
+                   {"framebuffer_ms", f.framebuffer_ms}, {"framebuffer_bytes", f.framebuffer_bytes}};
+    auto sp = [](const Spread& s) { return nlohmann::json{{"median", s.median}, {"p10", s.p10}, {"p90", s.p90}}; };
+    j["methods"] = nlohmann::json::array();
+    for (const BenchMethod& m : r.methods)
+      j["methods"].push_back({{"method", method_name(m.method)},
+                              {"fps", m.fps},
+                              {"points_per_s", m.points_per_s},
+                              {"ms",
+                               {{"total", sp(m.total)}, {"project", sp(m.project)}, {"pyramid", sp(m.pyramid)},
+                                {"levels", sp(m.levels)}, {"occlusion", sp(m.occlusion)}, {"fill", sp(m.fill)},
+                                {"shade", sp(m.shade)}}},
+                              {"project_over_floor", m.project.median / f.stream_ms},
+                              {"frame_over_projection_floor", m.total.median / f.stream_ms}});
+    ensure_parent(a.json);
+    write_json(a.json, j);
+  }
   return 0;
 }
 

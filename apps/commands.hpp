@@ -54,6 +54,16 @@ struct EvalArgs {
 };
 int run_eval(const EvalArgs& a);
 
+struct BenchArgs {
+  std::vector<std::string> inputs;  // empty: the built-in room
+  size_t points = 10'000'000;       // for the built-in room
+  std::string size = "1024x1024";
+  int frames = 30;
+  std::string methods = "none,fixed,depth,density";
+  std::string json;
+};
+int run_bench(const BenchArgs& a);
+
 // Parsers shared with main: "WxH", "x,y,z", "R,G,B". Throw Error(Usage).
 void parse_size(const std::string& s, int& w, int& h);
 Vec3d parse_vec3(const std::string& s, const std::string& what);

@@ -145,6 +145,20 @@ int main(int argc, char** argv) {
   eval->add_option("--seed", ev.seed, "scanner and sampling seed")->capture_default_str();
   eval->add_flag("--no-plots", ev.no_plots, "skip tools/plot_eval.py (python3-matplotlib)");
 
+  cli::BenchArgs bn;
+  int bench_threads = 0;
+  auto* bench = app.add_subcommand(
+      "bench", "time every stage along a camera path and compare with the memory floors");
+  bench->add_option("input", bn.inputs, "point cloud(s); default: the built-in room");
+  bench->add_option("--points", bn.points, "points of the built-in room")->capture_default_str()
+      ->check(CLI::Range(size_t(1), size_t(200'000'000)));
+  bench->add_option("--size", bn.size, "image size WxH")->capture_default_str();
+  bench->add_option("--frames", bn.frames, "frames per method (median and 10/90% spread)")
+      ->capture_default_str()->check(CLI::Range(1, 100000));
+  bench->add_option("--methods", bn.methods, "comma list of methods")->capture_default_str();
+  bench->add_option("--json", bn.json, "also write the results as JSON");
+  bench->add_option("--threads", bench_threads, "worker threads, 0 = all cores")->capture_default_str();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -187,6 +201,10 @@ int main(int argc, char** argv) {
       return cli::run_convert(conv_args, out);
     }
     if (*eval) return cli::run_eval(ev);
+    if (*bench) {
+      set_thread_count(bench_threads);
+      return cli::run_bench(bn);
+    }
     if (*demo) {
       set_thread_count(demo_threads);
       if (!demo_size.empty()) cli::parse_size(demo_size, d.width, d.height);

@@ -68,6 +68,7 @@ Renderer::Renderer(const PointCloud& cloud) : cloud_(cloud) {
   if (cloud.size() >= kNoPoint)
     fail_usage("the cloud has " + std::to_string(cloud.size()) +
                " points; ssvis renders at most 4294967294");
+  batches_ = make_batches(cloud);
   if (cloud.has_intensity()) {
     // Gray from the 1st to the 99th percentile, so a few outliers do not
     // darken the image; on an evenly strided sample of at most 65536 points.
@@ -115,7 +116,7 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
 
   // 1. Project: one pixel per point, nearest wins.
   Timer t;
-  project(cloud_, camera, points_, &st.project);
+  project(cloud_, camera, points_, &st.project, &batches_);
   st.ms_project = t.ms();
 
   if (o.method == Method::None) {

@@ -241,6 +241,24 @@ TEST(Cli, EvalQuickWritesTheReport) {
   EXPECT_EQ(run("eval --points 5 --out " + o).code, 2);
 }
 
+TEST(Cli, BenchRunsAndWritesJson) {
+  const Fixture& f = fx();
+  const std::string o = f.dir + "/bench.json";
+  CliRun r = run("bench --frames 2 --points 20000 --size 64x48 --methods none,density --json " + o);
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = nlohmann::json::parse(read_file(o));
+  EXPECT_EQ(j["points"], 20000);
+  EXPECT_EQ(j["frames"], 2);
+  ASSERT_EQ(j["methods"].size(), 2u);
+  EXPECT_EQ(j["methods"][1]["method"], "density");
+  EXPECT_GT(j["methods"][1]["ms"]["total"]["median"].get<double>(), 0.0);
+  EXPECT_GT(j["floors"]["stream_ms"].get<double>(), 0.0);
+  EXPECT_NE(r.out.find("x floor"), std::string::npos);
+  r = run("bench " + f.cloud + " --frames 2 --size 32x32 --methods depth");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(run("bench --frames 2 --methods magic").code, 2);
+}
+
 TEST(Cli, DemoWritesItsImages) {
   const Fixture& f = fx();
   const std::string o = f.dir + "/demo";

@@ -582,3 +582,57 @@ TEST(Renderer, ReusesItsBuffersAcrossFrames) {
   EXPECT_EQ(p0, r.points().key.data.data());
   EXPECT_EQ(p1, r.filled().depth.data.data());
 }
+
+// ---- point order and batches
+
+TEST(PointOrder, MortonIsAPermutationThatGroupsNeighbours) {
+  // An 8x8x8 grid in scan order: after sorting, the first 8 points are one
+  // 2x2x2 block (the curve's first cell), and colors travel with points.
+  PointCloud c;
+  for (int z = 0; z < 8; ++z)
+    for (int y = 0; y < 8; ++y)
+      for (int x = 0; x < 8; ++x) {
+        c.positions.push_back({float(x), float(y), float(z)});
+        c.colors.push_back(pack_rgb(uint32_t(x), uint32_t(y), uint32_t(z)));
+      }
+  const PointCloud before = c;
+  const std::vector<uint32_t> order = sort_morton(c);
+  ASSERT_EQ(order.size(), 512u);
+  std::vector<uint32_t> sorted = order;
+  std::sort(sorted.begin(), sorted.end());
+  for (uint32_t i = 0; i < 512; ++i) ASSERT_EQ(sorted[i], i) << "a permutation";
+  for (size_t i = 0; i < 512; ++i) {
+    ASSERT_EQ(c.positions[i].x, before.positions[order[i]].x);
+    ASSERT_EQ(c.colors[i], before.colors[order[i]]);
+  }
+  for (size_t i = 0; i < 8; ++i) {
+    EXPECT_LE(c.positions[i].x, 1.0f);
+    EXPECT_LE(c.positions[i].y, 1.0f);
+    EXPECT_LE(c.positions[i].z, 1.0f);
+  }
+}
+
+TEST(PointOrder, BatchesBoundTheirPointsAndCullingChangesNothing) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-3, 3);
+  PointCloud c;
+  for (int i = 0; i < 50000; ++i) c.positions.push_back({u(rng), u(rng), u(rng)});
+  sort_morton(c);
+  const PointBatches b = make_batches(c, 1000);
+  ASSERT_EQ(b.bounds.size(), 50u);
+  for (size_t i = 0; i < c.size(); ++i) {
+    const auto& bb = b.bounds[i / 1000];
+    ASSERT_TRUE(c.positions[i].x >= bb[0] && c.positions[i].x <= bb[3]) << i;
+    ASSERT_TRUE(c.positions[i].z >= bb[2] && c.positions[i].z <= bb[5]) << i;
+  }
+  // Half the cloud is behind this camera: whole batches are culled, and the
+  // result is the same as without batches.
+  const Camera cam = axis_camera(64, 48, 40);
+  PointImage a, d;
+  ProjectStats sa, sd;
+  project(c, cam, a, &sa, &b);
+  project(c, cam, d, &sd);
+  EXPECT_EQ(a.key.data, d.key.data);
+  EXPECT_EQ(sa.culled, sd.culled);
+  EXPECT_GT(sa.culled, c.size() / 2);
+}

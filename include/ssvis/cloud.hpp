@@ -41,4 +41,12 @@ struct PointCloud {
   Bounds bounds() const;
 };
 
+// Reorders the points (with their colors and intensity) along a Morton
+// (Z-order) curve over their bounds, so points near in space are near in
+// memory: the projection's writes then hit the cache. Returns, for each new
+// position, the point's old index, to reorder other per-point arrays with.
+// Rendering a reordered cloud gives the same image except where two points
+// have exactly the same depth on one pixel (the lower index wins).
+std::vector<uint32_t> sort_morton(PointCloud& cloud);
+
 }  // namespace ssvis

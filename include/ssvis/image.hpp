@@ -28,6 +28,13 @@ struct Image {
     height = h;
     data.assign(size_t(w) * size_t(h), value);
   }
+  // Resizes without setting the pixels (their values are unspecified when
+  // the size changes): for stages that write every pixel anyway.
+  void reshape(int w, int h) {
+    width = w;
+    height = h;
+    data.resize(size_t(w) * size_t(h));
+  }
   size_t size() const { return data.size(); }
   T& at(int x, int y) { return data[size_t(y) * size_t(width) + size_t(x)]; }
   const T& at(int x, int y) const { return data[size_t(y) * size_t(width) + size_t(x)]; }

@@ -97,6 +97,7 @@ class Renderer {
 
  private:
   const PointCloud& cloud_;
+  PointBatches batches_;
   float intensity_min_ = 0, intensity_max_ = 1;
   PointImage points_;
   DepthPyramid pyramid_;

@@ -33,11 +33,14 @@ constexpr uint32_t kNoPoint = 0xffffffffu;
 struct PointImage {
   // (bits of the float depth) << 32 | point index; UINT64_MAX where no point.
   // Positive floats order like their bits, so the smallest key is the nearest
-  // point, then the lowest index.
+  // point, then the lowest index. Holds one slot more than W x H pixels,
+  // past the last row, where culled points go.
   Image<uint64_t> key;
   Image<float> depth;       // view-space z of the winning point, 0 where none
   Image<uint32_t> index;    // its index in the cloud, kNoPoint where none
-  Image<Vec3f> position;    // its camera-space position (x right, y down, z fwd)
+  std::vector<Image<uint64_t>> thread_keys;  // scratch: a key buffer per extra thread
+  Image<Vec3f> position;    // camera-space position (x right, y down, z forward) of
+                            // the pixel centre at the point's depth
 };
 
 struct ProjectStats {
@@ -47,8 +50,18 @@ struct ProjectStats {
   size_t pixels = 0;      // pixels that hold a point
 };
 
+// Bounds of consecutive runs of `size` points (positions relative to the
+// cloud's offset), so the projection can skip a run that lies wholly outside
+// the view. Tight when the cloud is in a coherent order (sort_morton).
+struct PointBatches {
+  size_t size = 4096;
+  std::vector<std::array<float, 6>> bounds;  // min x y z, max x y z per run
+};
+PointBatches make_batches(const PointCloud& cloud, size_t size = 4096);
+
+// `batches`, when given, must come from make_batches(cloud).
 void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
-             ProjectStats* stats = nullptr);
+             ProjectStats* stats = nullptr, const PointBatches* batches = nullptr);
 
 // ---- 2. depth pyramid (src/cpu/pyramid.cpp) --------------------------------
 

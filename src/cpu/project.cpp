@@ -1,9 +1,12 @@
 // Stage 1: project every point to one pixel; the nearest wins.
 //
-// Each pixel holds a 64-bit key (depth bits << 32 | point index) and takes
-// the minimum with an atomic compare-exchange, so the winner (nearest, then
-// lowest index) does not depend on the order or the thread count.
-#include <atomic>
+// Each pixel holds a 64-bit key (depth bits << 32 | point index); the
+// smallest key wins: the nearest point, then the lowest index. Threads take
+// minima in buffers of their own, merged by minimum, so the winner does not
+// depend on the order or the thread count.
+#include <omp.h>
+
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -12,11 +15,53 @@
 #include "ssvis/stages.hpp"
 
 namespace ssvis {
+namespace {
+
+// False when the box (relative to the offset) lies wholly outside one plane
+// of the view frustum: behind the near plane, or beyond a side plane (the
+// side planes pass through the eye: fx x + cx z >= 0 is "right of the left
+// edge", and so on). Each test is linear, so testing the 8 corners suffices.
+bool box_in_view(const std::array<float, 6>& b, const float R[9], const float t[3], float fx, float fy,
+                 float cx, float cy, float W, float H, float near) {
+  bool any_front = false, any_l = false, any_r = false, any_t = false, any_b = false;
+  for (int c = 0; c < 8; ++c) {
+    const float px = b[(c & 1) ? 3 : 0], py = b[(c & 2) ? 4 : 1], pz = b[(c & 4) ? 5 : 2];
+    const float x = R[0] * px + R[1] * py + R[2] * pz + t[0];
+    const float y = R[3] * px + R[4] * py + R[5] * pz + t[1];
+    const float z = R[6] * px + R[7] * py + R[8] * pz + t[2];
+    any_front |= z > near;
+    any_l |= fx * x + cx * z >= 0;
+    any_r |= fx * x + cx * z < W * z;
+    any_t |= fy * y + cy * z >= 0;
+    any_b |= fy * y + cy * z < H * z;
+  }
+  return any_front && any_l && any_r && any_t && any_b;
+}
+
+}  // namespace
+
+PointBatches make_batches(const PointCloud& cloud, size_t size) {
+  PointBatches b;
+  b.size = std::max<size_t>(1, size);
+  const size_t n = cloud.size(), nb = (n + b.size - 1) / b.size;
+  b.bounds.resize(nb);
+#pragma omp parallel for schedule(static)
+  for (int64_t k = 0; k < int64_t(nb); ++k) {
+    const size_t i0 = size_t(k) * b.size, i1 = std::min(n, i0 + b.size);
+    std::array<float, 6> bb{INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY};
+    for (size_t i = i0; i < i1; ++i) {
+      const Vec3f p = cloud.positions[i];
+      bb[0] = std::min(bb[0], p.x), bb[1] = std::min(bb[1], p.y), bb[2] = std::min(bb[2], p.z);
+      bb[3] = std::max(bb[3], p.x), bb[4] = std::max(bb[4], p.y), bb[5] = std::max(bb[5], p.z);
+    }
+    b.bounds[size_t(k)] = bb;
+  }
+  return b;
+}
 
 void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
-             ProjectStats* stats) {
+             ProjectStats* stats, const PointBatches* batches) {
   const int W = camera.width, H = camera.height;
-  out.key.resize(W, H, UINT64_MAX);
 
   // Fold the cloud's offset into the translation (in double), then work in
   // float relative to the offset.
@@ -36,57 +81,106 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   const float fW = float(W), fH = float(H);
   const Vec3f* pts = cloud.positions.data();
   const int64_t n = int64_t(cloud.size());
-  uint64_t* keys = out.key.data.data();
   size_t culled = 0;
 
-#pragma omp parallel for schedule(static) reduction(+ : culled)
-  for (int64_t i = 0; i < n; ++i) {
-    const Vec3f p = pts[i];
-    const float z = R[6] * p.x + R[7] * p.y + R[8] * p.z + t[2];
-    // !(z > near) also rejects NaN.
-    if (!(z > near)) {
-      ++culled;
+  // Each thread keeps the nearest key per pixel in a buffer of its own
+  // (plain loads and stores, no atomics); the buffers are then merged by
+  // minimum, which does not depend on the order.
+  const int T = std::max(1, omp_get_max_threads());
+  out.thread_keys.resize(size_t(T));
+#pragma omp parallel num_threads(T) reduction(+ : culled)
+  {
+    const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
+    Image<uint64_t>& kb = tid == 0 ? out.key : out.thread_keys[size_t(tid)];
+    // One slot past the image takes the culled points.
+    kb.data.assign(size_t(W) * size_t(H) + 1, UINT64_MAX);
+    kb.width = W, kb.height = H;
+    uint64_t* keys = kb.data.data();
+    // Threads take contiguous runs of batches (or of points).
+    const int64_t bs = batches ? int64_t(batches->size) : n;
+    const int64_t nbt = batches ? int64_t(batches->bounds.size()) : 1;
+    const int64_t b0 = batches ? nbt * tid / nt : 0, b1 = batches ? nbt * (tid + 1) / nt : 1;
+    for (int64_t b = b0; b < b1; ++b) {
+    int64_t i0 = batches ? b * bs : n * tid / nt;
+    const int64_t i1 = batches ? std::min(n, i0 + bs) : n * (tid + 1) / nt;
+    if (batches && !box_in_view(batches->bounds[size_t(b)], R, t, fx, fy, cx, cy, fW, fH, near)) {
+      culled += size_t(i1 - i0);
       continue;
     }
-    const float x = R[0] * p.x + R[1] * p.y + R[2] * p.z + t[0];
-    const float y = R[3] * p.x + R[4] * p.y + R[5] * p.z + t[1];
-    const float inv = 1.0f / z;
-    const float u = fx * x * inv + cx, v = fy * y * inv + cy;
-    if (!(u >= 0 && u < fW && v >= 0 && v < fH)) {
-      ++culled;
-      continue;
+    // Chunks of points: a branch-free pass (vectorized) computes each
+    // point's pixel, or a dummy slot past the image when it is culled, then a
+    // second pass takes the minima.
+    constexpr int kChunk = 512;
+    uint32_t pix[kChunk];
+    uint64_t kk[kChunk];
+    const uint32_t dummy = uint32_t(W) * uint32_t(H);
+    for (int64_t c0 = i0; c0 < i1; c0 += kChunk) {
+      const int cn = int(std::min<int64_t>(kChunk, i1 - c0));
+      int valid = 0;
+#pragma omp simd reduction(+ : valid)
+      for (int j = 0; j < cn; ++j) {
+        const Vec3f p = pts[c0 + j];
+        const float z = R[6] * p.x + R[7] * p.y + R[8] * p.z + t[2];
+        const float x = R[0] * p.x + R[1] * p.y + R[2] * p.z + t[0];
+        const float y = R[3] * p.x + R[4] * p.y + R[5] * p.z + t[1];
+        const float inv = 1.0f / z;
+        const float u = fx * x * inv + cx, v = fy * y * inv + cy;
+        // Comparisons are false for NaN, so non-finite points are culled.
+        const bool ok = (z > near) & (u >= 0.0f) & (u < fW) & (v >= 0.0f) & (v < fH);
+        // u < fW in float can still round to W when cast; clamp.
+        const int px = std::min(int(ok ? u : 0.0f), W - 1), py = std::min(int(ok ? v : 0.0f), H - 1);
+        pix[j] = ok ? uint32_t(py) * uint32_t(W) + uint32_t(px) : dummy;
+        kk[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
+        valid += ok;
+      }
+      culled += size_t(cn - valid);
+      for (int j = 0; j < cn; ++j) {
+        uint64_t& slot = keys[pix[j]];
+        slot = kk[j] < slot ? kk[j] : slot;
+      }
     }
-    // u < fW in float can still round to W when cast; clamp.
-    int px = int(u), py = int(v);
-    px = px < W ? px : W - 1;
-    py = py < H ? py : H - 1;
-    const uint64_t key = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(i));
-    std::atomic_ref<uint64_t> slot(keys[size_t(py) * size_t(W) + size_t(px)]);
-    uint64_t cur = slot.load(std::memory_order_relaxed);
-    while (key < cur && !slot.compare_exchange_weak(cur, key, std::memory_order_relaxed)) {
+    }
+#pragma omp barrier
+    // Merge into out.key, each thread a band of rows.
+    if (nt > 1) {
+      const int64_t np = int64_t(W) * H, k0 = np * tid / nt, k1 = np * (tid + 1) / nt;
+      uint64_t* dst = out.key.data.data();
+      for (int o = 1; o < nt; ++o) {
+        const uint64_t* src = out.thread_keys[size_t(o)].data.data();
+        for (int64_t k = k0; k < k1; ++k) dst[k] = src[k] < dst[k] ? src[k] : dst[k];
+      }
     }
   }
+  out.key.data.back() = UINT64_MAX;  // the culled points' slot holds no point
+  const uint64_t* keys = out.key.data.data();
 
-  // Resolve keys into depth, index and camera-space position.
-  out.depth.resize(W, H, 0.0f);
-  out.index.resize(W, H, kNoPoint);
-  out.position.resize(W, H, Vec3f{});
+  // Resolve keys into depth, index and camera-space position. The position
+  // is rebuilt from the pixel centre and the depth (no fetch of the point:
+  // that would be a cache miss per pixel); it is within half a pixel of the
+  // point's own. Every pixel is written, so the images need no clearing.
+  out.depth.reshape(W, H);
+  out.index.reshape(W, H);
+  out.position.reshape(W, H);
   size_t pixels = 0;
-  const int64_t npix = int64_t(W) * H;
+  const float ifx = 1.0f / fx, ify = 1.0f / fy;
 #pragma omp parallel for schedule(static) reduction(+ : pixels)
-  for (int64_t k = 0; k < npix; ++k) {
-    const uint64_t key = keys[k];
-    if (key == UINT64_MAX) continue;
-    const uint32_t idx = uint32_t(key);
-    const Vec3f p = pts[idx];
-    Vec3f q;
-    q.x = R[0] * p.x + R[1] * p.y + R[2] * p.z + t[0];
-    q.y = R[3] * p.x + R[4] * p.y + R[5] * p.z + t[1];
-    q.z = std::bit_cast<float>(uint32_t(key >> 32));
-    out.depth.data[k] = q.z;
-    out.index.data[k] = idx;
-    out.position.data[k] = q;
-    ++pixels;
+  for (int y = 0; y < H; ++y) {
+    const size_t row = size_t(y) * size_t(W);
+    const float vy = (float(y) + 0.5f - cy) * ify;
+    for (int x = 0; x < W; ++x) {
+      const uint64_t key = keys[row + size_t(x)];
+      if (key == UINT64_MAX) {
+        out.depth.data[row + size_t(x)] = 0.0f;
+        out.index.data[row + size_t(x)] = kNoPoint;
+        out.position.data[row + size_t(x)] = Vec3f{};
+        continue;
+      }
+      const float z = std::bit_cast<float>(uint32_t(key >> 32));
+      out.depth.data[row + size_t(x)] = z;
+      out.index.data[row + size_t(x)] = uint32_t(key);
+      out.position.data[row + size_t(x)] = Vec3f{(float(x) + 0.5f - cx) * ifx * z, vy * z, z};
+      ++pixels;
+    }
   }
 
   if (stats) {

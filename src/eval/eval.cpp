@@ -153,7 +153,13 @@ EvalResult run_eval(const EvalOptions& opt) {
   so.points = R.high_points;
   so.seed = opt.seed;
   std::vector<uint16_t> labels;
-  const PointCloud high = scan_scene(room, so, &labels);
+  PointCloud high = scan_scene(room, so, &labels);
+  {
+    const std::vector<uint32_t> order = sort_morton(high);  // faster projection
+    std::vector<uint16_t> l(labels.size());
+    for (size_t i = 0; i < order.size(); ++i) l[i] = labels[order[i]];
+    labels.swap(l);
+  }
   // The low-density cloud: a seeded random subset of the dense one.
   std::vector<uint8_t> in_low(high.size(), 0);
   {

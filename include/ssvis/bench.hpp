@@ -1,0 +1,55 @@
+// The benchmark behind `ssvis bench`: frames along a camera path, per-stage
+// medians and spreads, and the memory floors the stages are measured
+// against (issue: speed on the CPU).
+#pragma once
+#include <string>
+#include <vector>
+
+#include "ssvis/camera.hpp"
+#include "ssvis/cloud.hpp"
+#include "ssvis/render.hpp"
+
+namespace ssvis {
+
+struct BenchOptions {
+  int width = 1024, height = 1024;
+  int frames = 30;  // per method
+  std::vector<Method> methods{Method::None, Method::Fixed, Method::Depth, Method::Density};
+  bool room_path = true;  // camera path through the built-in room (else an orbit of the cloud)
+};
+
+struct Spread {
+  double median = 0, p10 = 0, p90 = 0;  // milliseconds
+};
+
+struct BenchMethod {
+  Method method = Method::Density;
+  Spread total, project, pyramid, levels, occlusion, fill, shade;
+  double fps = 0;             // 1000 / median total
+  double points_per_s = 0;    // points in the cloud / median total
+};
+
+struct BenchFloors {
+  double stream_ms = 0;       // read every byte the projection reads (positions), all threads
+  double stream_bytes = 0;
+  double framebuffer_ms = 0;  // write and read every frame buffer of one frame once
+  double framebuffer_bytes = 0;
+};
+
+struct BenchResult {
+  size_t points = 0;
+  int width = 0, height = 0, frames = 0, threads = 0;
+  BenchFloors floors;
+  std::vector<BenchMethod> methods;
+};
+
+// Camera `i` of `n` on the benchmark path: through the built-in room, or an
+// orbit around the cloud's bounds.
+Camera bench_camera(const PointCloud& cloud, bool room_path, int i, int n, int width, int height);
+
+BenchResult run_bench(const PointCloud& cloud, const BenchOptions& options);
+
+// Floors alone (also used by the micro-benchmarks).
+BenchFloors measure_floors(const PointCloud& cloud, int width, int height);
+
+}  // namespace ssvis

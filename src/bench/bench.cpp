@@ -1,0 +1,118 @@
+// The benchmark (see bench.hpp). Floors are the best of several runs; frame
+// statistics are medians and the 10th/90th percentiles.
+#include "ssvis/bench.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <vector>
+
+#include "ssvis/scene.hpp"
+#include "ssvis/timer.hpp"
+
+namespace ssvis {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+Spread spread(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  auto q = [&](double f) { return v[std::min(v.size() - 1, size_t(f * double(v.size() - 1) + 0.5))]; };
+  return Spread{q(0.5), q(0.1), q(0.9)};
+}
+
+}  // namespace
+
+Camera bench_camera(const PointCloud& cloud, bool room_path, int i, int n, int w, int h) {
+  const double t = n > 1 ? double(i) / double(n) : 0.0;
+  if (room_path) {
+    // An ellipse through the room at eye height, looking across it.
+    const double a = 2 * kPi * t;
+    const Vec3d eye{4.0 + 2.4 * std::cos(a), 3.0 + 1.7 * std::sin(a), 1.6};
+    const Vec3d target{4.0 - 1.5 * std::cos(a + 0.6), 3.0 - 1.2 * std::sin(a + 0.6), 0.8};
+    return look_at(eye, target, {0, 0, 1}, 60, w, h);
+  }
+  // An orbit of +-30 degrees around the default framing.
+  const Camera base = frame_cloud(cloud, w, h);
+  const Bounds b = cloud.bounds();
+  const Vec3d c{(b.min[0] + b.max[0]) / 2, (b.min[1] + b.max[1]) / 2, (b.min[2] + b.max[2]) / 2};
+  const Vec3d e = base.eye();
+  const double a = (kPi / 6) * std::sin(2 * kPi * t);
+  const double dx = e[0] - c[0], dy = e[1] - c[1];
+  const Vec3d eye{c[0] + dx * std::cos(a) - dy * std::sin(a), c[1] + dx * std::sin(a) + dy * std::cos(a), e[2]};
+  Camera cam = look_at(eye, c, {0, 0, 1}, 60, w, h);
+  cam.near = base.near;
+  return cam;
+}
+
+BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
+  BenchFloors f;
+  // Stream: read every position once (what the projection must read).
+  const float* p = reinterpret_cast<const float*>(cloud.positions.data());
+  const int64_t n = int64_t(cloud.size()) * 3;
+  f.stream_bytes = double(n) * sizeof(float);
+  double best = 1e300;
+  volatile float sink = 0;
+  for (int rep = 0; rep < 5; ++rep) {
+    Timer t;
+    float sum = 0;
+#pragma omp parallel for simd schedule(static) reduction(+ : sum)
+    for (int64_t i = 0; i < n; ++i) sum += p[i];
+    best = std::min(best, t.ms());
+    sink = sink + sum;
+  }
+  f.stream_ms = best;
+  // Frame buffers: the per-pixel state of one frame (key 8, depth 4, index
+  // 4, position 12, albedo 12, fill 4 x 4 + 4, mask 1, color 3 bytes),
+  // written once and read once.
+  const size_t px = size_t(w) * size_t(h), bytes_per_px = 8 + 4 + 4 + 12 + 12 + 20 + 1 + 3;
+  std::vector<uint64_t> buf((px * bytes_per_px + 7) / 8);
+  f.framebuffer_bytes = double(buf.size() * 8);
+  best = 1e300;
+  for (int rep = 0; rep < 5; ++rep) {
+    Timer t;
+    const int64_t m = int64_t(buf.size());
+    uint64_t acc = 0;
+#pragma omp parallel for schedule(static)
+    for (int64_t i = 0; i < m; ++i) buf[size_t(i)] = uint64_t(i) ^ uint64_t(rep);
+#pragma omp parallel for schedule(static) reduction(^ : acc)
+    for (int64_t i = 0; i < m; ++i) acc ^= buf[size_t(i)];
+    best = std::min(best, t.ms());
+    sink = sink + float(acc & 1);
+  }
+  f.framebuffer_ms = best;
+  return f;
+}
+
+BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
+  BenchResult r;
+  r.points = cloud.size();
+  r.width = o.width;
+  r.height = o.height;
+  r.frames = o.frames;
+  r.threads = thread_count();
+  r.floors = measure_floors(cloud, o.width, o.height);
+  Renderer renderer(cloud);
+  for (Method m : o.methods) {
+    RenderOptions ro;
+    ro.method = m;
+    renderer.render(bench_camera(cloud, o.room_path, 0, o.frames, o.width, o.height), ro);  // warm up
+    std::vector<double> tot, pr, py, lv, oc, fi, sh;
+    for (int i = 0; i < o.frames; ++i) {
+      renderer.render(bench_camera(cloud, o.room_path, i, o.frames, o.width, o.height), ro);
+      const RenderStats& s = renderer.stats();
+      tot.push_back(s.ms_total), pr.push_back(s.ms_project), py.push_back(s.ms_pyramid);
+      lv.push_back(s.ms_levels), oc.push_back(s.ms_occlusion), fi.push_back(s.ms_fill), sh.push_back(s.ms_shade);
+    }
+    BenchMethod b;
+    b.method = m;
+    b.total = spread(tot), b.project = spread(pr), b.pyramid = spread(py), b.levels = spread(lv);
+    b.occlusion = spread(oc), b.fill = spread(fi), b.shade = spread(sh);
+    b.fps = 1000.0 / b.total.median;
+    b.points_per_s = double(cloud.size()) / (b.total.median / 1000.0);
+    r.methods.push_back(b);
+  }
+  return r;
+}
+
+}  // namespace ssvis
