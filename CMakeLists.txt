@@ -84,3 +84,5 @@ if(SSVIS_FUZZ)
   target_compile_options(ssvis PRIVATE -fsanitize=fuzzer-no-link,address,undefined)
   target_link_libraries(fuzz_readers PRIVATE ssvis)
 endif()
+
+add_subdirectory(bench)

@@ -169,7 +169,7 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   t = Timer();
   ShadeOptions so = o.shading;
   so.edl = edl;
-  shade(filled_, so, frame_.color);
+  shade(filled_, so, log_depth_, frame_.color);
   st.ms_shade = t.ms();
 
   // The frame's other outputs are views of the stage results.

@@ -107,6 +107,7 @@ class Renderer {
   Image<Vec3f> albedo_;
   FillScratch fill_scratch_;
   FilledImage filled_;
+  Image<float> log_depth_;
   Frame frame_;
   RenderStats stats_;
 };

@@ -191,6 +191,7 @@ struct FillScratch {
   std::vector<Image<float>> w;                    // per level
   std::vector<Image<std::array<float, 4>>> v;     // r, g, b, z per level
   std::vector<Image<uint8_t>> occupied;           // any projected point, per level
+  std::vector<Image<uint8_t>> neighbours;         // per level: bit d = neighbour d occupied
   Image<uint8_t> background;                      // 1 where an empty pixel is background
 };
 
@@ -220,6 +221,10 @@ struct ShadeOptions {
 };
 
 // color = background * (1 - weight) + albedo * weight * edl factor.
+// `log_depth` is scratch reused across frames.
+void shade(const FilledImage& filled, const ShadeOptions& options, Image<float>& log_depth,
+           Image<Rgb8>& out);
+// The same with a scratch of its own (allocates).
 void shade(const FilledImage& filled, const ShadeOptions& options, Image<Rgb8>& out);
 
 }  // namespace ssvis

@@ -68,24 +68,48 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
   }
 
   // Background test on an occupancy pyramid of the projected points, kept or
-  // removed: a removed point still shows that a surface lies that way.
-  s.background.resize(W, H, 0);
+  // removed: a removed point still shows that a surface lies that way. Each
+  // cell of each level first gathers the occupancy of its 8 neighbours into a
+  // byte (bit d = sector d); a pixel then ORs one byte per level.
+  s.background.reshape(W, H);
+  std::fill(s.background.data.begin(), s.background.data.end(), uint8_t(0));
   if (options.background_sectors > 0) {
+    constexpr int kDx[8] = {-1, 0, 1, 1, 1, 0, -1, -1};
+    constexpr int kDy[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
     const int top = std::min(levels - 1, options.background_levels);
     s.occupied.resize(size_t(top + 1));
-    s.occupied[0].resize(W, H, 0);
-    for (size_t i = 0; i < size_t(n); ++i) s.occupied[0].data[i] = mask.code.data[i] != kMaskEmpty;
+    s.neighbours.resize(size_t(top + 1));
+    s.occupied[0].reshape(W, H);
+#pragma omp parallel for schedule(static)
+    for (int64_t i = 0; i < n; ++i) s.occupied[0].data[size_t(i)] = mask.code.data[size_t(i)] != kMaskEmpty;
     for (int k = 1; k <= top; ++k) {
       const Image<uint8_t>& c = s.occupied[size_t(k - 1)];
       Image<uint8_t>& p = s.occupied[size_t(k)];
-      p.resize((c.width + 1) / 2, (c.height + 1) / 2, 0);
-      for (int y = 0; y < c.height; ++y)
-        for (int x = 0; x < c.width; ++x)
-          if (c.at(x, y)) p.at(x >> 1, y >> 1) = 1;
+      p.reshape((c.width + 1) / 2, (c.height + 1) / 2);
+#pragma omp parallel for schedule(static)
+      for (int y = 0; y < p.height; ++y)
+        for (int x = 0; x < p.width; ++x) {
+          const int x1 = std::min(2 * x + 1, c.width - 1), y1 = std::min(2 * y + 1, c.height - 1);
+          p.at(x, y) = c.at(2 * x, 2 * y) | c.at(x1, 2 * y) | c.at(2 * x, y1) | c.at(x1, y1);
+        }
     }
-    constexpr int kDx[8] = {-1, 0, 1, 1, 1, 0, -1, -1};
-    constexpr int kDy[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
-#pragma omp parallel for schedule(dynamic, 8)
+    for (int k = 0; k <= top; ++k) {
+      const Image<uint8_t>& o = s.occupied[size_t(k)];
+      Image<uint8_t>& nb = s.neighbours[size_t(k)];
+      nb.reshape(o.width, o.height);
+#pragma omp parallel for schedule(static)
+      for (int y = 0; y < o.height; ++y)
+        for (int x = 0; x < o.width; ++x) {
+          uint8_t bits = 0;
+          for (int d = 0; d < 8; ++d) {
+            const int nx = x + kDx[d], ny = y + kDy[d];
+            if (nx >= 0 && ny >= 0 && nx < o.width && ny < o.height && o.at(nx, ny)) bits |= uint8_t(1u << d);
+          }
+          nb.at(x, y) = bits;
+        }
+    }
+    const Image<uint8_t>& ot = s.occupied[size_t(top)];
+#pragma omp parallel for schedule(static)
     for (int y = 0; y < H; ++y)
       for (int x = 0; x < W; ++x) {
         const size_t i = size_t(y) * size_t(W) + size_t(x);
@@ -93,24 +117,15 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
         // Sectors whose cell on the top level leaves the image are not
         // counted: a pixel near the border needs the same share of its
         // remaining sectors closed.
-        unsigned closed = 0, inside = 0;  // a bit per sector
-        {
-          const Image<uint8_t>& ot = s.occupied[size_t(top)];
-          const int cx = x >> top, cy = y >> top;
-          for (int d = 0; d < 8; ++d) {
-            const int nx = cx + kDx[d], ny = cy + kDy[d];
-            if (nx >= 0 && ny >= 0 && nx < ot.width && ny < ot.height) inside |= 1u << d;
-          }
-        }
-        for (int k = 0; k <= top && (closed & inside) != inside; ++k) {
-          const Image<uint8_t>& ok = s.occupied[size_t(k)];
-          const int cx = x >> k, cy = y >> k;
-          for (int d = 0; d < 8; ++d) {
-            const int nx = cx + kDx[d], ny = cy + kDy[d];
-            if (nx >= 0 && ny >= 0 && nx < ok.width && ny < ok.height && ok.at(nx, ny))
-              closed |= 1u << d;
-          }
-        }
+        const int tx = x >> top, ty = y >> top;
+        unsigned inside = 0xffu;
+        if (tx == 0) inside &= ~0xc1u;                  // sectors 0, 6, 7 (left)
+        if (tx == ot.width - 1) inside &= ~0x1cu;       // 2, 3, 4 (right)
+        if (ty == 0) inside &= ~0x07u;                  // 0, 1, 2 (up)
+        if (ty == ot.height - 1) inside &= ~0x70u;      // 4, 5, 6 (down)
+        unsigned closed = 0;
+        for (int k = 0; k <= top && (closed & inside) != inside; ++k)
+          closed |= s.neighbours[size_t(k)].at(x >> k, y >> k);
         closed &= inside;
         if (8 * std::popcount(closed) < options.background_sectors * std::popcount(inside))
           s.background.data[i] = 1;

@@ -36,29 +36,41 @@ uint8_t to8(float v) { return uint8_t(std::clamp(v * 255.0f + 0.5f, 0.0f, 255.0f
 
 }  // namespace
 
-void shade(const FilledImage& f, const ShadeOptions& o, Image<Rgb8>& out) {
+void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth, Image<Rgb8>& out) {
   const int W = f.depth.width, H = f.depth.height;
-  out.resize(W, H, o.background);
+  out.reshape(W, H);
   const float bg[3] = {o.background.r / 255.0f, o.background.g / 255.0f, o.background.b / 255.0f};
   const int r = std::max(1, o.edl_radius);
   const int dx[8] = {-r, 0, r, r, r, 0, -r, -r};
   const int dy[8] = {-r, -r, -r, 0, r, r, r, 0};
   const float strength = float(o.edl_strength);
+  if (o.edl) {
+    // log2 of each depth once (NaN where unfilled), not once per neighbour.
+    log_depth.reshape(W, H);
+#pragma omp parallel for schedule(static)
+    for (int64_t i = 0; i < int64_t(W) * H; ++i) {
+      const float z = f.depth.data[size_t(i)];
+      log_depth.data[size_t(i)] = z > 0 ? std::log2(z) : NAN;
+    }
+  }
 #pragma omp parallel for schedule(static)
   for (int y = 0; y < H; ++y)
     for (int x = 0; x < W; ++x) {
       const float w = f.weight.at(x, y);
-      if (!(w > 0)) continue;
+      if (!(w > 0)) {
+        out.at(x, y) = o.background;
+        continue;
+      }
       float k = 1.0f;
       if (o.edl) {
-        const float lz = std::log2(f.depth.at(x, y));
+        const float lz = log_depth.at(x, y);
         float sum = 0;
         for (int s = 0; s < 8; ++s) {
           const int xx = x + dx[s], yy = y + dy[s];
           if (xx < 0 || yy < 0 || xx >= W || yy >= H) continue;
-          const float zn = f.depth.at(xx, yy);
-          if (!(zn > 0)) continue;  // unfilled: far, no shadow
-          sum += std::max(0.0f, lz - std::log2(zn));
+          // Unfilled neighbours (NaN) are far: no shadow.
+          const float d = lz - log_depth.at(xx, yy);
+          sum += d > 0 ? d : 0.0f;
         }
         k = std::exp(-strength * sum / 8.0f);
       }
@@ -66,6 +78,11 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<Rgb8>& out) {
       out.at(x, y) = Rgb8{to8(bg[0] * (1 - w) + a.x * k * w), to8(bg[1] * (1 - w) + a.y * k * w),
                           to8(bg[2] * (1 - w) + a.z * k * w)};
     }
+}
+
+void shade(const FilledImage& f, const ShadeOptions& o, Image<Rgb8>& out) {
+  Image<float> log_depth;
+  shade(f, o, log_depth, out);
 }
 
 }  // namespace ssvis

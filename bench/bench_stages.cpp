@@ -1,0 +1,112 @@
+// Micro-benchmarks of each stage (Google Benchmark), on the built-in room at
+// 1M points, 1024x1024, view A:
+//
+//   build/bench/ssvis_bench_stages --benchmark_min_time=0.5
+//
+// Each benchmark runs one stage on the inputs the earlier stages made; the
+// whole-frame numbers come from `ssvis bench`.
+#include <benchmark/benchmark.h>
+
+#include "ssvis/bench.hpp"
+#include "ssvis/render.hpp"
+#include "ssvis/scene.hpp"
+
+using namespace ssvis;
+
+namespace {
+
+struct Setup {
+  PointCloud cloud;
+  PointBatches batches;
+  Camera cam;
+  PointImage points;
+  DepthPyramid pyramid;
+  LevelMap levels;
+  DensityGrid grid;
+  OcclusionMask mask;
+  Image<Vec3f> albedo;
+  FillScratch scratch;
+  FilledImage filled;
+  Setup() {
+    ScanOptions so;
+    so.points = 1'000'000;
+    cloud = scan_scene(make_indoor_scene(), so);
+    sort_morton(cloud);
+    batches = make_batches(cloud);
+    cam = demo_view('A', 1024, 1024);
+    project(cloud, cam, points, nullptr, &batches);
+    build_depth_pyramid(points, 8, pyramid);
+    level_map_density(points, DensityOptions{}, grid, levels);
+    estimate_occlusion(pyramid, levels, kDefaultThreshold, mask);
+    pixel_albedo(cloud, points, AlbedoSource::Color, 0, 1, albedo);
+    fill(points, mask, albedo, FillOptions{}, scratch, filled);
+  }
+};
+
+Setup& setup() {
+  static Setup s;
+  return s;
+}
+
+void BM_Project(benchmark::State& st) {
+  Setup& s = setup();
+  for (auto _ : st) project(s.cloud, s.cam, s.points, nullptr, &s.batches);
+  st.SetItemsProcessed(int64_t(st.iterations()) * int64_t(s.cloud.size()));
+}
+BENCHMARK(BM_Project)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_Pyramid(benchmark::State& st) {
+  Setup& s = setup();
+  for (auto _ : st) build_depth_pyramid(s.points, 8, s.pyramid);
+}
+BENCHMARK(BM_Pyramid)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_LevelsDepth(benchmark::State& st) {
+  Setup& s = setup();
+  for (auto _ : st) level_map_depth(s.points, s.pyramid, kDefaultDepthP, 7, s.levels);
+}
+BENCHMARK(BM_LevelsDepth)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_LevelsDensity(benchmark::State& st) {
+  Setup& s = setup();
+  for (auto _ : st) level_map_density(s.points, DensityOptions{}, s.grid, s.levels);
+}
+BENCHMARK(BM_LevelsDensity)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_Occlusion(benchmark::State& st) {
+  Setup& s = setup();
+  level_map_fixed(s.points, int(st.range(0)), s.levels);
+  for (auto _ : st) estimate_occlusion(s.pyramid, s.levels, kDefaultThreshold, s.mask);
+}
+BENCHMARK(BM_Occlusion)->Arg(2)->Arg(4)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_Fill(benchmark::State& st) {
+  Setup& s = setup();
+  FillOptions o;
+  o.background_sectors = int(st.range(0));
+  for (auto _ : st) fill(s.points, s.mask, s.albedo, o, s.scratch, s.filled);
+}
+BENCHMARK(BM_Fill)->Arg(0)->Arg(7)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_Shade(benchmark::State& st) {
+  Setup& s = setup();
+  Image<Rgb8> out;
+  Image<float> log_depth;
+  ShadeOptions o;
+  o.edl = st.range(0) != 0;
+  for (auto _ : st) shade(s.filled, o, log_depth, out);
+}
+BENCHMARK(BM_Shade)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_Floors(benchmark::State& st) {
+  Setup& s = setup();
+  BenchFloors f;
+  for (auto _ : st) f = measure_floors(s.cloud, 1024, 1024);
+  st.counters["stream_ms"] = f.stream_ms;
+  st.counters["framebuffer_ms"] = f.framebuffer_ms;
+}
+BENCHMARK(BM_Floors)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
+
+}  // namespace
+
+BENCHMARK_MAIN();
