@@ -20,8 +20,9 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
     w = (w + 1) / 2, h = (h + 1) / 2;
   s.w.resize(size_t(levels));
   s.v.resize(size_t(levels));
-  s.w[0].resize(W, H, 0.0f);
-  s.v[0].resize(W, H, V4{0, 0, 0, 0});
+  // Every buffer below is written whole by its loop: reshape, no clearing.
+  s.w[0].reshape(W, H);
+  s.v[0].reshape(W, H);
   const int64_t n = int64_t(W) * H;
 #pragma omp parallel for schedule(static)
   for (int64_t i = 0; i < n; ++i) {
@@ -29,6 +30,9 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
       const Vec3f c = albedo.data[i];
       s.w[0].data[i] = 1.0f;
       s.v[0].data[i] = V4{c.x, c.y, c.z, points.depth.data[i]};
+    } else {
+      s.w[0].data[i] = 0.0f;
+      s.v[0].data[i] = V4{0, 0, 0, 0};
     }
   }
 
@@ -37,8 +41,8 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
     const Image<float>& cw = s.w[size_t(k - 1)];
     const Image<V4>& cv = s.v[size_t(k - 1)];
     const int w = (cw.width + 1) / 2, h = (cw.height + 1) / 2;
-    s.w[size_t(k)].resize(w, h, 0.0f);
-    s.v[size_t(k)].resize(w, h, V4{0, 0, 0, 0});
+    s.w[size_t(k)].reshape(w, h);
+    s.v[size_t(k)].reshape(w, h);
     Image<float>& pw = s.w[size_t(k)];
     Image<V4>& pv = s.v[size_t(k)];
 #pragma omp parallel for schedule(static)
@@ -59,11 +63,10 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
             sw += wc;
           }
         }
-        if (sw > 0) {
+        if (sw > 0)
           for (int ch = 0; ch < 4; ++ch) acc[ch] /= sw;
-          pw.at(x, y) = std::min(1.0f, sw);
-          pv.at(x, y) = acc;
-        }
+        pw.at(x, y) = std::min(1.0f, sw);
+        pv.at(x, y) = acc;
       }
   }
 
@@ -175,13 +178,18 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
       }
   }
 
-  out.depth.resize(W, H, 0.0f);
-  out.weight.resize(W, H, 0.0f);
-  out.color.resize(W, H, Vec3f{});
+  out.depth.reshape(W, H);
+  out.weight.reshape(W, H);
+  out.color.reshape(W, H);
 #pragma omp parallel for schedule(static)
   for (int64_t i = 0; i < n; ++i) {
     const float w = s.w[0].data[i];
-    if (!(w > 0) || s.background.data[i]) continue;
+    if (!(w > 0) || s.background.data[i]) {
+      out.weight.data[i] = 0.0f;
+      out.depth.data[i] = 0.0f;
+      out.color.data[i] = Vec3f{};
+      continue;
+    }
     const V4& v = s.v[0].data[i];
     out.weight.data[i] = std::min(1.0f, w);
     out.depth.data[i] = v[3];

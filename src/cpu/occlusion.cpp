@@ -36,7 +36,25 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
       for (int k = 0; k <= l; ++k) {
         const Image<float>& zk = pyr.z[size_t(k)];
         const Image<Vec3f>& pk = pyr.pos[size_t(k)];
-        const int cx = x >> k, cy = y >> k;
+        const int cx = x >> k, cy = y >> k, w = zk.width;
+        if (cx >= 1 && cy >= 1 && cx + 1 < w && cy + 1 < zk.height) {
+          // All 8 cells inside: a branch-free pass over the sectors, which
+          // the compiler vectorizes.
+          const float* zp = zk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
+          const Vec3f* pp = pk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
+#pragma omp simd
+          for (int s = 0; s < 8; ++s) {
+            const ptrdiff_t o = ptrdiff_t(kDy[s]) * w + kDx[s];
+            const Vec3f q = pp[o];
+            const float dx = q.x - p.x, dy = q.y - p.y, dz = q.z - p.z;
+            const float d2 = dx * dx + dy * dy + dz * dz;
+            const float open = 1.0f - (dx * ex + dy * ey + dz * ez) / std::sqrt(d2);
+            // An empty cell (+inf) or the same point (d2 = 0) leaves it open.
+            const bool valid = (zp[o] < INFINITY) & (d2 > 0);
+            sector[s] = std::min(sector[s], valid ? open : 1.0f);
+          }
+          continue;
+        }
         for (int s = 0; s < 8; ++s) {
           const int nx = cx + kDx[s], ny = cy + kDy[s];
           if (nx < 0 || ny < 0 || nx >= zk.width || ny >= zk.height) continue;

@@ -13,22 +13,22 @@ void build_depth_pyramid(const PointImage& points, int levels, DepthPyramid& out
   out.z.resize(size_t(levels));
   out.pos.resize(size_t(levels));
   const int W = points.depth.width, H = points.depth.height;
-  out.z[0].resize(W, H, inf);
-  out.pos[0].resize(W, H, Vec3f{});
+  // Every texel is written by its loop: reshape, no clearing.
+  out.z[0].reshape(W, H);
+  out.pos[0].reshape(W, H);
   const int64_t n = int64_t(W) * H;
 #pragma omp parallel for schedule(static)
   for (int64_t i = 0; i < n; ++i) {
-    if (points.index.data[i] != kNoPoint) {
-      out.z[0].data[i] = points.depth.data[i];
-      out.pos[0].data[i] = points.position.data[i];
-    }
+    const bool has = points.index.data[i] != kNoPoint;
+    out.z[0].data[i] = has ? points.depth.data[i] : inf;
+    out.pos[0].data[i] = points.position.data[i];
   }
   for (int k = 1; k < levels; ++k) {
     const Image<float>& cz = out.z[k - 1];
     const Image<Vec3f>& cp = out.pos[k - 1];
     const int w = (cz.width + 1) / 2, h = (cz.height + 1) / 2;
-    out.z[k].resize(w, h, inf);
-    out.pos[k].resize(w, h, Vec3f{});
+    out.z[k].reshape(w, h);
+    out.pos[k].reshape(w, h);
     Image<float>& z = out.z[k];
     Image<Vec3f>& p = out.pos[k];
 #pragma omp parallel for schedule(static)
@@ -48,10 +48,8 @@ void build_depth_pyramid(const PointImage& points, int levels, DepthPyramid& out
             if (v < best) best = v, bx = xx, by = yy;
           }
         }
-        if (bx >= 0) {
-          z.at(x, y) = best;
-          p.at(x, y) = cp.at(bx, by);
-        }
+        z.at(x, y) = best;
+        p.at(x, y) = bx >= 0 ? cp.at(bx, by) : Vec3f{};
       }
     }
   }
