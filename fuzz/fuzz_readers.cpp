@@ -5,7 +5,7 @@
 //
 //   cmake -S . -B build-fuzz -G Ninja -DSSVIS_FUZZ=ON -DCMAKE_CXX_COMPILER=clang++
 //   cmake --build build-fuzz --target fuzz_readers
-//   build-fuzz/fuzz_readers -max_total_time=60 fuzz/corpus
+//   mkdir -p fuzz/corpus-run && build-fuzz/fuzz_readers -max_total_time=60 fuzz/corpus-run fuzz/corpus
 #include <cstdint>
 #include <cstdlib>
 
