@@ -101,47 +101,47 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     const int64_t nbt = batches ? int64_t(batches->bounds.size()) : 1;
     const int64_t b0 = batches ? nbt * tid / nt : 0, b1 = batches ? nbt * (tid + 1) / nt : 1;
     for (int64_t b = b0; b < b1; ++b) {
-    int64_t i0 = batches ? b * bs : n * tid / nt;
-    const int64_t i1 = batches ? std::min(n, i0 + bs) : n * (tid + 1) / nt;
-    if (batches && !box_in_view(batches->bounds[size_t(b)], R, t, fx, fy, cx, cy, fW, fH, near)) {
-      culled += size_t(i1 - i0);
-      continue;
-    }
-    // Chunks of points: a branch-free pass (vectorized) computes each
-    // point's pixel, or a dummy slot past the image when it is culled, then a
-    // second pass takes the minima.
-    constexpr int kChunk = 512;
-    uint32_t pix[kChunk];
-    uint64_t kk[kChunk];
-    const uint32_t dummy = uint32_t(W) * uint32_t(H);
-    for (int64_t c0 = i0; c0 < i1; c0 += kChunk) {
-      const int cn = int(std::min<int64_t>(kChunk, i1 - c0));
-      int valid = 0;
+      const int64_t i0 = batches ? b * bs : n * tid / nt;
+      const int64_t i1 = batches ? std::min(n, i0 + bs) : n * (tid + 1) / nt;
+      if (batches && !box_in_view(batches->bounds[size_t(b)], R, t, fx, fy, cx, cy, fW, fH, near)) {
+        culled += size_t(i1 - i0);
+        continue;
+      }
+      // Chunks of points: a branch-free pass (vectorized) computes each
+      // point's pixel, or a dummy slot past the image when it is culled, then a
+      // second pass takes the minima.
+      constexpr int kChunk = 512;
+      uint32_t pix[kChunk];
+      uint64_t kk[kChunk];
+      const uint32_t dummy = uint32_t(W) * uint32_t(H);
+      for (int64_t c0 = i0; c0 < i1; c0 += kChunk) {
+        const int cn = int(std::min<int64_t>(kChunk, i1 - c0));
+        int valid = 0;
 #pragma omp simd reduction(+ : valid)
-      for (int j = 0; j < cn; ++j) {
-        const Vec3f p = pts[c0 + j];
-        const float z = R[6] * p.x + R[7] * p.y + R[8] * p.z + t[2];
-        const float x = R[0] * p.x + R[1] * p.y + R[2] * p.z + t[0];
-        const float y = R[3] * p.x + R[4] * p.y + R[5] * p.z + t[1];
-        const float inv = 1.0f / z;
-        const float u = fx * x * inv + cx, v = fy * y * inv + cy;
-        // Comparisons are false for NaN, so non-finite points are culled.
-        const bool ok = (z > near) & (u >= 0.0f) & (u < fW) & (v >= 0.0f) & (v < fH);
-        // u < fW in float can still round to W when cast; clamp.
-        const int px = std::min(int(ok ? u : 0.0f), W - 1), py = std::min(int(ok ? v : 0.0f), H - 1);
-        pix[j] = ok ? uint32_t(py) * uint32_t(W) + uint32_t(px) : dummy;
-        kk[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
-        valid += ok;
+        for (int j = 0; j < cn; ++j) {
+          const Vec3f p = pts[c0 + j];
+          const float z = R[6] * p.x + R[7] * p.y + R[8] * p.z + t[2];
+          const float x = R[0] * p.x + R[1] * p.y + R[2] * p.z + t[0];
+          const float y = R[3] * p.x + R[4] * p.y + R[5] * p.z + t[1];
+          const float inv = 1.0f / z;
+          const float u = fx * x * inv + cx, v = fy * y * inv + cy;
+          // Comparisons are false for NaN, so non-finite points are culled.
+          const bool ok = (z > near) & (u >= 0.0f) & (u < fW) & (v >= 0.0f) & (v < fH);
+          // u < fW in float can still round to W when cast; clamp.
+          const int px = std::min(int(ok ? u : 0.0f), W - 1), py = std::min(int(ok ? v : 0.0f), H - 1);
+          pix[j] = ok ? uint32_t(py) * uint32_t(W) + uint32_t(px) : dummy;
+          kk[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
+          valid += ok;
+        }
+        culled += size_t(cn - valid);
+        for (int j = 0; j < cn; ++j) {
+          uint64_t& slot = keys[pix[j]];
+          slot = kk[j] < slot ? kk[j] : slot;
+        }
       }
-      culled += size_t(cn - valid);
-      for (int j = 0; j < cn; ++j) {
-        uint64_t& slot = keys[pix[j]];
-        slot = kk[j] < slot ? kk[j] : slot;
-      }
-    }
     }
 #pragma omp barrier
-    // Merge into out.key, each thread a band of rows.
+    // Merge into out.key, each thread a band of pixels.
     if (nt > 1) {
       const int64_t np = int64_t(W) * H, k0 = np * tid / nt, k1 = np * (tid + 1) / nt;
       uint64_t* dst = out.key.data.data();
