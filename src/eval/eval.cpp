@@ -249,18 +249,21 @@ EvalResult run_eval(const EvalOptions& opt) {
     es.reference_self_psnr = depth_psnr(v.ref_depth, v.ref_depth, v.far);
 
     Renderer r(sc);
-    std::vector<uint8_t> occ_pixel;
     auto render = [&](Method method, double param) -> const Frame& {
       RenderOptions o;
       o.method = method;
       o.param = param;
       o.fill = fo;
-      const Frame& f = r.render(v.cam, o);
-      occ_pixel.assign(f.mask.size(), 0);
+      return r.render(v.cam, o);
+    };
+    // The truth for the point on each pixel of the last render.
+    std::vector<uint8_t> occ_pixel;
+    auto truth_of_pixels = [&]() -> const std::vector<uint8_t>& {
       const auto& idx = r.points().index.data;
+      occ_pixel.assign(idx.size(), 0);
       for (size_t i = 0; i < idx.size(); ++i)
         if (idx[i] != kNoPoint) occ_pixel[i] = v.occluded[from[idx[i]]];
-      return f;
+      return occ_pixel;
     };
     say(std::string("scene ") + spec.name + " (" + spec.density + "): " + std::to_string(sc.size()) +
         " points, sweeping " +
@@ -269,7 +272,7 @@ EvalResult run_eval(const EvalOptions& opt) {
       const Frame& f = render(Method::None, NAN);
       es.none_psnr = depth_psnr(f.depth, v.ref_depth, v.far);
       es.mesh_psnr_none = depth_psnr(f.depth, v.mesh, v.far);
-      es.cls_none = classify(f.mask, occ_pixel);
+      es.cls_none = classify(f.mask, truth_of_pixels());
     }
     for (double p : R.fixed_params) es.fixed_psnr.push_back(depth_psnr(render(Method::Fixed, p).depth, v.ref_depth, v.far));
     for (double p : R.depth_params) es.depth_psnr.push_back(depth_psnr(render(Method::Depth, p).depth, v.ref_depth, v.far));
@@ -284,13 +287,13 @@ EvalResult run_eval(const EvalOptions& opt) {
     // Depth tuned for this scene, and density at the one fixed p'^.
     const Frame& fd = render(Method::Depth, R.depth_params[size_t(es.depth_peak)]);
     es.mesh_psnr_depth_best = depth_psnr(fd.depth, v.mesh, v.far);
-    es.cls_depth_best = classify(fd.mask, occ_pixel);
+    es.cls_depth_best = classify(fd.mask, truth_of_pixels());
     const Image<float> depth_best_d = fd.depth;
     const Image<Rgb8> depth_best_c = fd.color;
     const Frame& fn = render(Method::Density, opt.density_fixed * R.density_p0);
     es.density_fixed_psnr = depth_psnr(fn.depth, v.ref_depth, v.far);
     es.mesh_psnr_density_fixed = depth_psnr(fn.depth, v.mesh, v.far);
-    es.cls_density_fixed = classify(fn.mask, occ_pixel);
+    es.cls_density_fixed = classify(fn.mask, truth_of_pixels());
 
     // Crop where the two differ most in depth: reference | depth | density.
     const int t = std::max(16, std::min(R.width, R.height) / 8);
