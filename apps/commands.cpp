@@ -96,6 +96,7 @@ nlohmann::json stats_json(const RenderStats& s, const RenderOptions& o, const Ca
   j["options"] = {{"cell", o.density_cell},
                   {"background_sectors", o.fill.background_sectors},
                   {"median", o.median},
+                  {"e_cells", o.e_cells},
                   {"max_level", o.max_level},
                   {"fill_levels", o.fill.levels},
                   {"threads", thread_count()}};
@@ -354,6 +355,7 @@ int run_eval(const EvalArgs& a) {
   o.timing_frames = a.frames;
   o.plots = !a.no_plots;
   o.seed = a.seed;
+  o.e_cells = a.e_cells;
   if (!a.size.empty()) parse_size(a.size, o.width, o.height);
   Timer t;
   o.progress = [&t](const std::string& s) { std::fprintf(stderr, "[%6.1f s] %s\n", t.ms() / 1000, s.c_str()); };

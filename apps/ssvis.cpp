@@ -72,6 +72,11 @@ int main(int argc, char** argv) {
   gm->add_option("--e", r.options.e,
                  "density rule: front-point depth threshold, scene units")
       ->capture_default_str();
+  gm->add_option("--e-cells", r.options.e_cells,
+                 "density rule: front-point threshold in cell widths at the cell's nearest depth "
+                 "(scales with distance and resolution); 0 uses --e")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1000.0));
   gm->add_option("--cell", r.options.density_cell, "density rule: grid cell, pixels")
       ->capture_default_str();
   gm->add_flag("!--no-median", r.options.median, "density rule: skip the 3x3 median of levels");
@@ -144,6 +149,8 @@ int main(int argc, char** argv) {
   eval->add_option("--frames", ev.frames, "frames timed per method [30; quick 5]")->check(CLI::Range(1, 100000));
   eval->add_option("--seed", ev.seed, "scanner and sampling seed")->capture_default_str();
   eval->add_flag("--no-plots", ev.no_plots, "skip tools/plot_eval.py (python3-matplotlib)");
+  eval->add_option("--e-cells", ev.e_cells, "density rule: cell-relative front threshold (see render --help); 0: e = 0.04")
+      ->capture_default_str()->check(CLI::Range(0.0, 1000.0));
 
   cli::BenchArgs bn;
   int bench_threads = 0;

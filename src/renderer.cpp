@@ -51,6 +51,7 @@ void validate(const RenderOptions& o) {
     bad("--param must be a positive number");
   if (!(o.threshold >= 0 && o.threshold <= 2)) bad("--threshold must be in 0..2");
   if (!(o.e > 0 && std::isfinite(o.e))) bad("--e must be a positive number (scene units)");
+  if (!(o.e_cells >= 0 && std::isfinite(o.e_cells))) bad("--e-cells must be 0 or a positive number");
   if (o.density_cell < 1 || o.density_cell > 256) bad("--cell must be in 1..256 pixels");
   if (o.max_level < 0 || o.max_level > 12) bad("--max-level must be in 0..12");
   if (o.fill.levels < 0 || o.fill.levels > 16) bad("--fill-levels must be in 0..16");
@@ -140,6 +141,8 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
         DensityOptions d;
         d.p = st.param;
         d.e = o.e;
+        d.e_cells = o.e_cells;
+        d.focal = camera.fx;
         d.cell = o.density_cell;
         d.median = o.median;
         d.max_level = o.max_level;

@@ -197,6 +197,33 @@ TEST(LevelMap, DensityGridCountsOnlyFrontPoints) {
   EXPECT_EQ(lm.level.at(0, 0), 2);
 }
 
+TEST(LevelMap, DensityThresholdRelativeToTheCell) {
+  // The same cell as above, with e given in cell widths at zmin: one cell
+  // width at z = 1 with focal 16 is 16 / 16 = 1 scene unit, so e_cells = 0.02
+  // is e = 0.02 (only the z = 1 points) and e_cells = 0.05 is e = 0.05 (both
+  // front layers).
+  PointCloud c;
+  Camera cam = axis_camera(16, 16, 16);
+  add_plane(c, cam, 1.0, 2, 0, 0, 16, 8);
+  add_plane(c, cam, 1.03, 2, 1, 1, 16, 8);
+  add_plane(c, cam, 1.5, 1, 0, 8, 16, 16);
+  PointImage img;
+  project(c, cam, img);
+  DensityOptions o;
+  o.focal = 16;
+  DensityGrid g;
+  LevelMap lm;
+  o.e_cells = 0.02;
+  level_map_density(img, o, g, lm);
+  EXPECT_EQ(g.front_count.at(0, 0), 32u);
+  o.e_cells = 0.05;
+  level_map_density(img, o, g, lm);
+  EXPECT_EQ(g.front_count.at(0, 0), 64u);
+  o.e_cells = 0.6;  // e = 0.6 reaches the back plane too
+  level_map_density(img, o, g, lm);
+  EXPECT_EQ(g.front_count.at(0, 0), 64u + 128u);
+}
+
 TEST(LevelMap, DensityEmptyCellsHaveNoLevel) {
   PointCloud c;
   Camera cam = axis_camera(48, 16, 16);

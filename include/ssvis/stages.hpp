@@ -111,6 +111,11 @@ void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, doub
 struct DensityOptions {
   double p = kDefaultDensityP;  // p' (dimensionless: sqrt of front points per neighbourhood)
   double e = kDefaultFrontE;    // front-point threshold, scene units
+  // When > 0, the threshold scales with the cell instead: e = e_cells x the
+  // width of one cell at the cell's zmin (zmin x cell / focal), the depth
+  // range a 45-degree surface spans across the cell. Needs `focal`.
+  double e_cells = 0;
+  double focal = 0;             // pixels (fx), for e_cells
   int cell = 16;         // cell side, pixels
   bool median = true;    // 3x3 median over the cell levels
   int max_level = 7;

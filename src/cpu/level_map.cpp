@@ -80,7 +80,9 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
   g.front_count.resize(gw, gh, 0);
   g.sigma.resize(gw, gh, 0.0f);
   g.raw_level.resize(gw, gh, -1);
-  const float e = float(o.e);
+  const float e_fixed = float(o.e);
+  const bool relative = o.e_cells > 0 && o.focal > 0;
+  const float e_scale = relative ? float(o.e_cells * c / o.focal) : 0.0f;
 
 #pragma omp parallel for schedule(static)
   for (int cy = 0; cy < gh; ++cy) {
@@ -94,6 +96,7 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
           if (points.index.data[i] != kNoPoint) zmin = std::min(zmin, points.depth.data[i]);
         }
       if (zmin == inf) continue;  // empty cell: no level
+      const float e = relative ? e_scale * zmin : e_fixed;
       uint32_t count = 0;
       for (int y = y0; y < y1; ++y)
         for (int x = x0; x < x1; ++x) {

@@ -254,6 +254,8 @@ EvalResult run_eval(const EvalOptions& opt) {
       o.method = method;
       o.param = param;
       o.fill = fo;
+      o.e = opt.e;
+      o.e_cells = opt.e_cells;
       return r.render(v.cam, o);
     };
     // The truth for the point on each pixel of the last render.
@@ -421,6 +423,10 @@ EvalResult run_eval(const EvalOptions& opt) {
      << "  same pull-push (every pixel filled, no background test, as in the paper).\n"
      << "- **PSNR** of a depth map: 10 log10(1 / mean(((d - d_ref) / far)^2)) over all pixels, with\n"
      << "  `far` the farthest true surface in the view (A: " << fmt(views[0].far) << " m, B: " << fmt(views[1].far) << " m).\n"
+     << "- Density rule's front threshold: "
+     << (opt.e_cells > 0 ? fmtg(opt.e_cells) + " cell widths at the cell's nearest depth (`--e-cells`)"
+                         : "e = " + fmtg(opt.e) + " m (the paper's)")
+     << ".\n"
      << "- Parameters are normalized by the peak on A1, as in the paper: p^ = p / " << fmtg(R.depth_p0)
      << " (depth), p'^ = p' / " << fmtg(R.density_p0) << " (density).\n\n";
 
