@@ -51,7 +51,7 @@ struct EvalArgs {
   int frames = 0;          // timing frames; 0: 30 (quick 5)
   bool no_plots = false;
   uint64_t seed = 1;
-  double e_cells = 0;
+  double e_cells = kDefaultFrontECells;
 };
 int run_eval(const EvalArgs& a);
 

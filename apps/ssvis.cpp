@@ -70,7 +70,8 @@ int main(int argc, char** argv) {
                  "mean sector openness below which a point is occluded, 0..2")
       ->capture_default_str();
   gm->add_option("--e", r.options.e,
-                 "density rule: front-point depth threshold, scene units")
+                 "density rule: front-point depth threshold, scene units, used with --e-cells 0 "
+                 "(the paper's rule)")
       ->capture_default_str();
   gm->add_option("--e-cells", r.options.e_cells,
                  "density rule: front-point threshold in cell widths at the cell's nearest depth "
@@ -149,7 +150,7 @@ int main(int argc, char** argv) {
   eval->add_option("--frames", ev.frames, "frames timed per method [30; quick 5]")->check(CLI::Range(1, 100000));
   eval->add_option("--seed", ev.seed, "scanner and sampling seed")->capture_default_str();
   eval->add_flag("--no-plots", ev.no_plots, "skip tools/plot_eval.py (python3-matplotlib)");
-  eval->add_option("--e-cells", ev.e_cells, "density rule: cell-relative front threshold (see render --help); 0: e = 0.04")
+  eval->add_option("--e-cells", ev.e_cells, "density rule: cell-relative front threshold (see render --help); 0: the paper's e = 0.04")
       ->capture_default_str()->check(CLI::Range(0.0, 1000.0));
 
   cli::BenchArgs bn;

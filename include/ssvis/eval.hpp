@@ -61,7 +61,7 @@ struct EvalOptions {
   double eps = 0.005;            // truth: occluded when zp - zm > eps, scene units
   double density_fixed = 1.2;    // the normalized p'^ compared against tuned depth
   double e = kDefaultFrontE;     // density rule's front threshold, scene units
-  double e_cells = 0;            // density rule: > 0 uses the cell-relative front threshold
+  double e_cells = kDefaultFrontECells;  // density rule: cell-relative threshold; 0: use e
   bool plots = true;             // run tools/plot_eval.py when python3 + matplotlib exist
   std::string tools_dir;         // where plot_eval.py lives; empty: next to the binary's source
   std::function<void(const std::string&)> progress;  // one line per step; may be empty

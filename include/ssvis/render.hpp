@@ -44,7 +44,7 @@ struct RenderOptions {
   double param = std::numeric_limits<double>::quiet_NaN();  // NaN: default_param(method)
   double threshold = kDefaultThreshold; // 0 .. 1
   double e = kDefaultFrontE;            // density rule's front threshold, scene units
-  double e_cells = 0;                   // > 0: threshold in cell widths at zmin instead of e
+  double e_cells = kDefaultFrontECells; // > 0: threshold in cell widths at zmin; 0: use e
   int density_cell = 16;                // density grid cell, pixels
   bool median = true;                   // density rule's 3x3 median
   int max_level = 7;                    // largest neighbourhood level (3 * 2^7 = 384 px)
