@@ -14,6 +14,9 @@ add_compile_options(-Wall -Wextra)
 # scalar remainder must round alike, or results would depend on where a
 # thread's range or a chunk starts.
 add_compile_options(-ffp-contract=off)
+# sqrt never sets errno and no code traps on FP exceptions, so loops with
+# square roots and masked divisions vectorize. Results stay IEEE (no fast-math).
+add_compile_options(-fno-math-errno -fno-trapping-math)
 if(SSVIS_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)

@@ -35,7 +35,7 @@ struct Setup {
     batches = make_batches(cloud);
     cam = demo_view('A', 1024, 1024);
     project(cloud, cam, points, nullptr, &batches);
-    build_depth_pyramid(points, 8, pyramid);
+    build_depth_pyramid(points, cam, 8, pyramid);
     level_map_density(points, DensityOptions{}, grid, levels);
     estimate_occlusion(pyramid, levels, kDefaultThreshold, mask);
     pixel_albedo(cloud, points, AlbedoSource::Color, 0, 1, albedo);
@@ -57,7 +57,7 @@ BENCHMARK(BM_Project)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_Pyramid(benchmark::State& st) {
   Setup& s = setup();
-  for (auto _ : st) build_depth_pyramid(s.points, 8, s.pyramid);
+  for (auto _ : st) build_depth_pyramid(s.points, s.cam, 8, s.pyramid);
 }
 BENCHMARK(BM_Pyramid)->Unit(benchmark::kMillisecond)->UseRealTime();
 

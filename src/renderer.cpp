@@ -129,7 +129,7 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
     // 2. Min-depth pyramid, deep enough for the largest neighbourhood and
     //    for the depth rule's 8x8 smoothing.
     t = Timer();
-    build_depth_pyramid(points_, std::max(o.max_level, 3) + 1, pyramid_);
+    build_depth_pyramid(points_, camera, std::max(o.max_level, 3) + 1, pyramid_);
     st.ms_pyramid = t.ms();
 
     // 3. Neighbourhood level map, by the chosen rule.

@@ -110,13 +110,17 @@ TEST(Pyramid, KeepsTheNearestChild) {
   PointImage img;
   project(c, cam, img);
   DepthPyramid pyr;
-  build_depth_pyramid(img, 3, pyr);
+  build_depth_pyramid(img, cam, 3, pyr);
   ASSERT_EQ(pyr.levels(), 3);
   EXPECT_EQ(pyr.z[1].width, 2);
   EXPECT_FLOAT_EQ(pyr.z[1].at(0, 0), 1.0f);
   EXPECT_FLOAT_EQ(pyr.z[1].at(1, 0), 2.0f);
   EXPECT_FLOAT_EQ(pyr.z[2].at(0, 0), 1.0f);
-  EXPECT_FLOAT_EQ(pyr.pos[2].at(0, 0).x, c.positions[5].x);
+  // The texel keeps pixel (1, 1)'s point; its position is rebuilt from that
+  // pixel's centre at depth 1 (where add_plane put it).
+  EXPECT_EQ(pyr.src[2].at(0, 0), (1u << 16) | 1u);
+  EXPECT_FLOAT_EQ(pyr.position(2, 0, 0).x, c.positions[5].x);
+  EXPECT_FLOAT_EQ(pyr.position(2, 0, 0).z, 1.0f);
 }
 
 TEST(Pyramid, OddSizesAndEmptyBlocks) {
@@ -126,7 +130,7 @@ TEST(Pyramid, OddSizesAndEmptyBlocks) {
   PointImage img;
   project(c, cam, img);
   DepthPyramid pyr;
-  build_depth_pyramid(img, 3, pyr);
+  build_depth_pyramid(img, cam, 3, pyr);
   EXPECT_EQ(pyr.z[1].width, 3);
   EXPECT_EQ(pyr.z[1].height, 2);
   EXPECT_FLOAT_EQ(pyr.z[1].at(2, 1), 2.0f);
@@ -168,7 +172,7 @@ TEST(LevelMap, DepthRuleIsPOverZ) {
   PointImage img;
   project(c, cam, img);
   DepthPyramid pyr;
-  build_depth_pyramid(img, 4, pyr);
+  build_depth_pyramid(img, cam, 4, pyr);
   LevelMap lm;
   level_map_depth(img, pyr, 48, 7, lm);
   EXPECT_EQ(lm.level.at(3, 3), 3);
@@ -355,7 +359,7 @@ TEST(Occlusion, BackgroundIsNotTested) {
   PointImage img;
   project(c, cam, img);
   DepthPyramid pyr;
-  build_depth_pyramid(img, 4, pyr);
+  build_depth_pyramid(img, cam, 4, pyr);
   LevelMap lm;
   level_map_fixed(img, 3, lm);
   OcclusionMask m;
@@ -381,7 +385,7 @@ TEST(Occlusion, IsolatedPointBehindACrossIsRemovedOnlyWhenSurrounded) {
     PointImage img;
     project(c, cam, img);
     DepthPyramid pyr;
-    build_depth_pyramid(img, 1, pyr);
+    build_depth_pyramid(img, cam, 1, pyr);
     LevelMap lm;
     level_map_fixed(img, 0, lm);
     OcclusionMask m;

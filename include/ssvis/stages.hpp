@@ -39,8 +39,6 @@ struct PointImage {
   Image<float> depth;       // view-space z of the winning point, 0 where none
   Image<uint32_t> index;    // its index in the cloud, kNoPoint where none
   std::vector<Image<uint64_t>> thread_keys;  // scratch: a key buffer per extra thread
-  Image<Vec3f> position;    // camera-space position (x right, y down, z forward) of
-                            // the pixel centre at the point's depth
 };
 
 struct ProjectStats {
@@ -68,14 +66,29 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
 // Level 0 is the point image; each texel of level k+1 keeps the child of its
 // 2x2 block (of level k) with the smallest depth: conservative toward the
 // front surface (Bouchiba et al. 2018). Level k has ceil(W / 2^k) columns.
+// A texel records which level-0 pixel its point came from; the point's
+// camera-space position (x right, y down, z forward) is rebuilt from that
+// pixel's centre and the depth, within half a pixel of the point's own.
 struct DepthPyramid {
-  std::vector<Image<float>> z;    // depth; +infinity where the block is empty
-  std::vector<Image<Vec3f>> pos;  // camera-space position of that point
+  std::vector<Image<float>> z;       // depth; +infinity where the block is empty
+  std::vector<Image<uint32_t>> src;  // level-0 pixel of that point: y << 16 | x
+  float cx = 0, cy = 0, inv_fx = 1, inv_fy = 1;  // the camera's, to rebuild positions
   int levels() const { return int(z.size()); }
+  Vec3f position(int level, int x, int y) const {
+    const size_t i = size_t(y) * size_t(z[size_t(level)].width) + size_t(x);
+    return position_of(src[size_t(level)].data[i], z[size_t(level)].data[i]);
+  }
+  Vec3f position_of(uint32_t source, float depth) const {
+    // (x + 0.5 - cx) written as x - (cx - 0.5), as the occlusion loop does.
+    return Vec3f{(float(source & 0xffffu) - (cx - 0.5f)) * inv_fx * depth,
+                 (float(source >> 16) - (cy - 0.5f)) * inv_fy * depth, depth};
+  }
 };
 
-// Builds levels 0 .. levels-1 (levels >= 1).
-void build_depth_pyramid(const PointImage& points, int levels, DepthPyramid& out);
+// Builds levels 0 .. levels-1 (levels >= 1) for the camera the points were
+// projected with.
+void build_depth_pyramid(const PointImage& points, const Camera& camera, int levels,
+                         DepthPyramid& out);
 
 // ---- 3. neighbourhood level map (src/cpu/level_map.cpp) --------------------
 

@@ -21,6 +21,10 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
   out.code.resize(W, H, kMaskEmpty);
   const int top = pyr.levels() - 1;
   const float thr8 = float(threshold * 8.0);
+  // Positions are rebuilt from a texel's source pixel and depth (see
+  // DepthPyramid::position_of), with the camera's constants held locally so
+  // the loops below keep them in registers.
+  const float pcx = pyr.cx - 0.5f, pcy = pyr.cy - 0.5f, ifx = pyr.inv_fx, ify = pyr.inv_fy;
   size_t removed = 0, kept = 0;
 
 #pragma omp parallel for schedule(dynamic, 8) reduction(+ : removed, kept)
@@ -28,31 +32,35 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
     for (int x = 0; x < W; ++x) {
       const size_t i = size_t(y) * size_t(W) + size_t(x);
       if (!(z0.data[i] < INFINITY)) continue;  // background: not tested
-      const Vec3f p = pyr.pos[0].data[i];
+      const Vec3f p = pyr.position_of(pyr.src[0].data[i], z0.data[i]);
       const float il = 1.0f / std::sqrt(p.x * p.x + p.y * p.y + p.z * p.z);
       const float ex = -p.x * il, ey = -p.y * il, ez = -p.z * il;  // toward the eye
       float sector[8] = {1, 1, 1, 1, 1, 1, 1, 1};
       const int l = std::min(int(levels.level.data[i]), top);
       for (int k = 0; k <= l; ++k) {
         const Image<float>& zk = pyr.z[size_t(k)];
-        const Image<Vec3f>& pk = pyr.pos[size_t(k)];
+        const Image<uint32_t>& sk = pyr.src[size_t(k)];
         const int cx = x >> k, cy = y >> k, w = zk.width;
         if (cx >= 1 && cy >= 1 && cx + 1 < w && cy + 1 < zk.height) {
           // All 8 cells inside: a branch-free pass over the sectors, which
           // the compiler vectorizes.
           const float* zp = zk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
-          const Vec3f* pp = pk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
+          const uint32_t* sp = sk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
+          float open[8];
 #pragma omp simd
           for (int s = 0; s < 8; ++s) {
-            const ptrdiff_t o = ptrdiff_t(kDy[s]) * w + kDx[s];
-            const Vec3f q = pp[o];
-            const float dx = q.x - p.x, dy = q.y - p.y, dz = q.z - p.z;
+            const int o = kDy[s] * w + kDx[s];
+            const uint32_t sq = sp[o];
+            const float zq = zp[o];
+            const float dx = (float(int32_t(sq & 0xffffu)) - pcx) * ifx * zq - p.x;
+            const float dy = (float(int32_t(sq >> 16)) - pcy) * ify * zq - p.y;
+            const float dz = zq - p.z;
             const float d2 = dx * dx + dy * dy + dz * dz;
-            const float open = 1.0f - (dx * ex + dy * ey + dz * ez) / std::sqrt(d2);
+            const float op = 1.0f - (dx * ex + dy * ey + dz * ez) / std::sqrt(d2);
             // An empty cell (+inf) or the same point (d2 = 0) leaves it open.
-            const bool valid = (zp[o] < INFINITY) & (d2 > 0);
-            sector[s] = std::min(sector[s], valid ? open : 1.0f);
+            open[s] = (zq < INFINITY) & (d2 > 0) ? op : 1.0f;
           }
+          for (int s = 0; s < 8; ++s) sector[s] = open[s] < sector[s] ? open[s] : sector[s];
           continue;
         }
         for (int s = 0; s < 8; ++s) {
@@ -60,7 +68,7 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
           if (nx < 0 || ny < 0 || nx >= zk.width || ny >= zk.height) continue;
           const size_t j = size_t(ny) * size_t(zk.width) + size_t(nx);
           if (!(zk.data[j] < INFINITY)) continue;
-          const Vec3f q = pk.data[j];
+          const Vec3f q = pyr.position_of(sk.data[j], zk.data[j]);
           const float dx = q.x - p.x, dy = q.y - p.y, dz = q.z - p.z;
           const float d2 = dx * dx + dy * dy + dz * dz;
           if (!(d2 > 0)) continue;  // the same point: no direction

@@ -154,31 +154,24 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   out.key.data.back() = UINT64_MAX;  // the culled points' slot holds no point
   const uint64_t* keys = out.key.data.data();
 
-  // Resolve keys into depth, index and camera-space position. The position
-  // is rebuilt from the pixel centre and the depth (no fetch of the point:
-  // that would be a cache miss per pixel); it is within half a pixel of the
-  // point's own. Every pixel is written, so the images need no clearing.
+  // Resolve keys into depth and index. Every pixel is written, so the
+  // images need no clearing.
   out.depth.reshape(W, H);
   out.index.reshape(W, H);
-  out.position.reshape(W, H);
   size_t pixels = 0;
-  const float ifx = 1.0f / fx, ify = 1.0f / fy;
 #pragma omp parallel for schedule(static) reduction(+ : pixels)
   for (int y = 0; y < H; ++y) {
     const size_t row = size_t(y) * size_t(W);
-    const float vy = (float(y) + 0.5f - cy) * ify;
     for (int x = 0; x < W; ++x) {
       const uint64_t key = keys[row + size_t(x)];
       if (key == UINT64_MAX) {
         out.depth.data[row + size_t(x)] = 0.0f;
         out.index.data[row + size_t(x)] = kNoPoint;
-        out.position.data[row + size_t(x)] = Vec3f{};
         continue;
       }
       const float z = std::bit_cast<float>(uint32_t(key >> 32));
       out.depth.data[row + size_t(x)] = z;
       out.index.data[row + size_t(x)] = uint32_t(key);
-      out.position.data[row + size_t(x)] = Vec3f{(float(x) + 0.5f - cx) * ifx * z, vy * z, z};
       ++pixels;
     }
   }

@@ -7,35 +7,40 @@
 
 namespace ssvis {
 
-void build_depth_pyramid(const PointImage& points, int levels, DepthPyramid& out) {
+void build_depth_pyramid(const PointImage& points, const Camera& camera, int levels,
+                         DepthPyramid& out) {
   if (levels < 1) levels = 1;
   const float inf = std::numeric_limits<float>::infinity();
   out.z.resize(size_t(levels));
-  out.pos.resize(size_t(levels));
+  out.src.resize(size_t(levels));
+  out.cx = float(camera.cx);
+  out.cy = float(camera.cy);
+  out.inv_fx = float(1.0 / camera.fx);
+  out.inv_fy = float(1.0 / camera.fy);
   const int W = points.depth.width, H = points.depth.height;
   // Every texel is written by its loop: reshape, no clearing.
   out.z[0].reshape(W, H);
-  out.pos[0].reshape(W, H);
-  const int64_t n = int64_t(W) * H;
+  out.src[0].reshape(W, H);
 #pragma omp parallel for schedule(static)
-  for (int64_t i = 0; i < n; ++i) {
-    const bool has = points.index.data[i] != kNoPoint;
-    out.z[0].data[i] = has ? points.depth.data[i] : inf;
-    out.pos[0].data[i] = points.position.data[i];
-  }
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const size_t i = size_t(y) * size_t(W) + size_t(x);
+      out.z[0].data[i] = points.index.data[i] != kNoPoint ? points.depth.data[i] : inf;
+      out.src[0].data[i] = uint32_t(y) << 16 | uint32_t(x);
+    }
   for (int k = 1; k < levels; ++k) {
-    const Image<float>& cz = out.z[k - 1];
-    const Image<Vec3f>& cp = out.pos[k - 1];
+    const Image<float>& cz = out.z[size_t(k - 1)];
+    const Image<uint32_t>& cs = out.src[size_t(k - 1)];
     const int w = (cz.width + 1) / 2, h = (cz.height + 1) / 2;
-    out.z[k].reshape(w, h);
-    out.pos[k].reshape(w, h);
-    Image<float>& z = out.z[k];
-    Image<Vec3f>& p = out.pos[k];
+    out.z[size_t(k)].reshape(w, h);
+    out.src[size_t(k)].reshape(w, h);
+    Image<float>& z = out.z[size_t(k)];
+    Image<uint32_t>& sr = out.src[size_t(k)];
 #pragma omp parallel for schedule(static)
     for (int y = 0; y < h; ++y) {
       for (int x = 0; x < w; ++x) {
         float best = inf;
-        int bx = -1, by = -1;
+        uint32_t from = cs.at(2 * x, 2 * y);
         // Children in a fixed order; ties keep the first, so the result is
         // deterministic.
         for (int dy = 0; dy < 2; ++dy) {
@@ -45,11 +50,11 @@ void build_depth_pyramid(const PointImage& points, int levels, DepthPyramid& out
             const int xx = 2 * x + dx;
             if (xx >= cz.width) break;
             const float v = cz.at(xx, yy);
-            if (v < best) best = v, bx = xx, by = yy;
+            if (v < best) best = v, from = cs.at(xx, yy);
           }
         }
         z.at(x, y) = best;
-        p.at(x, y) = bx >= 0 ? cp.at(bx, by) : Vec3f{};
+        sr.at(x, y) = from;
       }
     }
   }
