@@ -516,6 +516,61 @@ TEST(Fill, BackgroundStaysEmptyHolesAreFilled) {
   EXPECT_GT(out.weight.at(10, 10), 0.0f);
 }
 
+TEST(Fill, BackgroundTestMatchesABruteForceOne) {
+  // Random sparse points in the left part of a 70x45 image (so both holes
+  // and background occur): the fill's background decision for every empty
+  // pixel equals a direct count of closed sectors.
+  std::mt19937 rng(9);
+  const Camera cam = axis_camera(70, 45, 50);
+  PointCloud c;
+  for (int i = 0; i < 700; ++i) {
+    const int x = int(rng() % 22), y = int(rng() % 45);
+    add_plane(c, cam, 2.0, 1, x, y, x + 1, y + 1);
+  }
+  FillRun f(c, cam);
+  for (int levels : {0, 1, 4})
+    for (int sectors : {3, 7}) {
+  FillOptions o;
+  o.background_levels = levels;
+  o.background_sectors = sectors;
+  f.run(o);
+  SCOPED_TRACE("levels " + std::to_string(levels) + ", sectors " + std::to_string(sectors));
+  const int top = std::min(o.background_levels, int(f.scratch.w.size()) - 1);
+  auto occupied = [&](int k, int cx, int cy) {  // any point in the 2^k block
+    for (int y = cy << k; y < std::min(45, (cy + 1) << k); ++y)
+      for (int x = cx << k; x < std::min(70, (cx + 1) << k); ++x)
+        if (f.mask.code.at(x, y) != kMaskEmpty) return true;
+    return false;
+  };
+  const int dx[8] = {-1, 0, 1, 1, 1, 0, -1, -1}, dy[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
+  size_t background = 0, empty = 0;
+  for (int y = 0; y < 45; ++y)
+    for (int x = 0; x < 70; ++x) {
+      if (f.mask.code.at(x, y) != kMaskEmpty) continue;
+      ++empty;
+      const int tw = (70 + (1 << top) - 1) >> top, th = (45 + (1 << top) - 1) >> top;
+      int inside = 0, closed = 0;
+      for (int d = 0; d < 8; ++d) {
+        const int tx = (x >> top) + dx[d], ty = (y >> top) + dy[d];
+        if (tx < 0 || ty < 0 || tx >= tw || ty >= th) continue;
+        ++inside;
+        bool cl = false;
+        for (int k = 0; k <= top && !cl; ++k) {
+          const int w = (70 + (1 << k) - 1) >> k, h = (45 + (1 << k) - 1) >> k;
+          const int nx = (x >> k) + dx[d], ny = (y >> k) + dy[d];
+          cl = nx >= 0 && ny >= 0 && nx < w && ny < h && occupied(k, nx, ny);
+        }
+        closed += cl;
+      }
+      const bool expect_bg = 8 * closed < o.background_sectors * inside;
+      background += expect_bg;
+      ASSERT_EQ(f.scratch.background.at(x, y) != 0, expect_bg) << x << "," << y;
+    }
+  EXPECT_GT(background, 100u);
+  EXPECT_LT(background, empty) << "holes occur too";
+    }
+}
+
 // ---- shade
 
 TEST(Shade, EdlDarkensTheFarSideOfAStepOnly) {

@@ -99,17 +99,36 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
     for (int k = 0; k <= top; ++k) {
       const Image<uint8_t>& o = s.occupied[size_t(k)];
       Image<uint8_t>& nb = s.neighbours[size_t(k)];
-      nb.reshape(o.width, o.height);
-#pragma omp parallel for schedule(static)
-      for (int y = 0; y < o.height; ++y)
-        for (int x = 0; x < o.width; ++x) {
-          uint8_t bits = 0;
-          for (int d = 0; d < 8; ++d) {
-            const int nx = x + kDx[d], ny = y + kDy[d];
-            if (nx >= 0 && ny >= 0 && nx < o.width && ny < o.height && o.at(nx, ny)) bits |= uint8_t(1u << d);
-          }
-          nb.at(x, y) = bits;
+      const int ow = o.width, oh = o.height;
+      nb.reshape(ow, oh);
+      // Cells at the edge, with bounds checks.
+      auto edge_cell = [&](int x, int y) {
+        uint8_t bits = 0;
+        for (int d = 0; d < 8; ++d) {
+          const int nx = x + kDx[d], ny = y + kDy[d];
+          if (nx >= 0 && ny >= 0 && nx < ow && ny < oh && o.at(nx, ny)) bits |= uint8_t(1u << d);
         }
+        nb.at(x, y) = bits;
+      };
+#pragma omp parallel for schedule(static)
+      for (int y = 0; y < oh; ++y) {
+        if (y == 0 || y == oh - 1 || ow < 3) {
+          for (int x = 0; x < ow; ++x) edge_cell(x, y);
+          continue;
+        }
+        edge_cell(0, y);
+        edge_cell(ow - 1, y);
+        // Inside: the 8 neighbours' 0/1 bytes shifted into place (bit d =
+        // sector d: (-1,-1) (0,-1) (1,-1) (1,0) (1,1) (0,1) (-1,1) (-1,0)).
+        const uint8_t* up = &o.at(0, y - 1);
+        const uint8_t* mid = &o.at(0, y);
+        const uint8_t* dn = &o.at(0, y + 1);
+        uint8_t* out = &nb.at(0, y);
+#pragma omp simd
+        for (int x = 1; x < ow - 1; ++x)
+          out[x] = uint8_t(up[x - 1] | up[x] << 1 | up[x + 1] << 2 | mid[x + 1] << 3 | dn[x + 1] << 4 |
+                           dn[x] << 5 | dn[x - 1] << 6 | mid[x - 1] << 7);
+      }
     }
     const Image<uint8_t>& ot = s.occupied[size_t(top)];
 #pragma omp parallel for schedule(static)
@@ -127,8 +146,7 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
         if (ty == 0) inside &= ~0x07u;                  // 0, 1, 2 (up)
         if (ty == ot.height - 1) inside &= ~0x70u;      // 4, 5, 6 (down)
         unsigned closed = 0;
-        for (int k = 0; k <= top && (closed & inside) != inside; ++k)
-          closed |= s.neighbours[size_t(k)].at(x >> k, y >> k);
+        for (int k = 0; k <= top; ++k) closed |= s.neighbours[size_t(k)].at(x >> k, y >> k);
         closed &= inside;
         if (8 * std::popcount(closed) < options.background_sectors * std::popcount(inside))
           s.background.data[i] = 1;
