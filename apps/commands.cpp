@@ -191,7 +191,7 @@ int run_render(const RenderArgs& a) {
   if (!a.quiet)
     std::cerr << "loaded " << a.inputs[0] << (a.inputs.size() > 1 ? " and " + std::to_string(a.inputs.size() - 1) + " more" : std::string()) << ": " << cloud.size() << " points in "
               << int(load_timer.ms()) << " ms\n";
-  if (cams.empty()) cams.push_back(frame_cloud(cloud, a.camera.width, a.camera.height));
+  if (cams.empty()) cams.push_back(frame_cloud(cloud, a.camera.width, a.camera.height, a.camera.up));
   if (!a.save_camera.empty()) write_cameras(a.save_camera, cams);
 
   Renderer renderer(cloud);

@@ -56,7 +56,7 @@ int main(int argc, char** argv) {
                    "Open3D PinholeCameraParameters or PinholeCameraTrajectory JSON");
   gcam->add_option("--eye", eye, "camera centre x,y,z (world units)");
   gcam->add_option("--target", target, "point looked at x,y,z");
-  gcam->add_option("--up", up, "up direction x,y,z")->capture_default_str();
+  gcam->add_option("--up", up, "up direction x,y,z (also for the default camera)")->capture_default_str();
   gcam->add_option("--fov", r.camera.fov, "vertical field of view, degrees")->capture_default_str();
   gcam->add_option("--size", size, "image size WxH for --eye and the default camera [1024x1024]");
   auto* gm = render->add_option_group("Occlusion");

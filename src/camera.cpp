@@ -65,7 +65,7 @@ Camera look_at(const Vec3d& eye, const Vec3d& target, const Vec3d& up, double fo
   return cam;
 }
 
-Camera frame_cloud(const PointCloud& cloud, int width, int height) {
+Camera frame_cloud(const PointCloud& cloud, int width, int height, const Vec3d& up_in) {
   Bounds b = cloud.bounds();
   Vec3d c{(b.min[0] + b.max[0]) / 2, (b.min[1] + b.max[1]) / 2, (b.min[2] + b.max[2]) / 2};
   double radius = 0.5 * norm(sub(b.max, b.min));
@@ -74,9 +74,21 @@ Camera frame_cloud(const PointCloud& cloud, int width, int height) {
   const double ty = std::tan(0.5 * fov_y * kPi / 180), tx = ty * width / double(height);
   // Look at the centre from the -y, +z side; then move back until all eight
   // corners of the bounds are inside the frustum (with a 5% margin).
+  const double ul = norm(up_in);
+  if (!(ul > 0) || !std::isfinite(ul)) fail_usage("the up vector is zero");
+  const Vec3d up{up_in[0] / ul, up_in[1] / ul, up_in[2] / ul};
+  // A horizontal direction: -y made perpendicular to up (or -z when up is
+  // close to y).
+  Vec3d ref{0, -1, 0};
+  if (std::abs(dot(ref, up)) > 0.9) ref = {0, 0, -1};
+  const double ru = dot(ref, up);
+  Vec3d side{ref[0] - ru * up[0], ref[1] - ru * up[1], ref[2] - ru * up[2]};
+  const double sl = norm(side);
+  side = {side[0] / sl, side[1] / sl, side[2] / sl};
   const double el = 30 * kPi / 180;
-  const Vec3d dir{0, -std::cos(el), std::sin(el)};  // from the centre toward the eye
-  Camera probe = look_at({c[0] + dir[0], c[1] + dir[1], c[2] + dir[2]}, c, {0, 0, 1}, fov_y, width, height);
+  const Vec3d dir{std::cos(el) * side[0] + std::sin(el) * up[0], std::cos(el) * side[1] + std::sin(el) * up[1],
+                  std::cos(el) * side[2] + std::sin(el) * up[2]};  // from the centre toward the eye
+  Camera probe = look_at({c[0] + dir[0], c[1] + dir[1], c[2] + dir[2]}, c, up, fov_y, width, height);
   const Mat4d& m = probe.world_to_camera;
   double dist = 0;
   for (int k = 0; k < 8; ++k) {
@@ -91,7 +103,7 @@ Camera frame_cloud(const PointCloud& cloud, int width, int height) {
   }
   dist = std::max(dist, 1e-3 * radius);
   const Vec3d eye{c[0] + dist * dir[0], c[1] + dist * dir[1], c[2] + dist * dir[2]};
-  Camera cam = look_at(eye, c, {0, 0, 1}, fov_y, width, height);
+  Camera cam = look_at(eye, c, up, fov_y, width, height);
   cam.near = std::max(1e-6, dist * 1e-4);
   return cam;
 }

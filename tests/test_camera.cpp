@@ -67,6 +67,23 @@ TEST(Camera, FrameCloudSeesEveryPoint) {
   }
 }
 
+TEST(Camera, FrameCloudFollowsUp) {
+  // A cloud that is tall along y: with up = +y the point at the top of the
+  // cloud is above the centre in the image, and every point is in view.
+  PointCloud c;
+  for (int i = 0; i <= 10; ++i) c.positions.push_back({0.1f * float(i % 2), float(i), 0.2f * float(i % 3)});
+  const Camera cam = frame_cloud(c, 200, 300, {0, 1, 0});
+  double u, v, z, ut, vt, zt;
+  ASSERT_TRUE(to_pixel(cam, {0.05, 5, 0.2}, u, v, z));
+  ASSERT_TRUE(to_pixel(cam, {0.05, 10, 0.2}, ut, vt, zt));
+  EXPECT_LT(vt, v) << "y is up in the image";
+  PointImage img;
+  ProjectStats st;
+  project(c, cam, img, &st);
+  EXPECT_EQ(st.culled, 0u);
+  EXPECT_THROW(frame_cloud(c, 10, 10, {0, 0, 0}), Error);
+}
+
 TEST(Camera, Open3DJsonRoundTripAndConventions) {
   const std::string d = temp_dir("camera");
   // Open3D's own example: a 640x480 camera with cx = 319.5 (pixel centres at

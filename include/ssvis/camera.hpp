@@ -41,10 +41,10 @@ Camera look_at(const Vec3d& eye, const Vec3d& target, const Vec3d& up, double fo
                int width, int height);
 
 // A camera that frames the whole cloud: looking at the centre of its bounds
-// from the -y, +z side, 30 degrees above the horizon (z up assumed), 60
+// from 30 degrees above the horizon (for `up` = +z: from the -y side), 60
 // degree vertical fov, just far enough that every corner of the bounds is
-// in view with a 5% margin.
-Camera frame_cloud(const PointCloud& cloud, int width, int height);
+// in view with a 5% margin. Throws Error(Usage) for a zero `up`.
+Camera frame_cloud(const PointCloud& cloud, int width, int height, const Vec3d& up = {0, 0, 1});
 
 // Reads Open3D JSON: a PinholeCameraParameters object (one camera) or a
 // PinholeCameraTrajectory (its "parameters" list). Throws Error(Input).
