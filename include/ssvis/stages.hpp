@@ -126,7 +126,9 @@ struct DensityOptions {
   double e = kDefaultFrontE;    // front-point threshold, scene units
   // When > 0, the threshold scales with the cell instead: e = e_cells x the
   // width of one cell at the cell's zmin (zmin x cell / focal), the depth
-  // range a 45-degree surface spans across the cell. Needs `focal`.
+  // range a 45-degree surface spans across the cell. Needs `focal`. 0 here
+  // (the paper's fixed e); the Renderer passes RenderOptions::e_cells, whose
+  // default is kDefaultFrontECells.
   double e_cells = 0;
   double focal = 0;             // pixels (fx), for e_cells
   int cell = 16;         // cell side, pixels
