@@ -175,7 +175,8 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   shade(filled_, so, log_depth_, frame_.color);
   st.ms_shade = t.ms();
 
-  // The frame's other outputs are views of the stage results.
+  // The frame keeps copies of the stage results it reports (storage reused
+  // across frames; a copy of a Frame stays valid after the next render).
   frame_.depth = filled_.depth;
   frame_.point_depth = points_.depth;
   frame_.mask = mask_.code;

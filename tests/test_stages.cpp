@@ -179,15 +179,27 @@ TEST(LevelMap, DepthRuleIsPOverZ) {
   EXPECT_EQ(lm.level.at(20, 3), 2);
 }
 
-TEST(LevelMap, DensityGridCountsOnlyFrontPoints) {
-  // One 16x16 cell: 64 points at z = 1 (every 2nd pixel in a 16x8 half)...
+namespace {
+
+// One 16x16 cell seen by a 16x16 camera of focal 16: 32 points at z = 1 and
+// 32 at z = 1.03 in the top half (every 2nd pixel), 128 points at z = 1.5 in
+// the bottom half.
+PointImage three_layer_cell() {
   PointCloud c;
-  Camera cam = axis_camera(16, 16, 16);
-  add_plane(c, cam, 1.0, 2, 0, 0, 16, 8);     // 8 x 4 = 32 front points
-  add_plane(c, cam, 1.03, 2, 1, 1, 16, 8);    // 32 more within e = 0.04
-  add_plane(c, cam, 1.5, 1, 0, 8, 16, 16);    // 128 back points
+  const Camera cam = axis_camera(16, 16, 16);
+  add_plane(c, cam, 1.0, 2, 0, 0, 16, 8);
+  add_plane(c, cam, 1.03, 2, 1, 1, 16, 8);
+  add_plane(c, cam, 1.5, 1, 0, 8, 16, 16);
   PointImage img;
   project(c, cam, img);
+  return img;
+}
+
+}  // namespace
+
+TEST(LevelMap, DensityGridCountsOnlyFrontPoints) {
+  // With e = 0.04 both top layers are front points (64), the back plane not.
+  const PointImage img = three_layer_cell();
   DensityOptions o;
   DensityGrid g;
   LevelMap lm;
@@ -206,13 +218,7 @@ TEST(LevelMap, DensityThresholdRelativeToTheCell) {
   // width at z = 1 with focal 16 is 16 / 16 = 1 scene unit, so e_cells = 0.02
   // is e = 0.02 (only the z = 1 points) and e_cells = 0.05 is e = 0.05 (both
   // front layers).
-  PointCloud c;
-  Camera cam = axis_camera(16, 16, 16);
-  add_plane(c, cam, 1.0, 2, 0, 0, 16, 8);
-  add_plane(c, cam, 1.03, 2, 1, 1, 16, 8);
-  add_plane(c, cam, 1.5, 1, 0, 8, 16, 16);
-  PointImage img;
-  project(c, cam, img);
+  const PointImage img = three_layer_cell();
   DensityOptions o;
   o.focal = 16;
   DensityGrid g;
@@ -352,18 +358,28 @@ TEST(Occlusion, SinglePlaneKeepsItsPointsUnderDensityDefaults) {
   }
 }
 
+namespace {
+
+// Projects `c` and runs the occlusion test at one fixed level.
+OcclusionMask occlude_at_level(const PointCloud& c, const Camera& cam, int level) {
+  PointImage img;
+  project(c, cam, img);
+  DepthPyramid pyr;
+  build_depth_pyramid(img, cam, level + 1, pyr);
+  LevelMap lm;
+  level_map_fixed(img, level, lm);
+  OcclusionMask m;
+  estimate_occlusion(pyr, lm, 0.12, m);
+  return m;
+}
+
+}  // namespace
+
 TEST(Occlusion, BackgroundIsNotTested) {
   PointCloud c;
   const Camera cam = axis_camera(32, 32, 32);
   add_plane(c, cam, 2.0, 1, 8, 8, 24, 24);
-  PointImage img;
-  project(c, cam, img);
-  DepthPyramid pyr;
-  build_depth_pyramid(img, cam, 4, pyr);
-  LevelMap lm;
-  level_map_fixed(img, 3, lm);
-  OcclusionMask m;
-  estimate_occlusion(pyr, lm, 0.12, m);
+  const OcclusionMask m = occlude_at_level(c, cam, 3);
   EXPECT_EQ(m.code.at(0, 0), kMaskEmpty);
   EXPECT_EQ(m.code.at(16, 16), kMaskKept);
   EXPECT_EQ(m.removed + m.kept, 16u * 16u);
@@ -382,14 +398,7 @@ TEST(Occlusion, IsolatedPointBehindACrossIsRemovedOnlyWhenSurrounded) {
         if (!dx && !dy) continue;
         add_plane(c, cam, n++ < nearer ? 2.0 : 4.0, 1, 4 + dx, 4 + dy, 5 + dx, 5 + dy);
       }
-    PointImage img;
-    project(c, cam, img);
-    DepthPyramid pyr;
-    build_depth_pyramid(img, cam, 1, pyr);
-    LevelMap lm;
-    level_map_fixed(img, 0, lm);
-    OcclusionMask m;
-    estimate_occlusion(pyr, lm, 0.12, m);
+    const OcclusionMask m = occlude_at_level(c, cam, 0);
     EXPECT_EQ(m.code.at(4, 4), nearer == 8 ? kMaskRemoved : kMaskKept) << nearer << " nearer";
   }
 }

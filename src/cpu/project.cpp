@@ -9,9 +9,6 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
-#include <cstring>
-
-#include "ssvis/timer.hpp"
 #include "ssvis/stages.hpp"
 
 namespace ssvis {
