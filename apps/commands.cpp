@@ -187,7 +187,11 @@ int run_render(const RenderArgs& a) {
 
   Timer load_timer;
   PointCloud cloud = read_clouds(a.inputs);
-  sort_morton(cloud);  // coherent order: faster projection
+  // A coherent point order speeds the projection up by a few ms a frame at
+  // 10M points, but the sort costs about 1.4 s there: worth it only for
+  // long runs.
+  const size_t frames = std::max<size_t>(1, cams.size()) * params.size() * size_t(std::max(1, a.repeat));
+  if (frames >= 64) sort_morton(cloud);
   if (!a.quiet)
     std::cerr << "loaded " << a.inputs[0] << (a.inputs.size() > 1 ? " and " + std::to_string(a.inputs.size() - 1) + " more" : std::string()) << ": " << cloud.size() << " points in "
               << int(load_timer.ms()) << " ms\n";
@@ -280,8 +284,7 @@ int run_demo(const DemoArgs& a) {
   ScanOptions so;
   so.points = a.points;
   so.seed = a.seed;
-  PointCloud cloud = scan_scene(scene, so);
-  sort_morton(cloud);
+  const PointCloud cloud = scan_scene(scene, so);  // scan order is coherent already
   std::printf("scanned the built-in room: %zu points in %.0f ms\n", cloud.size(), t.ms());
   if (!a.save_cloud.empty()) write_ply(a.save_cloud, cloud);
 
