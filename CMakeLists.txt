@@ -45,6 +45,7 @@ add_library(ssvis STATIC
   src/camera.cpp
   src/scene.cpp
   src/renderer.cpp
+  src/backend.cpp
   src/cpu/project.cpp
   src/cpu/pyramid.cpp
   src/cpu/level_map.cpp
@@ -65,6 +66,25 @@ target_include_directories(ssvis PUBLIC include PRIVATE src)
 # The evaluation runs tools/plot_eval.py from the source tree.
 set_source_files_properties(src/eval/eval.cpp PROPERTIES COMPILE_DEFINITIONS SSVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(ssvis PUBLIC OpenMP::OpenMP_CXX PRIVATE PNG::PNG nlohmann_json::nlohmann_json)
+
+# The GL backend (issue: GPU backend): OpenGL 4.5 compute through libglvnd's
+# EGL and OpenGL libraries; shaders/ embedded into the library at build time.
+option(SSVIS_GL "Build the OpenGL 4.5 compute backend (needs libegl-dev, libopengl-dev)" ON)
+if(SSVIS_GL)
+  find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
+  file(GLOB SSVIS_SHADERS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/shaders/*)
+  set(SSVIS_SHADERS_CPP ${PROJECT_BINARY_DIR}/generated/shaders.cpp)
+  string(REPLACE ";" "|" SSVIS_SHADER_LIST "${SSVIS_SHADERS}")  # one shell word
+  add_custom_command(
+    OUTPUT ${SSVIS_SHADERS_CPP}
+    COMMAND ${CMAKE_COMMAND} "-DINPUTS=${SSVIS_SHADER_LIST}" -DOUT=${SSVIS_SHADERS_CPP}
+            -P ${PROJECT_SOURCE_DIR}/cmake/embed_shaders.cmake
+    DEPENDS ${SSVIS_SHADERS} ${PROJECT_SOURCE_DIR}/cmake/embed_shaders.cmake
+    COMMENT "Embedding shaders/" VERBATIM)
+  target_sources(ssvis PRIVATE src/gl/context.cpp src/gl/gl_renderer.cpp ${SSVIS_SHADERS_CPP})
+  target_compile_definitions(ssvis PUBLIC SSVIS_HAVE_GL=1)
+  target_link_libraries(ssvis PRIVATE OpenGL::OpenGL OpenGL::EGL)
+endif()
 
 add_executable(ssvis_cli apps/ssvis.cpp apps/commands.cpp)
 set_target_properties(ssvis_cli PROPERTIES OUTPUT_NAME ssvis)

@@ -83,8 +83,11 @@ std::string replace_all(std::string s, const std::string& from, const std::strin
 }
 
 nlohmann::json stats_json(const RenderStats& s, const RenderOptions& o, const Camera& cam,
-                          const std::vector<std::string>& inputs, size_t view) {
+                          const std::vector<std::string>& inputs, size_t view,
+                          const FrameRenderer& renderer) {
   nlohmann::json j;
+  j["backend"] = backend_name(renderer.backend());
+  j["device"] = renderer.describe();
   j["input"] = inputs.size() == 1 ? nlohmann::json(inputs[0]) : nlohmann::json(inputs);
   j["view"] = view;
   j["width"] = cam.width;
@@ -198,7 +201,10 @@ int run_render(const RenderArgs& a) {
   if (cams.empty()) cams.push_back(frame_cloud(cloud, a.camera.width, a.camera.height, a.camera.up));
   if (!a.save_camera.empty()) write_cameras(a.save_camera, cams);
 
-  Renderer renderer(cloud);
+  // The context and the upload come before the (possibly long) frames, so
+  // a GL backend that cannot start fails at once.
+  std::unique_ptr<FrameRenderer> renderer = make_renderer(cloud, a.backend);
+  if (!a.quiet && a.backend != Backend::Cpu) std::cerr << "backend " << renderer->describe() << "\n";
   const size_t total = cams.size() * params.size();
   size_t done = 0;
   for (size_t v = 0; v < cams.size(); ++v) {
@@ -211,8 +217,8 @@ int run_render(const RenderArgs& a) {
       std::vector<RenderStats> runs;
       const Frame* fp = nullptr;
       for (int k = 0; k < std::max(1, a.repeat); ++k) {
-        fp = &renderer.render(cams[v], o);
-        runs.push_back(renderer.stats());
+        fp = &renderer->render(cams[v], o);
+        runs.push_back(renderer->stats());
       }
       const Frame& f = *fp;
       const RenderStats st = median_stats(runs);
@@ -225,7 +231,7 @@ int run_render(const RenderArgs& a) {
       if (!a.depth.empty()) write_pfm(path(a.depth), f.depth);
       if (!a.point_depth.empty()) write_pfm(path(a.point_depth), f.point_depth);
       if (!a.mask.empty()) write_png(path(a.mask), f.mask);
-      if (!a.stats.empty()) write_json(path(a.stats), stats_json(st, o, cams[v], a.inputs, v));
+      if (!a.stats.empty()) write_json(path(a.stats), stats_json(st, o, cams[v], a.inputs, v, *renderer));
       ++done;
       if (!a.quiet) {
         std::fprintf(stderr, "[%zu/%zu] view %zu %s param %s: %zu points, %zu removed, %.1f ms\n",
@@ -371,6 +377,7 @@ int run_bench(const BenchArgs& a) {
   BenchOptions o;
   parse_size(a.size, o.width, o.height);
   o.frames = a.frames;
+  o.backend = a.backend;
   o.methods.clear();
   std::stringstream ms(a.methods);
   for (std::string m; std::getline(ms, m, ',');) o.methods.push_back(parse_method(m));
@@ -390,10 +397,11 @@ int run_bench(const BenchArgs& a) {
     o.room_path = false;
   }
   sort_morton(cloud);
-  std::fprintf(stderr, "%s: ready in %.0f ms; %d frames per method at %dx%d, %d threads\n", source.c_str(), t.ms(),
-               o.frames, o.width, o.height, thread_count());
+  std::fprintf(stderr, "%s: ready in %.0f ms; %d frames per method at %dx%d\n", source.c_str(), t.ms(),
+               o.frames, o.width, o.height);
   const BenchResult r = ssvis::run_bench(cloud, o);
   const BenchFloors& f = r.floors;
+  std::printf("backend: %s\n", r.device.c_str());
   std::printf("floors: stream the points %.2f ms (%.0f MB, %.1f GB/s); touch the frame buffers %.2f ms (%.0f MB)\n\n",
               f.stream_ms, f.stream_bytes / 1e6, f.stream_bytes / 1e6 / f.stream_ms, f.framebuffer_ms,
               f.framebuffer_bytes / 1e6);
@@ -430,6 +438,8 @@ int run_bench(const BenchArgs& a) {
     j["height"] = r.height;
     j["frames"] = r.frames;
     j["threads"] = r.threads;
+    j["backend"] = backend_name(r.backend);
+    j["device"] = r.device;
     j["floors"] = {{"stream_ms", f.stream_ms}, {"stream_bytes", f.stream_bytes},
                    {"framebuffer_ms", f.framebuffer_ms}, {"framebuffer_bytes", f.framebuffer_bytes}};
     auto sp = [](const Spread& s) { return nlohmann::json{{"median", s.median}, {"p10", s.p10}, {"p90", s.p90}}; };

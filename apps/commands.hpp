@@ -28,6 +28,7 @@ struct RenderArgs {
   std::string save_camera;     // writes the cameras used (Open3D JSON)
   int repeat = 1;              // renders each frame this many times; stats give the median ms
   bool quiet = false;
+  Backend backend = Backend::Cpu;
 };
 
 struct DemoArgs {
@@ -62,6 +63,7 @@ struct BenchArgs {
   int frames = 30;
   std::string methods = "none,fixed,depth,density";
   std::string json;
+  Backend backend = Backend::Cpu;
 };
 int run_bench(const BenchArgs& a);
 

@@ -1,7 +1,7 @@
 // ssvis: render raw point clouds with screen-space occlusion.
 // Thin front end: parses the command line into settings structs and calls the
 // subcommands (commands.cpp). Exit codes: 0 ok, 1 internal error, 2 bad
-// usage, 3 bad input, 4 output failure.
+// usage, 3 bad input, 4 output failure, 5 the GL backend cannot run here.
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <iostream>
@@ -17,6 +17,10 @@ namespace {
 const char* kMethodHelp =
     "occlusion rule: none (plain points + fill), fixed (one level, Pintus et al.), "
     "depth (L = p / z, Bouchiba et al.), density (L = p' / sqrt(sigma), Morishima & Ogawa)";
+
+const char* kBackendHelp =
+    "where the pipeline runs: cpu (all cores), or gl (OpenGL 4.5 compute shaders, headless "
+    "through EGL: a GPU, or Mesa's llvmpipe in software); both give the same frames";
 
 std::string fmt(double v) {
   std::ostringstream o;
@@ -37,9 +41,10 @@ int main(int argc, char** argv) {
       "  ssvis demo\n"
       "  ssvis info scan.las\n"
       "  ssvis render scan.ply --camera view.json --color out.png --stats stats.json\n"
+      "  ssvis render scan.ply --camera view.json --backend gl --color out.png\n"
       "  ssvis render tiles/*.las --eye 2,1,1.6 --target 0,0,0.5 --method depth --param 100,150,200 "
       "--color out_{param}.png\n"
-      "Exit codes: 0 ok, 1 internal error, 2 bad usage, 3 bad input, 4 output failure.");
+      "Exit codes: 0 ok, 1 internal error, 2 bad usage, 3 bad input, 4 output failure, 5 the GL backend cannot run here.");
   app.set_version_flag("--version", "ssvis 0.1.0");
 
   cli::RenderArgs r;
@@ -110,7 +115,10 @@ int main(int argc, char** argv) {
   go->add_option("--mask", r.mask, "8-bit PNG: 0 no point, 128 removed as occluded, 255 kept");
   go->add_option("--stats", r.stats, "JSON: resolved options, point counts, ms per stage");
   go->add_option("--save-camera", r.save_camera, "write the camera(s) used as Open3D JSON");
-  render->add_option("--threads", threads, "worker threads, 0 = all cores")->capture_default_str();
+  std::string backend = "cpu", bench_backend = "cpu";
+  render->add_option("--backend", backend, kBackendHelp)->capture_default_str();
+  render->add_option("--threads", threads, "worker threads of the cpu backend, 0 = all cores")
+      ->capture_default_str();
   render->add_option("--repeat", r.repeat,
                      "render each frame N times; --stats then gives the median ms per stage")
       ->capture_default_str()
@@ -165,7 +173,9 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::Range(1, 100000));
   bench->add_option("--methods", bn.methods, "comma list of methods")->capture_default_str();
   bench->add_option("--json", bn.json, "also write the results as JSON");
-  bench->add_option("--threads", bench_threads, "worker threads, 0 = all cores")->capture_default_str();
+  bench->add_option("--backend", bench_backend, kBackendHelp)->capture_default_str();
+  bench->add_option("--threads", bench_threads, "worker threads of the cpu backend, 0 = all cores")
+      ->capture_default_str();
 
   try {
     app.parse(argc, argv);
@@ -184,6 +194,7 @@ int main(int argc, char** argv) {
     if (*render) {
       set_thread_count(threads);
       r.options.method = parse_method(method);
+      r.backend = parse_backend(backend);
       if (!params.empty()) r.params = cli::parse_list(params, "--param");
       if (!size.empty()) {
         cli::parse_size(size, r.camera.width, r.camera.height);
@@ -211,6 +222,7 @@ int main(int argc, char** argv) {
     if (*eval) return cli::run_eval(ev);
     if (*bench) {
       set_thread_count(bench_threads);
+      bn.backend = parse_backend(bench_backend);
       return cli::run_bench(bn);
     }
     if (*demo) {

@@ -65,52 +65,85 @@ void set_thread_count(int threads) {
 }
 int thread_count() { return omp_get_max_threads(); }
 
+const char* backend_name(Backend b) { return b == Backend::Gl ? "gl" : "cpu"; }
+
+Backend parse_backend(const std::string& s) {
+  if (s == "cpu") return Backend::Cpu;
+  if (s == "gl") return Backend::Gl;
+  fail_usage("unknown backend '" + s + "' (expected cpu or gl)");
+}
+
+ShadingChoice choose_shading(const PointCloud& cloud, ShadeMode mode) {
+  ShadingChoice c;
+  c.source = cloud.has_color()       ? AlbedoSource::Color
+             : cloud.has_intensity() ? AlbedoSource::Intensity
+                                     : AlbedoSource::Gray;
+  c.edl = c.source == AlbedoSource::Gray;
+  switch (mode) {
+    case ShadeMode::Auto: break;
+    case ShadeMode::Color:
+      if (!cloud.has_color()) fail_usage("--shade color: the cloud has no colors");
+      c.source = AlbedoSource::Color, c.edl = false;
+      break;
+    case ShadeMode::Intensity:
+      if (!cloud.has_intensity()) fail_usage("--shade intensity: the cloud has no intensity");
+      c.source = AlbedoSource::Intensity, c.edl = false;
+      break;
+    case ShadeMode::Edl: c.edl = true; break;
+  }
+  return c;
+}
+
+double resolved_param(const RenderOptions& o) {
+  return o.method == Method::None ? std::numeric_limits<double>::quiet_NaN()
+         : std::isnan(o.param)    ? default_param(o.method)
+                                  : o.param;
+}
+
+void validate_camera(const Camera& camera) {
+  if (camera.width < 1 || camera.height < 1 || camera.width > 16384 || camera.height > 16384)
+    fail_usage("camera size must be in 1x1 .. 16384x16384");
+}
+
+std::array<float, 2> intensity_range(const PointCloud& cloud) {
+  if (!cloud.has_intensity() || cloud.size() == 0) return {0.0f, 1.0f};
+  // Gray from the 1st to the 99th percentile, so a few outliers do not
+  // darken the image.
+  const size_t n = cloud.size(), step = std::max<size_t>(1, n / 65536);
+  std::vector<float> v;
+  for (size_t i = 0; i < n; i += step) v.push_back(cloud.intensity[i]);
+  const size_t lo = v.size() / 100, hi = v.size() - 1 - v.size() / 100;
+  std::nth_element(v.begin(), v.begin() + long(lo), v.end());
+  const float a = v[lo];
+  std::nth_element(v.begin(), v.begin() + long(hi), v.end());
+  return {a, v[hi]};
+}
+
 Renderer::Renderer(const PointCloud& cloud) : cloud_(cloud) {
   if (cloud.size() >= kNoPoint)
     fail_usage("the cloud has " + std::to_string(cloud.size()) +
                " points; ssvis renders at most 4294967294");
   batches_ = make_batches(cloud);
-  if (cloud.has_intensity()) {
-    // Gray from the 1st to the 99th percentile, so a few outliers do not
-    // darken the image; on an evenly strided sample of at most 65536 points.
-    const size_t n = cloud.size(), step = std::max<size_t>(1, n / 65536);
-    std::vector<float> v;
-    for (size_t i = 0; i < n; i += step) v.push_back(cloud.intensity[i]);
-    const size_t lo = v.size() / 100, hi = v.size() - 1 - v.size() / 100;
-    std::nth_element(v.begin(), v.begin() + long(lo), v.end());
-    intensity_min_ = v[lo];
-    std::nth_element(v.begin(), v.begin() + long(hi), v.end());
-    intensity_max_ = v[hi];
-  }
+  const std::array<float, 2> r = intensity_range(cloud);
+  intensity_min_ = r[0], intensity_max_ = r[1];
+}
+
+std::string Renderer::describe() const {
+  const int t = thread_count();
+  return "cpu, " + std::to_string(t) + (t == 1 ? " thread" : " threads");
 }
 
 const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   validate(o);
-  if (camera.width < 1 || camera.height < 1 || camera.width > 16384 || camera.height > 16384)
-    fail_usage("camera size must be in 1x1 .. 16384x16384");
-  AlbedoSource source = cloud_.has_color()       ? AlbedoSource::Color
-                        : cloud_.has_intensity() ? AlbedoSource::Intensity
-                                                 : AlbedoSource::Gray;
-  bool edl = source == AlbedoSource::Gray;
-  switch (o.shade) {
-    case ShadeMode::Auto: break;
-    case ShadeMode::Color:
-      if (!cloud_.has_color()) fail_usage("--shade color: the cloud has no colors");
-      source = AlbedoSource::Color, edl = false;
-      break;
-    case ShadeMode::Intensity:
-      if (!cloud_.has_intensity()) fail_usage("--shade intensity: the cloud has no intensity");
-      source = AlbedoSource::Intensity, edl = false;
-      break;
-    case ShadeMode::Edl: edl = true; break;
-  }
+  validate_camera(camera);
+  const ShadingChoice shading = choose_shading(cloud_, o.shade);
+  const AlbedoSource source = shading.source;
+  const bool edl = shading.edl;
 
   RenderStats& st = stats_;
   st = RenderStats{};
   st.method = o.method;
-  st.param = o.method == Method::None ? std::numeric_limits<double>::quiet_NaN()
-             : std::isnan(o.param)    ? default_param(o.method)
-                                      : o.param;
+  st.param = resolved_param(o);
   st.threshold = o.threshold;
   st.e = o.e;
   Timer total;

@@ -8,6 +8,9 @@ add_executable(ssvis_tests
   test_real.cpp
   test_eval.cpp
 )
+if(SSVIS_GL)
+  target_sources(ssvis_tests PRIVATE test_gl.cpp)
+endif()
 target_link_libraries(ssvis_tests PRIVATE ssvis nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
 target_include_directories(ssvis_tests PRIVATE ${PROJECT_SOURCE_DIR}/src)
 include(GoogleTest)

@@ -259,6 +259,43 @@ TEST(Cli, BenchRunsAndWritesJson) {
   EXPECT_EQ(run("bench --frames 2 --methods magic").code, 2);
 }
 
+#ifdef SSVIS_HAVE_GL
+TEST(Cli, GlBackendWritesTheSameFilesAsTheCpu) {
+  const Fixture& f = fx();
+  for (const char* b : {"cpu", "gl"}) {
+    const std::string o = f.dir + "/backend_" + b;
+    const CliRun r = run("render " + f.cloud + " --camera " + f.camera + " --backend " + b +
+                         " --color " + o + "/c.png --depth " + o + "/d.pfm --point-depth " + o +
+                         "/p.pfm --mask " + o + "/m.png --stats " + o + "/s.json");
+    ASSERT_EQ(r.code, 0) << r.out;
+  }
+  const std::string c = f.dir + "/backend_cpu", g = f.dir + "/backend_gl";
+  // No eye-dome lighting here (the room has colors): every byte is equal.
+  for (const char* name : {"/c.png", "/m.png", "/d.pfm", "/p.pfm"})
+    EXPECT_EQ(read_file(c + name), read_file(g + name)) << name;
+  const auto sc = nlohmann::json::parse(read_file(c + "/s.json"));
+  const auto sg = nlohmann::json::parse(read_file(g + "/s.json"));
+  EXPECT_EQ(sc["points"], sg["points"]);
+  EXPECT_EQ(sg["backend"], "gl");
+  EXPECT_NE(sg["device"].get<std::string>().find("OpenGL"), std::string::npos);
+  EXPECT_EQ(run("render " + f.cloud + " --backend vulkan").code, 2);
+}
+
+TEST(Cli, GlBenchRunsAndWritesJson) {
+  const Fixture& f = fx();
+  const std::string o = f.dir + "/bench_gl.json";
+  const CliRun r = run("bench --backend gl --frames 2 --points 20000 --size 64x48 --methods depth,density --json " + o);
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = nlohmann::json::parse(read_file(o));
+  EXPECT_EQ(j["backend"], "gl");
+  ASSERT_EQ(j["methods"].size(), 2u);
+  EXPECT_GT(j["methods"][1]["ms"]["total"]["median"].get<double>(), 0.0);
+  EXPECT_GT(j["methods"][1]["ms"]["occlusion"]["median"].get<double>(), 0.0);
+  EXPECT_GT(j["floors"]["stream_ms"].get<double>(), 0.0);
+  EXPECT_NE(r.out.find("density / depth frame time"), std::string::npos);
+}
+#endif
+
 TEST(Cli, DemoWritesItsImages) {
   const Fixture& f = fx();
   const std::string o = f.dir + "/demo";

@@ -151,6 +151,41 @@ TEST(LevelMap, LevelFromSide) {
   EXPECT_EQ(level_from_side(NAN, 5), 0);
 }
 
+// The bounds the GL backend compares with give level_from_side exactly,
+// for the depth rule (p / z) and the density rule (p / sqrt(sigma)), at
+// random values and on both sides of every bound.
+TEST(LevelMap, LevelBoundsAgreeWithLevelFromSide) {
+  std::mt19937 rng(7);
+  for (double p : {0.7, 5.0, 26.5, 150.0, 1e4}) {
+    for (int max_level : {0, 3, 7, 12}) {
+      const auto zb = depth_level_bounds(p, max_level);
+      const auto sb = density_level_bounds(p, max_level);
+      auto level_z = [&](float z) {
+        int l = 0;
+        for (int j = 0; j < std::min(max_level, kMaxLevels); ++j) l += z <= zb[size_t(j)];
+        return l;
+      };
+      auto level_s = [&](float s) {
+        int l = 0;
+        for (int j = 0; j < std::min(max_level, kMaxLevels); ++j) l += s <= sb[size_t(j)];
+        return l;
+      };
+      std::vector<float> zs;
+      std::uniform_real_distribution<float> e(-12.0f, 12.0f);
+      for (int i = 0; i < 2000; ++i) zs.push_back(std::exp2(e(rng)));
+      for (int j = 0; j < std::min(max_level, kMaxLevels); ++j)
+        for (float b : {zb[size_t(j)], sb[size_t(j)]})
+          if (b > 0 && std::isfinite(b))
+            zs.insert(zs.end(), {b, std::nextafter(b, 0.0f), std::nextafter(b, INFINITY)});
+      for (float z : zs) {
+        ASSERT_EQ(level_z(z), level_from_side(p / double(z), max_level)) << "p " << p << " z " << z;
+        ASSERT_EQ(level_s(z), level_from_side(p / std::sqrt(double(z)), max_level))
+            << "p " << p << " sigma " << z;
+      }
+    }
+  }
+}
+
 TEST(LevelMap, FixedSetsOnlyPointPixels) {
   PointCloud c;
   Camera cam = axis_camera(8, 8, 8);

@@ -16,6 +16,7 @@ struct BenchOptions {
   int frames = 30;  // per method
   std::vector<Method> methods{Method::None, Method::Fixed, Method::Depth, Method::Density};
   bool room_path = true;  // camera path through the built-in room (else an orbit of the cloud)
+  Backend backend = Backend::Cpu;
 };
 
 struct Spread {
@@ -30,13 +31,16 @@ struct BenchMethod {
 };
 
 struct BenchFloors {
-  double stream_ms = 0;       // read every byte the projection reads (positions), all threads
+  // On the backend's device: all CPU threads, or the GPU.
+  double stream_ms = 0;       // read every byte the projection reads (positions)
   double stream_bytes = 0;
   double framebuffer_ms = 0;  // write and read every frame buffer of one frame once
   double framebuffer_bytes = 0;
 };
 
 struct BenchResult {
+  Backend backend = Backend::Cpu;
+  std::string device;  // FrameRenderer::describe()
   size_t points = 0;
   int width = 0, height = 0, frames = 0, threads = 0;
   BenchFloors floors;

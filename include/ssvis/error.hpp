@@ -11,6 +11,7 @@ enum class ErrorKind : int {
   Usage = 2,     // bad command line or option value
   Input = 3,     // unreadable or malformed input file
   Output = 4,    // an output file could not be written
+  Device = 5,    // the GL backend cannot run here (no OpenGL 4.5 context, device limits)
 };
 
 // Every failure the library reports is an ssvis::Error. The message names the
@@ -27,6 +28,7 @@ class Error : public std::runtime_error {
 
 [[noreturn]] inline void fail_input(const std::string& msg) { throw Error(ErrorKind::Input, msg); }
 [[noreturn]] inline void fail_output(const std::string& msg) { throw Error(ErrorKind::Output, msg); }
+[[noreturn]] inline void fail_device(const std::string& msg) { throw Error(ErrorKind::Device, msg); }
 [[noreturn]] inline void fail_usage(const std::string& msg) { throw Error(ErrorKind::Usage, msg); }
 
 }  // namespace ssvis

@@ -6,7 +6,9 @@
 //
 // Buffers live in the Renderer and are reused across frames and views.
 #pragma once
+#include <array>
 #include <limits>
+#include <memory>
 #include <string>
 
 #include "ssvis/camera.hpp"
@@ -78,16 +80,62 @@ struct Frame {
   Image<uint8_t> mask;      // MaskCode per pixel
 };
 
-class Renderer {
+// Where the pipeline runs.
+enum class Backend {
+  Cpu,  // the stages in src/cpu/, OpenMP threads
+  Gl,   // OpenGL 4.5 compute shaders (gl.hpp), headless through EGL
+};
+const char* backend_name(Backend b);
+// Parses "cpu", "gl"; throws Error(Usage).
+Backend parse_backend(const std::string& name);
+
+// What both backends share: one view in, one frame and its stats out.
+class FrameRenderer {
+ public:
+  virtual ~FrameRenderer() = default;
+  // Renders one view. The returned frame stays valid until the next call.
+  // Throws Error(Usage) for invalid options or camera.
+  virtual const Frame& render(const Camera& camera, const RenderOptions& options) = 0;
+  // Runs the pipeline and fills stats() without reading the frame back
+  // (what a benchmark or an on-screen viewer needs); the CPU backend
+  // renders.
+  virtual void draw(const Camera& camera, const RenderOptions& options) = 0;
+  virtual const RenderStats& stats() const = 0;
+  virtual Backend backend() const = 0;
+  // A line naming what renders (e.g. "cpu, 2 threads", "gl: llvmpipe ...").
+  virtual std::string describe() const = 0;
+};
+
+// A renderer on `backend` for `cloud`, which must outlive it. Throws
+// Error(Usage) when the backend cannot start (the GL backend says which
+// platforms it tried and why each failed).
+std::unique_ptr<FrameRenderer> make_renderer(const PointCloud& cloud, Backend backend);
+
+// Shared by the backends: the albedo and lighting `mode` asks for on
+// `cloud` (Error(Usage) when the cloud lacks what it names) ...
+struct ShadingChoice {
+  AlbedoSource source = AlbedoSource::Gray;
+  bool edl = true;
+};
+ShadingChoice choose_shading(const PointCloud& cloud, ShadeMode mode);
+// ... the parameter the rule uses (NaN for None) ...
+double resolved_param(const RenderOptions& options);
+// ... the camera checks (Error(Usage)) ...
+void validate_camera(const Camera& camera);
+// ... and the gray range of the intensity: its 1st and 99th percentile on an
+// even sample of at most 65536 points ({0, 1} without intensity).
+std::array<float, 2> intensity_range(const PointCloud& cloud);
+
+class Renderer final : public FrameRenderer {
  public:
   // Keeps a reference to `cloud`, which must outlive the renderer.
   explicit Renderer(const PointCloud& cloud);
 
-  // Renders one view. The returned frame stays valid until the next call.
-  // Throws Error(Usage) for invalid options or camera.
-  const Frame& render(const Camera& camera, const RenderOptions& options);
-
-  const RenderStats& stats() const { return stats_; }
+  const Frame& render(const Camera& camera, const RenderOptions& options) override;
+  void draw(const Camera& camera, const RenderOptions& options) override { render(camera, options); }
+  const RenderStats& stats() const override { return stats_; }
+  Backend backend() const override { return Backend::Cpu; }
+  std::string describe() const override;
   // Intermediate results of the last render, for tests and debugging.
   const PointImage& points() const { return points_; }
   const DepthPyramid& pyramid() const { return pyramid_; }

@@ -57,6 +57,20 @@ struct PointBatches {
 };
 PointBatches make_batches(const PointCloud& cloud, size_t size = 4096);
 
+// The camera folded with the cloud's offset (in double, then rounded to
+// float): camera-space p = R x + t for a position x relative to the offset;
+// pixel u = fx x / z + cx, v = fy y / z + cy. Both backends project with it.
+struct ViewTransform {
+  float R[9], t[3];
+  float fx, fy, cx, cy, near;
+  float width, height;  // the image, pixels
+};
+ViewTransform view_transform(const PointCloud& cloud, const Camera& camera);
+
+// False when the box (min x y z, max x y z, relative to the offset) lies
+// wholly behind the near plane or beyond one side plane of the view.
+bool box_in_view(const std::array<float, 6>& box, const ViewTransform& view);
+
 // `batches`, when given, must come from make_batches(cloud).
 void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
              ProjectStats* stats = nullptr, const PointBatches* batches = nullptr);
@@ -101,7 +115,20 @@ struct LevelMap {
   Image<uint8_t> level;  // per pixel; 0 where no point (never tested)
 };
 
+// Level l >= j exactly when side_px >= 3 x 2^(j - 1/2) (in double), which
+// is l = round(log2(side_px / 3)) written without log2, so that it is
+// monotone by construction; NaN gives 0.
 int level_from_side(double side_px, int max_level);
+
+// The same rules as thresholds on the float each rule starts from, for
+// backends that compare instead of taking logarithms: bound[j - 1] is the
+// largest float z (depth rule, side = p / double(z)) or sigma (density
+// rule, side = p / sqrt(double(sigma))) whose level is at least j, for
+// j = 1..max_level; 0 when none is. The level of a positive z is then the
+// count of j with z <= bound[j - 1], identical to level_from_side.
+constexpr int kMaxLevels = 12;
+std::array<float, kMaxLevels> depth_level_bounds(double p, int max_level);
+std::array<float, kMaxLevels> density_level_bounds(double p, int max_level);
 
 // Fixed (Pintus et al. 2011): the same level everywhere.
 void level_map_fixed(const PointImage& points, int level, LevelMap& out);

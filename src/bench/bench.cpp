@@ -8,6 +8,9 @@
 #include <vector>
 
 #include "ssvis/scene.hpp"
+#ifdef SSVIS_HAVE_GL
+#include "ssvis/gl.hpp"
+#endif
 #include "ssvis/timer.hpp"
 
 namespace ssvis {
@@ -91,16 +94,24 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   r.height = o.height;
   r.frames = o.frames;
   r.threads = thread_count();
-  r.floors = measure_floors(cloud, o.width, o.height);
-  Renderer renderer(cloud);
+  r.backend = o.backend;
+  std::unique_ptr<FrameRenderer> renderer = make_renderer(cloud, o.backend);
+  r.device = renderer->describe();
+#ifdef SSVIS_HAVE_GL
+  if (auto* gl = dynamic_cast<GlRenderer*>(renderer.get()))
+    r.floors = gl->measure_floors(o.width, o.height);
+  else
+#endif
+    r.floors = measure_floors(cloud, o.width, o.height);
   for (Method m : o.methods) {
     RenderOptions ro;
     ro.method = m;
-    renderer.render(bench_camera(cloud, o.room_path, 0, o.frames, o.width, o.height), ro);  // warm up
+    // Frames are drawn, not read back: what a viewer pays per frame.
+    renderer->draw(bench_camera(cloud, o.room_path, 0, o.frames, o.width, o.height), ro);  // warm up
     std::vector<double> tot, pr, py, lv, oc, fi, sh;
     for (int i = 0; i < o.frames; ++i) {
-      renderer.render(bench_camera(cloud, o.room_path, i, o.frames, o.width, o.height), ro);
-      const RenderStats& s = renderer.stats();
+      renderer->draw(bench_camera(cloud, o.room_path, i, o.frames, o.width, o.height), ro);
+      const RenderStats& s = renderer->stats();
       tot.push_back(s.ms_total), pr.push_back(s.ms_project), py.push_back(s.ms_pyramid);
       lv.push_back(s.ms_levels), oc.push_back(s.ms_occlusion), fi.push_back(s.ms_fill), sh.push_back(s.ms_shade);
     }

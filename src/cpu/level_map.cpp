@@ -6,6 +6,7 @@
 //    High-Quality Rendering of 3D Point Clouds Considering Density" (IPSJ SIG
 //    Technical Report), L = p' / sqrt(sigma), 3x3 median over the levels.
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <limits>
 
@@ -13,11 +14,48 @@
 
 namespace ssvis {
 
+namespace {
+
+// 3 x 2^(j - 1/2): the side at which round(log2(side / 3)) reaches j.
+double side_bound(int j) { return 3.0 * std::exp2(double(j) - 0.5); }
+
+// The largest positive float x with pred(x) true, for a predicate that is
+// true up to some x and false beyond (positive floats order like their
+// bits); 0 when it holds for none.
+template <class Pred>
+float largest_float(Pred pred) {
+  uint32_t lo = 0, hi = 0x7f800000u;  // +0 .. +inf
+  if (pred(std::bit_cast<float>(hi))) return std::bit_cast<float>(hi);
+  if (!pred(std::bit_cast<float>(1u))) return 0.0f;
+  lo = 1;  // pred(lo) true, pred(hi) false
+  while (hi - lo > 1) {
+    const uint32_t mid = lo + (hi - lo) / 2;
+    (pred(std::bit_cast<float>(mid)) ? lo : hi) = mid;
+  }
+  return std::bit_cast<float>(lo);
+}
+
+}  // namespace
+
 int level_from_side(double side_px, int max_level) {
-  if (!(side_px > 3)) return 0;  // also NaN
-  double l = std::round(std::log2(side_px / 3.0));
-  if (!(l < max_level)) return max_level;  // also +inf
-  return std::max(0, int(l));
+  int l = 0;
+  while (l < max_level && side_px >= side_bound(l + 1)) ++l;  // false for NaN
+  return l;
+}
+
+std::array<float, kMaxLevels> depth_level_bounds(double p, int max_level) {
+  std::array<float, kMaxLevels> b{};
+  for (int j = 1; j <= std::min(max_level, kMaxLevels); ++j)
+    b[size_t(j - 1)] = largest_float([&](float z) { return p / double(z) >= side_bound(j); });
+  return b;
+}
+
+std::array<float, kMaxLevels> density_level_bounds(double p, int max_level) {
+  std::array<float, kMaxLevels> b{};
+  for (int j = 1; j <= std::min(max_level, kMaxLevels); ++j)
+    b[size_t(j - 1)] =
+        largest_float([&](float s) { return p / std::sqrt(double(s)) >= side_bound(j); });
+  return b;
 }
 
 void level_map_fixed(const PointImage& points, int level, LevelMap& out) {
@@ -34,13 +72,18 @@ void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, doub
   out.level.resize(W, H, 0);
   const int k = std::min(3, pyramid.levels() - 1);
   const Image<float>& zs = pyramid.z[size_t(k)];
+  // level_from_side(p / z) as comparisons with the bounds (no log per pixel).
+  const std::array<float, kMaxLevels> bound = depth_level_bounds(p, max_level);
+  const int nl = std::min(max_level, kMaxLevels);
 #pragma omp parallel for schedule(static)
   for (int y = 0; y < H; ++y) {
     for (int x = 0; x < W; ++x) {
       const size_t i = size_t(y) * size_t(W) + size_t(x);
       if (points.index.data[i] == kNoPoint) continue;
       const float z = zs.at(x >> k, y >> k);  // finite: this pixel is in the block
-      out.level.data[i] = uint8_t(level_from_side(p / double(z), max_level));
+      int l = 0;
+      for (int j = 0; j < nl; ++j) l += z <= bound[size_t(j)];
+      out.level.data[i] = uint8_t(l);
     }
   }
 }

@@ -12,30 +12,46 @@
 #include "ssvis/stages.hpp"
 
 namespace ssvis {
-namespace {
+ViewTransform view_transform(const PointCloud& cloud, const Camera& camera) {
+  // Fold the cloud's offset into the translation (in double), then work in
+  // float relative to the offset.
+  ViewTransform v{};
+  const Mat4d& m = camera.world_to_camera;
+  for (int r = 0; r < 3; ++r) {
+    double tr = m[r * 4 + 3];
+    for (int c = 0; c < 3; ++c) {
+      v.R[r * 3 + c] = float(m[r * 4 + c]);
+      tr += m[r * 4 + c] * cloud.offset[c];
+    }
+    v.t[r] = float(tr);
+  }
+  v.fx = float(camera.fx), v.fy = float(camera.fy);
+  v.cx = float(camera.cx), v.cy = float(camera.cy);
+  v.near = float(camera.near);
+  v.width = float(camera.width), v.height = float(camera.height);
+  return v;
+}
 
-// False when the box (relative to the offset) lies wholly outside one plane
-// of the view frustum: behind the near plane, or beyond a side plane (the
-// side planes pass through the eye: fx x + cx z >= 0 is "right of the left
-// edge", and so on). Each test is linear, so testing the 8 corners suffices.
-bool box_in_view(const std::array<float, 6>& b, const float R[9], const float t[3], float fx, float fy,
-                 float cx, float cy, float W, float H, float near) {
+// The side planes pass through the eye: fx x + cx z >= 0 is "right of the
+// left edge", and so on. Each test is linear, so testing the 8 corners
+// suffices.
+bool box_in_view(const std::array<float, 6>& b, const ViewTransform& v) {
+  const float* R = v.R;
+  const float* t = v.t;
   bool any_front = false, any_l = false, any_r = false, any_t = false, any_b = false;
   for (int c = 0; c < 8; ++c) {
     const float px = b[(c & 1) ? 3 : 0], py = b[(c & 2) ? 4 : 1], pz = b[(c & 4) ? 5 : 2];
     const float x = R[0] * px + R[1] * py + R[2] * pz + t[0];
     const float y = R[3] * px + R[4] * py + R[5] * pz + t[1];
     const float z = R[6] * px + R[7] * py + R[8] * pz + t[2];
-    any_front |= z > near;
-    any_l |= fx * x + cx * z >= 0;
-    any_r |= fx * x + cx * z < W * z;
-    any_t |= fy * y + cy * z >= 0;
-    any_b |= fy * y + cy * z < H * z;
+    any_front |= z > v.near;
+    any_l |= v.fx * x + v.cx * z >= 0;
+    any_r |= v.fx * x + v.cx * z < v.width * z;
+    any_t |= v.fy * y + v.cy * z >= 0;
+    any_b |= v.fy * y + v.cy * z < v.height * z;
   }
   return any_front && any_l && any_r && any_t && any_b;
 }
-
-}  // namespace
 
 PointBatches make_batches(const PointCloud& cloud, size_t size) {
   PointBatches b;
@@ -60,22 +76,13 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
              ProjectStats* stats, const PointBatches* batches) {
   const int W = camera.width, H = camera.height;
 
-  // Fold the cloud's offset into the translation (in double), then work in
-  // float relative to the offset.
-  const Mat4d& m = camera.world_to_camera;
+  const ViewTransform view = view_transform(cloud, camera);
+  // Locals, so the loops below keep them in registers.
   float R[9], t[3];
-  for (int r = 0; r < 3; ++r) {
-    double tr = m[r * 4 + 3];
-    for (int c = 0; c < 3; ++c) {
-      R[r * 3 + c] = float(m[r * 4 + c]);
-      tr += m[r * 4 + c] * cloud.offset[c];
-    }
-    t[r] = float(tr);
-  }
-  const float fx = float(camera.fx), fy = float(camera.fy);
-  const float cx = float(camera.cx), cy = float(camera.cy);
-  const float near = float(camera.near);
-  const float fW = float(W), fH = float(H);
+  std::copy(view.R, view.R + 9, R);
+  std::copy(view.t, view.t + 3, t);
+  const float fx = view.fx, fy = view.fy, cx = view.cx, cy = view.cy, near = view.near;
+  const float fW = view.width, fH = view.height;
   const Vec3f* pts = cloud.positions.data();
   const int64_t n = int64_t(cloud.size());
   size_t culled = 0;
@@ -100,7 +107,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     for (int64_t b = b0; b < b1; ++b) {
       const int64_t i0 = batches ? b * bs : n * tid / nt;
       const int64_t i1 = batches ? std::min(n, i0 + bs) : n * (tid + 1) / nt;
-      if (batches && !box_in_view(batches->bounds[size_t(b)], R, t, fx, fy, cx, cy, fW, fH, near)) {
+      if (batches && !box_in_view(batches->bounds[size_t(b)], view)) {
         culled += size_t(i1 - i0);
         continue;
       }

@@ -1,0 +1,27 @@
+# Writes OUT: a C++ file holding each INPUT file's text as a string, looked
+# up by file name (ssvis::gl::shader_file). Run by the build whenever a
+# shader changes; see CMakeLists.txt.
+string(REPLACE "|" ";" INPUTS "${INPUTS}")
+set(text "// Generated from shaders/ by cmake/embed_shaders.cmake. Do not edit.\n")
+string(APPEND text "#include <cstring>\n\nnamespace ssvis::gl {\nnamespace {\n")
+string(APPEND text "struct File { const char* name; const char* text; };\nconst File kFiles[] = {\n")
+foreach(f ${INPUTS})
+  get_filename_component(name "${f}" NAME)
+  file(READ "${f}" body)
+  # Raw strings are at most 65535 characters for some compilers: split.
+  string(APPEND text "  {\"${name}\",\n")
+  string(LENGTH "${body}" n)
+  set(pos 0)
+  while(pos LESS n)
+    string(SUBSTRING "${body}" ${pos} 8000 part)
+    string(APPEND text "   R\"ssvis_glsl(${part})ssvis_glsl\"\n")
+    math(EXPR pos "${pos} + 8000")
+  endwhile()
+  string(APPEND text "  },\n")
+endforeach()
+string(APPEND text "};\n}  // namespace\n\n")
+string(APPEND text "const char* shader_file(const char* name) {\n")
+string(APPEND text "  for (const File& f : kFiles)\n    if (std::strcmp(f.name, name) == 0) return f.text;\n  return nullptr;\n}\n\n")
+string(APPEND text "}  // namespace ssvis::gl\n")
+file(WRITE "${OUT}.tmp" "${text}")
+file(COPY_FILE "${OUT}.tmp" "${OUT}" ONLY_IF_DIFFERENT)
