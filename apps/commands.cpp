@@ -188,6 +188,7 @@ int run_render(const RenderArgs& a) {
   if (!any_output && !a.quiet)
     std::cerr << "note: no output requested (--color, --depth, --point-depth, --mask, --stats); rendering only\n";
 
+  check_backend(a.backend);  // before the load, too
   Timer load_timer;
   PointCloud cloud = read_clouds(a.inputs);
   // A coherent point order speeds the projection up by a few ms a frame at
@@ -382,6 +383,7 @@ int run_bench(const BenchArgs& a) {
   std::stringstream ms(a.methods);
   for (std::string m; std::getline(ms, m, ',');) o.methods.push_back(parse_method(m));
   if (o.methods.empty()) fail_usage("--methods is empty");
+  check_backend(a.backend);
   PointCloud cloud;
   std::string source;
   Timer t;

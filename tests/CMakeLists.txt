@@ -10,6 +10,7 @@ add_executable(ssvis_tests
 )
 if(SSVIS_GL)
   target_sources(ssvis_tests PRIVATE test_gl.cpp)
+  target_link_libraries(ssvis_tests PRIVATE OpenGL::OpenGL OpenGL::EGL)
 endif()
 target_link_libraries(ssvis_tests PRIVATE ssvis nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
 target_include_directories(ssvis_tests PRIVATE ${PROJECT_SOURCE_DIR}/src)

@@ -23,10 +23,11 @@ struct CliRun {
   std::string out;  // stdout and stderr together
 };
 
-CliRun run(const std::string& args) {
+// Runs the CLI with `args`, after `env` (VAR=value assignments) when given.
+CliRun run(const std::string& args, const std::string& env = "") {
   static int n = 0;
   const std::string log = std::filesystem::temp_directory_path() / ("ssvis_cli_" + std::to_string(::getpid()) + "_" + std::to_string(n++) + ".log");
-  const int s = std::system((std::string(SSVIS_CLI) + " " + args + " > " + log + " 2>&1").c_str());
+  const int s = std::system((env + std::string(SSVIS_CLI) + " " + args + " > " + log + " 2>&1").c_str());
   CliRun r;
   r.code = WIFEXITED(s) ? WEXITSTATUS(s) : -1;
   r.out = read_file(log);
@@ -279,6 +280,18 @@ TEST(Cli, GlBackendWritesTheSameFilesAsTheCpu) {
   EXPECT_EQ(sg["backend"], "gl");
   EXPECT_NE(sg["device"].get<std::string>().find("OpenGL"), std::string::npos);
   EXPECT_EQ(run("render " + f.cloud + " --backend vulkan").code, 2);
+}
+
+TEST(Cli, GlBackendWithoutAContextSaysWhatItTried) {
+  const Fixture& f = fx();
+  // libglvnd with no EGL vendor: no platform can make a context.
+  const CliRun r = run("render " + f.cloud + " --backend gl --color " + f.dir +
+                       "/noctx.png", "__EGL_VENDOR_LIBRARY_FILENAMES=/nonexistent.json ");
+  EXPECT_EQ(r.code, 5) << r.out;
+  EXPECT_NE(r.out.find("device platform"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("surfaceless platform"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("loaded"), std::string::npos) << "checked before the load: " << r.out;
+  EXPECT_FALSE(std::filesystem::exists(f.dir + "/noctx.png"));
 }
 
 TEST(Cli, GlBenchRunsAndWritesJson) {

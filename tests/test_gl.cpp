@@ -13,6 +13,9 @@
 #include <memory>
 #include <sstream>
 
+#include <EGL/egl.h>
+
+#include "gl/gl.hpp"
 #include "helpers.hpp"
 #include "ssvis/error.hpp"
 #include "ssvis/gl.hpp"
@@ -329,6 +332,35 @@ TEST(Gl, RejectsBadOptionsLikeTheCpu) {
   Camera bad = demo_view('A', 32, 32);
   bad.width = 0;
   EXPECT_THROW(gl->render(bad, RenderOptions{}), Error);
+}
+
+// A viewer renders in its window's context: the renderer then uses the
+// current one, and the color buffer holds the frame for drawing.
+TEST(Gl, RendersInTheCallersContext) {
+  gl::Context window;  // stands in for a GLFW window's context
+  window.make_current();
+  GlOptions go;
+  go.own_context = false;
+  std::unique_ptr<GlRenderer> gl;
+  ASSERT_NO_THROW(gl = std::make_unique<GlRenderer>(room_cloud(), go));
+  EXPECT_NE(gl->describe().find("the caller's context"), std::string::npos);
+  const Camera cam = demo_view('A', 80, 60);
+  expect_same(room_cloud(), *gl, cam, RenderOptions{});
+  const Frame& f = gl->render(cam, RenderOptions{});
+  std::vector<uint32_t> words(f.color.size());
+  glGetNamedBufferSubData(gl->color_buffer(), 0, GLsizeiptr(words.size() * 4), words.data());
+  for (size_t i = 0; i < words.size(); ++i)
+    ASSERT_EQ((Rgb8{red(words[i]), green(words[i]), blue(words[i])}), f.color.data[i]) << i;
+  gl.reset();
+  // With no context current, it refuses clearly.
+  eglMakeCurrent(eglGetCurrentDisplay(), EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
+  try {
+    GlRenderer none(room_cloud(), go);
+    ADD_FAILURE() << "made a renderer without a context";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Device);
+    EXPECT_NE(std::string(e.what()).find("no OpenGL context is current"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Gl, EmptyCloudRendersBackground) {

@@ -23,6 +23,10 @@ struct GlOptions {
   // 0: as many as the driver's limits allow, at most 4M. Rounded to a
   // multiple of 4096. Results do not depend on it.
   size_t chunk_points = 0;
+  // true: a headless EGL context of its own. false: the OpenGL 4.5 context
+  // current on the calling thread (a viewer's window), which must stay
+  // current whenever the renderer is used.
+  bool own_context = true;
 };
 
 class GlRenderer final : public FrameRenderer {
@@ -42,6 +46,10 @@ class GlRenderer final : public FrameRenderer {
   // driver reports 0 for them (llvmpipe) and they are glFinish-bracketed
   // wall times.
   bool gpu_timers() const;
+  // The storage buffer holding the last frame's colors, one RGBA8 word per
+  // pixel (red in the low byte), row 0 at the top: what a viewer draws
+  // from without reading the frame back.
+  unsigned color_buffer() const;
 
   // The bench's floors on the device: stream the uploaded positions once,
   // and write then read 64 bytes per pixel of a w x h frame (as the CPU's

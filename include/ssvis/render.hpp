@@ -110,6 +110,9 @@ class FrameRenderer {
 // Error(Usage) when the backend cannot start (the GL backend says which
 // platforms it tried and why each failed).
 std::unique_ptr<FrameRenderer> make_renderer(const PointCloud& cloud, Backend backend);
+// Throws what make_renderer would when `backend` cannot start here, without
+// a cloud: for commands that check before a long load.
+void check_backend(Backend backend);
 
 // Shared by the backends: the albedo and lighting `mode` asks for on
 // `cloud` (Error(Usage) when the cloud lacks what it names) ...

@@ -131,12 +131,6 @@ void Context::make_current() const {
     fail_device("the GL backend could not make its context current (" + egl_error() + ")");
 }
 
-std::string Context::renderer() const {
-  const char* r = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
-  const char* v = reinterpret_cast<const char*>(glGetString(GL_VERSION));
-  return std::string(r ? r : "?") + ", OpenGL " + (v ? v : "?");
-}
-
 // ---- buffers ---------------------------------------------------------------
 
 size_t max_binding_bytes() {

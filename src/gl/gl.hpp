@@ -27,7 +27,6 @@ class Context {
   Context& operator=(const Context&) = delete;
   void make_current() const;
   const std::string& platform() const { return platform_; }  // e.g. "EGL device 0 (software)"
-  std::string renderer() const;  // GL_RENDERER and GL_VERSION
 
  private:
   void* display_ = nullptr;  // EGLDisplay

@@ -42,13 +42,30 @@ struct Size {
 // Level k of a pyramid over w x h: ceil(w / 2^k) x ceil(h / 2^k), as on the CPU.
 Size half(Size s) { return {(s.w + 1) / 2, (s.h + 1) / 2}; }
 
+// The context: its own headless one, or the caller's current one (checked).
+std::unique_ptr<gl::Context> open_context(bool own) {
+  if (own) return std::make_unique<gl::Context>();
+  if (!glGetString(GL_VERSION))
+    fail_device("GlOptions::own_context is false but no OpenGL context is current");
+  GLint major = 0, minor = 0;
+  glGetIntegerv(GL_MAJOR_VERSION, &major);
+  glGetIntegerv(GL_MINOR_VERSION, &minor);
+  if (major * 10 + minor < 45)
+    fail_device("the current OpenGL context is " + std::to_string(major) + "." +
+                std::to_string(minor) + "; the GL backend needs 4.5");
+  return nullptr;
+}
+
 }  // namespace
 
 struct GlRenderer::Impl {
-  explicit Impl(const PointCloud& c) : cloud(c) {}
+  Impl(const PointCloud& c, bool own) : cloud(c), context(open_context(own)) {}
 
   const PointCloud& cloud;
-  gl::Context context;
+  std::unique_ptr<gl::Context> context;  // null: the caller's
+  void current() const {
+    if (context) context->make_current();
+  }
   gl::Program project_depth{"project_depth.comp"}, project_index{"project_index.comp"},
       project_resolve{"project_resolve.comp"}, pyramid{"pyramid.comp"},
       level_fixed{"level_fixed.comp"}, level_depth{"level_depth.comp"},
@@ -445,7 +462,7 @@ void GlRenderer::Impl::draw(const Camera& cam, const RenderOptions& o) {
   validate(o);
   validate_camera(cam);
   const ShadingChoice shading = choose_shading(cloud, o.shade);
-  context.make_current();
+  current();
 
   RenderStats& st = stats;
   st = RenderStats{};
@@ -514,7 +531,7 @@ void GlRenderer::Impl::draw(const Camera& cam, const RenderOptions& o) {
 // ---- the public class --------------------------------------------------------
 
 GlRenderer::GlRenderer(const PointCloud& cloud, const GlOptions& options)
-    : impl_(std::make_unique<Impl>(cloud)) {
+    : impl_(std::make_unique<Impl>(cloud, options.own_context)) {
   if (cloud.size() >= kNoPoint)
     fail_usage("the cloud has " + std::to_string(cloud.size()) +
                " points; ssvis renders at most 4294967294");
@@ -536,7 +553,7 @@ GlRenderer::GlRenderer(const PointCloud& cloud, const GlOptions& options)
 
 GlRenderer::~GlRenderer() {
   if (impl_) {
-    impl_->context.make_current();
+    impl_->current();
     glDeleteQueries(kStages, impl_->queries);
   }
 }
@@ -571,16 +588,22 @@ const Frame& GlRenderer::render(const Camera& camera, const RenderOptions& optio
 
 const RenderStats& GlRenderer::stats() const { return impl_->stats; }
 
+unsigned GlRenderer::color_buffer() const { return impl_->color.id(); }
+
 bool GlRenderer::gpu_timers() const { return impl_->timers; }
 
 std::string GlRenderer::describe() const {
-  return "gl: " + impl_->context.renderer() + " via " + impl_->context.platform() +
+  impl_->current();
+  const char* r = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
+  const char* v = reinterpret_cast<const char*>(glGetString(GL_VERSION));
+  return std::string("gl: ") + (r ? r : "?") + ", OpenGL " + (v ? v : "?") + " via " +
+         (impl_->context ? impl_->context->platform() : std::string("the caller's context")) +
          (impl_->timers ? "" : "; stage times are glFinish-bracketed wall times");
 }
 
 BenchFloors GlRenderer::measure_floors(int width, int height) {
   Impl& m = *impl_;
-  m.context.make_current();
+  m.current();
   BenchFloors f;
   // Wall time around glFinish, or the GPU's own clock when it has one.
   auto time = [&](auto&& work) {
@@ -633,7 +656,7 @@ BenchFloors GlRenderer::measure_floors(int width, int height) {
 
 void GlRenderer::read_points(PointImage& out) const {
   const Impl& m = *impl_;
-  m.context.make_current();
+  m.current();
   const size_t np = m.pixels();
   out.depth.reshape(m.image.w, m.image.h);
   out.index.reshape(m.image.w, m.image.h);
@@ -643,7 +666,7 @@ void GlRenderer::read_points(PointImage& out) const {
 
 void GlRenderer::read_pyramid(DepthPyramid& out) const {
   const Impl& m = *impl_;
-  m.context.make_current();
+  m.current();
   if (!m.pyramid_built) fail_usage("read_pyramid: the last frame built no pyramid (method none)");
   out.cx = float(m.camera.cx);
   out.cy = float(m.camera.cy);
@@ -669,7 +692,7 @@ void GlRenderer::read_pyramid(DepthPyramid& out) const {
 
 void GlRenderer::read_levels(LevelMap& out) const {
   const Impl& m = *impl_;
-  m.context.make_current();
+  m.current();
   std::vector<uint32_t> u(m.pixels());
   m.level.download(u.data(), u.size() * 4);
   out.level.reshape(m.image.w, m.image.h);
@@ -678,7 +701,7 @@ void GlRenderer::read_levels(LevelMap& out) const {
 
 void GlRenderer::read_density_grid(DensityGrid& out) const {
   const Impl& m = *impl_;
-  m.context.make_current();
+  m.current();
   const int gw = m.grid.w, gh = m.grid.h;
   std::vector<GlCell> c(size_t(gw) * size_t(gh));
   m.cells.download(c.data(), c.size() * sizeof(GlCell));
@@ -699,7 +722,7 @@ void GlRenderer::read_density_grid(DensityGrid& out) const {
 
 void GlRenderer::read_mask(OcclusionMask& out) const {
   const Impl& m = *impl_;
-  m.context.make_current();
+  m.current();
   std::vector<uint32_t> u(m.pixels());
   m.mask.download(u.data(), u.size() * 4);
   out.code.reshape(m.image.w, m.image.h);
@@ -710,7 +733,7 @@ void GlRenderer::read_mask(OcclusionMask& out) const {
 
 void GlRenderer::read_filled(FilledImage& out) const {
   const Impl& m = *impl_;
-  m.context.make_current();
+  m.current();
   const size_t np = m.pixels();
   std::vector<std::array<float, 4>> v(np);
   m.filled.download(v.data(), np * 16);
