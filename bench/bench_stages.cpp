@@ -24,7 +24,7 @@ struct Setup {
   LevelMap levels;
   DensityGrid grid;
   OcclusionMask mask;
-  Image<Vec3f> albedo;
+  PixelAlbedo albedo;  // as the Renderer holds it
   FillScratch scratch;
   FilledImage filled;
   Setup() {

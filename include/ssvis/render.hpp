@@ -156,7 +156,7 @@ class Renderer final : public FrameRenderer {
   LevelMap levels_;
   DensityGrid grid_;
   OcclusionMask mask_;
-  Image<Vec3f> albedo_;
+  PixelAlbedo albedo_;
   FillScratch fill_scratch_;
   FilledImage filled_;
   Image<float> log_depth_;

@@ -14,6 +14,7 @@
 // of threads.
 #pragma once
 #include <array>
+#include <bit>
 #include <cstdint>
 #include <limits>
 #include <vector>
@@ -235,8 +236,9 @@ struct FilledImage {
 };
 
 struct FillScratch {
-  std::vector<Image<float>> w;                    // per level
-  std::vector<Image<std::array<float, 4>>> v;     // r, g, b, z per level
+  // Per level from 1 (level 0, the image, is never stored: see fill.cpp).
+  std::vector<Image<float>> w;
+  std::vector<Image<std::array<float, 4>>> v;     // r, g, b, z
   std::vector<Image<uint8_t>> occupied;           // any projected point, per level
   std::vector<Image<uint8_t>> neighbours;         // per level: bit d = neighbour d occupied
   Image<uint8_t> background;                      // 1 where an empty pixel is background
@@ -254,6 +256,26 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
 enum class AlbedoSource { Color, Intensity, Gray };
 void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSource source,
                   float intensity_min, float intensity_max, Image<Vec3f>& out);
+
+// The same albedo in one word a pixel (4 bytes instead of 12; what the
+// Renderer uses): the point's packed color (Color), the bits of its gray
+// value (Intensity), unused (Gray: 0.8). Decoded to exactly pixel_albedo's
+// floats.
+struct PixelAlbedo {
+  AlbedoSource source = AlbedoSource::Gray;
+  Image<uint32_t> word;
+};
+void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSource source,
+                  float intensity_min, float intensity_max, PixelAlbedo& out);
+inline Vec3f decode_color(uint32_t c) {
+  return Vec3f{red(c) / 255.0f, green(c) / 255.0f, blue(c) / 255.0f};
+}
+inline Vec3f decode_gray(uint32_t bits) {
+  const float g = std::bit_cast<float>(bits);
+  return Vec3f{g, g, g};
+}
+void fill(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
+          const FillOptions& options, FillScratch& scratch, FilledImage& out);
 
 // ---- 6. shade (src/cpu/shade.cpp) -------------------------------------------
 

@@ -11,8 +11,15 @@ namespace ssvis {
 
 using V4 = std::array<float, 4>;  // r, g, b, z
 
-void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f>& albedo,
-          const FillOptions& options, FillScratch& s, FilledImage& out) {
+namespace {
+
+// Level 0 of the pull-push is never stored: a kept pixel has weight 1 and
+// (albedo, depth), any other weight 0, so the first pull reads the point
+// image directly and the last push writes the output. `albedo(i)` gives
+// pixel i's albedo.
+template <class Albedo>
+void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albedo,
+               const FillOptions& options, FillScratch& s, FilledImage& out) {
   const int W = points.depth.width, H = points.depth.height;
   // Levels: 0 is the image; stop at 1x1 or at options.levels.
   int levels = 1;
@@ -20,24 +27,43 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
     w = (w + 1) / 2, h = (h + 1) / 2;
   s.w.resize(size_t(levels));
   s.v.resize(size_t(levels));
-  // Every buffer below is written whole by its loop: reshape, no clearing.
-  s.w[0].reshape(W, H);
-  s.v[0].reshape(W, H);
   const int64_t n = int64_t(W) * H;
-#pragma omp parallel for schedule(static)
-  for (int64_t i = 0; i < n; ++i) {
-    if (mask.code.data[i] == kMaskKept) {
-      const Vec3f c = albedo.data[i];
-      s.w[0].data[i] = 1.0f;
-      s.v[0].data[i] = V4{c.x, c.y, c.z, points.depth.data[i]};
-    } else {
-      s.w[0].data[i] = 0.0f;
-      s.v[0].data[i] = V4{0, 0, 0, 0};
-    }
-  }
+  const uint8_t* code = mask.code.data.data();
+  const float* depth = points.depth.data.data();
 
   // Pull: weighted mean of the 2x2 children, weight min(1, sum).
-  for (int k = 1; k < levels; ++k) {
+  // Level 1 from the point image (children of weight 1 or 0: the same sums).
+  if (levels > 1) {
+    const int w = (W + 1) / 2, h = (H + 1) / 2;
+    s.w[1].reshape(w, h);
+    s.v[1].reshape(w, h);
+    Image<float>& pw = s.w[1];
+    Image<V4>& pv = s.v[1];
+#pragma omp parallel for schedule(static)
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        float sw = 0;
+        V4 acc{0, 0, 0, 0};
+        for (int dy = 0; dy < 2; ++dy) {
+          const int yy = 2 * y + dy;
+          if (yy >= H) break;
+          for (int dx = 0; dx < 2; ++dx) {
+            const int xx = 2 * x + dx;
+            if (xx >= W) break;
+            const size_t i = size_t(yy) * size_t(W) + size_t(xx);
+            if (code[i] != kMaskKept) continue;
+            const Vec3f c = albedo(i);
+            acc[0] += c.x, acc[1] += c.y, acc[2] += c.z, acc[3] += depth[i];
+            sw += 1.0f;
+          }
+        }
+        if (sw > 0)
+          for (int ch = 0; ch < 4; ++ch) acc[ch] /= sw;
+        pw.at(x, y) = std::min(1.0f, sw);
+        pv.at(x, y) = acc;
+      }
+  }
+  for (int k = 2; k < levels; ++k) {
     const Image<float>& cw = s.w[size_t(k - 1)];
     const Image<V4>& cv = s.v[size_t(k - 1)];
     const int w = (cw.width + 1) / 2, h = (cw.height + 1) / 2;
@@ -75,7 +101,8 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
   // cell of each level first gathers the occupancy of its 8 neighbours into a
   // byte (bit d = sector d); a pixel then ORs one byte per level.
   s.background.reshape(W, H);
-  std::fill(s.background.data.begin(), s.background.data.end(), uint8_t(0));
+  if (options.background_sectors <= 0)
+    std::fill(s.background.data.begin(), s.background.data.end(), uint8_t(0));
   if (options.background_sectors > 0) {
     constexpr int kDx[8] = {-1, 0, 1, 1, 1, 0, -1, -1};
     constexpr int kDy[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
@@ -130,31 +157,52 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
                            dn[x] << 5 | dn[x - 1] << 6 | mid[x - 1] << 7);
       }
     }
-    const Image<uint8_t>& ot = s.occupied[size_t(top)];
+    // OR each level's bits into the level below, from the top down: cell
+    // (x, y) of level k then holds the OR of levels k..top above it, and a
+    // pixel needs two bytes instead of top + 1.
+    for (int k = top - 1; k >= 1; --k) {
+      Image<uint8_t>& nb = s.neighbours[size_t(k)];
+      const Image<uint8_t>& up = s.neighbours[size_t(k + 1)];
 #pragma omp parallel for schedule(static)
-    for (int y = 0; y < H; ++y)
+      for (int y = 0; y < nb.height; ++y)
+        for (int x = 0; x < nb.width; ++x) nb.at(x, y) |= up.at(x >> 1, y >> 1);
+    }
+    // The decision for each closed byte, per border case (bit 0 left, 1
+    // right, 2 top, 3 bottom cell on the top level): sectors whose cell on
+    // the top level leaves the image are not counted, so a pixel near the
+    // border needs the same share of its remaining sectors closed.
+    uint8_t decide[16][256];
+    for (int f = 0; f < 16; ++f) {
+      unsigned inside = 0xffu;
+      if (f & 1) inside &= ~0xc1u;  // sectors 0, 6, 7 (left)
+      if (f & 2) inside &= ~0x1cu;  // 2, 3, 4 (right)
+      if (f & 4) inside &= ~0x07u;  // 0, 1, 2 (up)
+      if (f & 8) inside &= ~0x70u;  // 4, 5, 6 (down)
+      for (unsigned c = 0; c < 256; ++c)
+        decide[f][c] = 8 * std::popcount(c & inside) < options.background_sectors * std::popcount(inside);
+    }
+    const Image<uint8_t>& ot = s.occupied[size_t(top)];
+    const Image<uint8_t>& nb0 = s.neighbours[0];
+    const Image<uint8_t>* nb1 = top >= 1 ? &s.neighbours[1] : nullptr;
+#pragma omp parallel for schedule(static)
+    for (int y = 0; y < H; ++y) {
+      const int ty = y >> top;
+      const int fy = (ty == 0 ? 4 : 0) | (ty == ot.height - 1 ? 8 : 0);
+      const uint8_t* n0 = &nb0.at(0, y);
+      const uint8_t* n1 = nb1 ? &nb1->at(0, y >> 1) : nullptr;
+      const uint8_t* mrow = &mask.code.at(0, y);
+      uint8_t* bg = &s.background.at(0, y);
       for (int x = 0; x < W; ++x) {
-        const size_t i = size_t(y) * size_t(W) + size_t(x);
-        if (mask.code.data[i] != kMaskEmpty) continue;
-        // Sectors whose cell on the top level leaves the image are not
-        // counted: a pixel near the border needs the same share of its
-        // remaining sectors closed.
-        const int tx = x >> top, ty = y >> top;
-        unsigned inside = 0xffu;
-        if (tx == 0) inside &= ~0xc1u;                  // sectors 0, 6, 7 (left)
-        if (tx == ot.width - 1) inside &= ~0x1cu;       // 2, 3, 4 (right)
-        if (ty == 0) inside &= ~0x07u;                  // 0, 1, 2 (up)
-        if (ty == ot.height - 1) inside &= ~0x70u;      // 4, 5, 6 (down)
-        unsigned closed = 0;
-        for (int k = 0; k <= top; ++k) closed |= s.neighbours[size_t(k)].at(x >> k, y >> k);
-        closed &= inside;
-        if (8 * std::popcount(closed) < options.background_sectors * std::popcount(inside))
-          s.background.data[i] = 1;
+        const int tx = x >> top;
+        const int f = fy | (tx == 0 ? 1 : 0) | (tx == ot.width - 1 ? 2 : 0);
+        const unsigned closed = n0[x] | (n1 ? n1[x >> 1] : 0u);
+        bg[x] = mrow[x] == kMaskEmpty ? decide[f][closed] : uint8_t(0);
       }
+    }
   }
 
   // Push: blend each level with the bilinear interpolation of its parents.
-  for (int k = levels - 2; k >= 0; --k) {
+  for (int k = levels - 2; k >= 1; --k) {
     const Image<float>& pw = s.w[size_t(k + 1)];
     const Image<V4>& pv = s.v[size_t(k + 1)];
     Image<float>& cw = s.w[size_t(k)];
@@ -196,22 +244,118 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
       }
   }
 
+  // Level 0: kept pixels keep their point (weight 1); the others take the
+  // push from level 1 (w0 = 0: v = (up(v) / sb) / total, total = up(w)),
+  // unless the background test says background. Written as the output.
   out.depth.reshape(W, H);
   out.weight.reshape(W, H);
   out.color.reshape(W, H);
+  const bool has_parent = levels > 1;
+  const Image<float>* pw1 = has_parent ? &s.w[1] : nullptr;
+  const Image<V4>* pv1 = has_parent ? &s.v[1] : nullptr;
 #pragma omp parallel for schedule(static)
-  for (int64_t i = 0; i < n; ++i) {
-    const float w = s.w[0].data[i];
-    if (!(w > 0) || s.background.data[i]) {
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const size_t i = size_t(y) * size_t(W) + size_t(x);
+      if (code[i] == kMaskKept) {
+        out.weight.data[i] = 1.0f;
+        out.depth.data[i] = depth[i];
+        out.color.data[i] = albedo(i);
+        continue;
+      }
       out.weight.data[i] = 0.0f;
       out.depth.data[i] = 0.0f;
       out.color.data[i] = Vec3f{};
-      continue;
+      if (!has_parent || s.background.data[i]) continue;
+      const Image<float>& pw = *pw1;
+      const Image<V4>& pv = *pv1;
+      const int px = x >> 1, py = y >> 1;
+      const int qx = (x & 1) ? px + 1 : px - 1, qy = (y & 1) ? py + 1 : py - 1;
+      if (qx >= 0 && qy >= 0 && qx < pw.width && qy < pw.height) {
+        // All four parents inside: sb = 1 exactly, and a parent of weight 0
+        // has value 0, so adding it changes nothing (the same bits as the
+        // general path below, without its branches).
+        const size_t pww = size_t(pw.width);
+        const size_t j00 = size_t(py) * pww + size_t(px), j01 = size_t(py) * pww + size_t(qx);
+        const size_t j10 = size_t(qy) * pww + size_t(px), j11 = size_t(qy) * pww + size_t(qx);
+        const float t00 = 0.5625f * pw.data[j00], t01 = 0.1875f * pw.data[j01];
+        const float t10 = 0.1875f * pw.data[j10], t11 = 0.0625f * pw.data[j11];
+        const V4 &c00 = pv.data[j00], &c01 = pv.data[j01], &c10 = pv.data[j10], &c11 = pv.data[j11];
+        const float swb = t00 + t01 + t10 + t11;
+        if (!(swb > 0)) continue;
+        float r[4];
+        for (int ch = 0; ch < 4; ++ch) {
+          float a = 0;
+          a += t00 * c00[ch];
+          a += t01 * c01[ch];
+          a += t10 * c10[ch];
+          a += t11 * c11[ch];
+          r[ch] = a / swb;  // (a / sb) / total with sb = 1, total = swb
+        }
+        out.weight.data[i] = std::min(1.0f, swb);
+        out.depth.data[i] = r[3];
+        out.color.data[i] = Vec3f{r[0], r[1], r[2]};
+        continue;
+      }
+      const int xs[2] = {px, qx}, ys[2] = {py, qy};
+      const float bw[2] = {0.75f, 0.25f};
+      float sb = 0, swb = 0;
+      V4 acc{0, 0, 0, 0};
+      for (int j = 0; j < 2; ++j) {
+        if (ys[j] < 0 || ys[j] >= pw.height) continue;
+        for (int k = 0; k < 2; ++k) {
+          if (xs[k] < 0 || xs[k] >= pw.width) continue;
+          const float b = bw[k] * bw[j];
+          sb += b;
+          const float wp = pw.at(xs[k], ys[j]);
+          if (wp <= 0) continue;
+          const V4& c = pv.at(xs[k], ys[j]);
+          for (int ch = 0; ch < 4; ++ch) acc[ch] += b * wp * c[ch];
+          swb += b * wp;
+        }
+      }
+      const float total = swb / sb;  // 0 + (1 - 0) x up(w)
+      if (!(swb > 0) || !(total > 0)) continue;
+      out.weight.data[i] = std::min(1.0f, total);
+      out.depth.data[i] = acc[3] / sb / total;
+      out.color.data[i] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
     }
-    const V4& v = s.v[0].data[i];
-    out.weight.data[i] = std::min(1.0f, w);
-    out.depth.data[i] = v[3];
-    out.color.data[i] = Vec3f{v[0], v[1], v[2]};
+}
+
+}  // namespace
+
+void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f>& albedo,
+          const FillOptions& options, FillScratch& scratch, FilledImage& out) {
+  fill_impl(points, mask, [&](size_t i) { return albedo.data[i]; }, options, scratch, out);
+}
+
+void fill(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
+          const FillOptions& options, FillScratch& scratch, FilledImage& out) {
+  const uint32_t* word = albedo.word.data.data();
+  switch (albedo.source) {
+    case AlbedoSource::Color: {
+      // decode_color's quotients, looked up.
+      static const std::array<float, 256> unit = [] {
+        std::array<float, 256> u{};
+        for (int v = 0; v < 256; ++v) u[size_t(v)] = float(v) / 255.0f;
+        return u;
+      }();
+      fill_impl(
+          points, mask,
+          [&](size_t i) {
+            const uint32_t c = word[i];
+            return Vec3f{unit[red(c)], unit[green(c)], unit[blue(c)]};
+          },
+          options, scratch, out);
+      break;
+    }
+      break;
+    case AlbedoSource::Intensity:
+      fill_impl(points, mask, [&](size_t i) { return decode_gray(word[i]); }, options, scratch, out);
+      break;
+    case AlbedoSource::Gray:
+      fill_impl(points, mask, [](size_t) { return Vec3f{0.8f, 0.8f, 0.8f}; }, options, scratch, out);
+      break;
   }
 }
 

@@ -2,6 +2,7 @@
 // "Interactive scientific visualization of large datasets: towards a
 // perceptive-based approach", PhD thesis; as used in CloudCompare and Potree).
 #include <algorithm>
+#include <bit>
 #include <cmath>
 
 #include "ssvis/stages.hpp"
@@ -27,6 +28,29 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
       a = Vec3f{g, g, g};
     }
     out.data[i] = a;
+  }
+}
+
+void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSource source,
+                  float imin, float imax, PixelAlbedo& out) {
+  const int W = points.index.width, H = points.index.height;
+  out.source = source;
+  out.word.reshape(W, H);  // only pixels with a point are read
+  if (source == AlbedoSource::Gray) return;
+  const int64_t n = int64_t(W) * H;
+  const float iscale = imax > imin ? 1.0f / (imax - imin) : 0.0f;
+  const uint32_t* index = points.index.data.data();
+  uint32_t* word = out.word.data.data();
+#pragma omp parallel for schedule(static)
+  for (int64_t i = 0; i < n; ++i) {
+    const uint32_t idx = index[i];
+    if (idx == kNoPoint) continue;
+    if (source == AlbedoSource::Color) {
+      word[i] = cloud.colors[idx];
+    } else {
+      const float g = std::clamp((cloud.intensity[idx] - imin) * iscale, 0.0f, 1.0f);
+      word[i] = std::bit_cast<uint32_t>(g);
+    }
   }
 }
 
