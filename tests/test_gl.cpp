@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <bit>
+#include <cstdlib>
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -26,6 +27,9 @@ namespace ssvis {
 namespace {
 
 constexpr double kFloatTol = 1e-5;  // relative, on depths, weights and colors
+
+// Every pass checks for OpenGL errors and names itself (before any test).
+const bool kDebugPasses = (setenv("SSVIS_GL_DEBUG", "1", 0), true);
 
 // First mismatch of two integer images, or "" when equal.
 template <class A, class B>

@@ -3,6 +3,8 @@
 #include <EGL/eglext.h>
 
 #include <algorithm>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <sstream>
 
@@ -236,17 +238,38 @@ Program::~Program() {
   if (id_) glDeleteProgram(id_);
 }
 
-void Program::dispatch_2d(int w, int h) const {
+bool debug_passes() {
+  static const bool on = [] {
+    const char* v = std::getenv("SSVIS_GL_DEBUG");
+    return v && *v && std::strcmp(v, "0") != 0;
+  }();
+  return on;
+}
+
+void check_errors(const char* when, const std::string& pass) {
+  if (!debug_passes()) return;
+  if (const GLenum e = glGetError(); e != GL_NO_ERROR) {
+    char b[16];
+    std::snprintf(b, sizeof b, "0x%04x", unsigned(e));
+    throw Error(ErrorKind::Internal, "OpenGL error " + std::string(b) + " " + when + " shaders/" + pass);
+  }
+}
+
+void Program::dispatch(GLuint gx, GLuint gy, GLuint gz) const {
+  check_errors("before", name_);  // from setting this pass's uniforms and buffers
   glUseProgram(id_);
-  glDispatchCompute(GLuint((w + SSVIS_LOCAL_2D - 1) / SSVIS_LOCAL_2D),
-                    GLuint((h + SSVIS_LOCAL_2D - 1) / SSVIS_LOCAL_2D), 1);
+  glDispatchCompute(gx, gy, gz);
   glMemoryBarrier(GL_SHADER_STORAGE_BARRIER_BIT);
+  check_errors("in", name_);
+}
+
+void Program::dispatch_2d(int w, int h) const {
+  dispatch(GLuint((w + SSVIS_LOCAL_2D - 1) / SSVIS_LOCAL_2D),
+           GLuint((h + SSVIS_LOCAL_2D - 1) / SSVIS_LOCAL_2D), 1);
 }
 
 void Program::dispatch_1d(size_t n) const {
-  glUseProgram(id_);
-  glDispatchCompute(GLuint((n + SSVIS_LOCAL_1D - 1) / SSVIS_LOCAL_1D), 1, 1);
-  glMemoryBarrier(GL_SHADER_STORAGE_BARRIER_BIT);
+  dispatch(GLuint((n + SSVIS_LOCAL_1D - 1) / SSVIS_LOCAL_1D), 1, 1);
 }
 
 }  // namespace ssvis::gl

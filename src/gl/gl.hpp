@@ -68,8 +68,11 @@ class Program {
   GLuint id() const { return id_; }
   // Dispatches enough 16x16 groups (or 256-wide groups, dispatch_1d) to
   // cover w x h (or n) invocations, then a storage barrier.
+  // With SSVIS_GL_DEBUG=1 in the environment, an OpenGL error before or in
+  // a dispatch throws Error(Internal) naming the pass.
   void dispatch_2d(int w, int h) const;
   void dispatch_1d(size_t n) const;
+  void dispatch(GLuint groups_x, GLuint groups_y, GLuint groups_z) const;
 
  private:
   GLuint id_ = 0;

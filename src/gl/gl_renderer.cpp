@@ -10,6 +10,7 @@
 #include <array>
 #include <bit>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <optional>
@@ -38,6 +39,12 @@ enum Stage { kProject, kPyramid, kLevels, kOcclusion, kFill, kShade, kStages };
 struct Size {
   int w = 0, h = 0;
 };
+
+std::string hex(GLenum e) {
+  char b[16];
+  std::snprintf(b, sizeof b, "0x%04x", unsigned(e));
+  return b;
+}
 
 // Level k of a pyramid over w x h: ceil(w / 2^k) x ceil(h / 2^k), as on the CPU.
 Size half(Size s) { return {(s.w + 1) / 2, (s.h + 1) / 2}; }
@@ -317,18 +324,22 @@ void GlRenderer::Impl::stage_levels(const RenderOptions& o, double param, const 
     int flags = (relative ? F_RELATIVE_E : 0) | (o.median ? F_MEDIAN : 0);
     point_depth.bind(B_POINT_DEPTH);
     cells.bind(B_CELLS);
-    for (const gl::Program* p : {&density_cells, &density_median, &level_density}) {
+    // Each program is given only the uniforms it declares (setting another
+    // location is an error).
+    for (const gl::Program* p : {&density_cells, &level_density}) {
       glProgramUniform2i(p->id(), U_SIZE, image.w, image.h);
       glProgramUniform1i(p->id(), U_CELL, cell);
-      glProgramUniform2i(p->id(), U_GRID, grid.w, grid.h);
-      glProgramUniform1i(p->id(), U_FLAGS, flags);
     }
+    for (const gl::Program* p : {&density_cells, &density_median, &level_density})
+      glProgramUniform2i(p->id(), U_GRID, grid.w, grid.h);
+    for (const gl::Program* p : {&density_cells, &density_median})
+      glProgramUniform1i(p->id(), U_FLAGS, flags);
     const GLuint id = density_cells.id();
     glProgramUniform1f(id, U_PARAM, float(o.e));
     glProgramUniform1f(id, U_THRESHOLD, relative ? float(o.e_cells * cell / cam.fx) : 0.0f);
     glProgramUniform1i(id, U_TOP, nl);
     glProgramUniform1fv(id, U_BOUNDS, kMaxLevels, b.data());
-    density_cells.dispatch_2d(grid.w, grid.h);
+    density_cells.dispatch(GLuint(grid.w), GLuint(grid.h), 1);  // one group per cell
     density_median.dispatch_2d(grid.w, grid.h);
     level_density.dispatch_2d(image.w, image.h);
   }
@@ -509,6 +520,9 @@ void GlRenderer::Impl::draw(const Camera& cam, const RenderOptions& o) {
 
   uint32_t c[C_COUNT];
   counters.download(c, sizeof c);  // waits for the frame
+  if (const GLenum err = glGetError(); err != GL_NO_ERROR)
+    throw Error(ErrorKind::Internal, "the GL backend's frame raised OpenGL error " + hex(err) +
+                                         " (SSVIS_GL_DEBUG=1 names the pass)");
   st.ms_total = total.ms();
   if (timers) {
     double* ms[kStages] = {&st.ms_project, &st.ms_pyramid, &st.ms_levels, &st.ms_occlusion,
