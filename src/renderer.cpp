@@ -100,6 +100,15 @@ double resolved_param(const RenderOptions& o) {
                                   : o.param;
 }
 
+RenderStats initial_stats(const RenderOptions& o) {
+  RenderStats st;
+  st.method = o.method;
+  st.param = resolved_param(o);
+  st.threshold = o.threshold;
+  st.e = o.e;
+  return st;
+}
+
 void validate_camera(const Camera& camera) {
   if (camera.width < 1 || camera.height < 1 || camera.width > 16384 || camera.height > 16384)
     fail_usage("camera size must be in 1x1 .. 16384x16384");
@@ -141,11 +150,7 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   const bool edl = shading.edl;
 
   RenderStats& st = stats_;
-  st = RenderStats{};
-  st.method = o.method;
-  st.param = resolved_param(o);
-  st.threshold = o.threshold;
-  st.e = o.e;
+  st = initial_stats(o);
   Timer total;
 
   // 1. Project: one pixel per point, nearest wins.

@@ -13,6 +13,35 @@ using V4 = std::array<float, 4>;  // r, g, b, z
 
 namespace {
 
+// The bilinear (9/3/3/1) blend of the parents of child (x, y): the nearest
+// parent and the one beside it in each axis; parents outside the image are
+// dropped (sb < 1 then renormalizes).
+struct Up {
+  float sb = 0, swb = 0;  // sum of blend weights; of blend weight x parent weight
+  V4 acc{0, 0, 0, 0};     // sum of blend weight x parent weight x parent value
+};
+inline Up gather_parents(const Image<float>& pw, const Image<V4>& pv, int x, int y) {
+  const int px = x >> 1, py = y >> 1;
+  const int qx = (x & 1) ? px + 1 : px - 1, qy = (y & 1) ? py + 1 : py - 1;
+  const int xs[2] = {px, qx}, ys[2] = {py, qy};
+  const float bw[2] = {0.75f, 0.25f};
+  Up u;
+  for (int j = 0; j < 2; ++j) {
+    if (ys[j] < 0 || ys[j] >= pw.height) continue;
+    for (int i = 0; i < 2; ++i) {
+      if (xs[i] < 0 || xs[i] >= pw.width) continue;
+      const float b = bw[i] * bw[j];
+      u.sb += b;
+      const float wp = pw.at(xs[i], ys[j]);
+      if (wp <= 0) continue;
+      const V4& c = pv.at(xs[i], ys[j]);
+      for (int ch = 0; ch < 4; ++ch) u.acc[ch] += b * wp * c[ch];
+      u.swb += b * wp;
+    }
+  }
+  return u;
+}
+
 // Level 0 of the pull-push is never stored: a kept pixel has weight 1 and
 // (albedo, depth), any other weight 0, so the first pull reads the point
 // image directly and the last push writes the output. `albedo(i)` gives
@@ -212,28 +241,9 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       for (int x = 0; x < cw.width; ++x) {
         const float w0 = cw.at(x, y);
         if (w0 >= 1.0f) continue;
-        // Nearest parent and the one beside it in each axis: 9/16, 3/16,
-        // 3/16, 1/16 weights; parents outside the image are dropped and the
-        // rest renormalized.
-        const int px = x >> 1, py = y >> 1;
-        const int qx = (x & 1) ? px + 1 : px - 1, qy = (y & 1) ? py + 1 : py - 1;
-        const int xs[2] = {px, qx}, ys[2] = {py, qy};
-        const float bw[2] = {0.75f, 0.25f};
-        float sb = 0, swb = 0;
-        V4 acc{0, 0, 0, 0};
-        for (int j = 0; j < 2; ++j) {
-          if (ys[j] < 0 || ys[j] >= pw.height) continue;
-          for (int i = 0; i < 2; ++i) {
-            if (xs[i] < 0 || xs[i] >= pw.width) continue;
-            const float b = bw[i] * bw[j];
-            sb += b;
-            const float wp = pw.at(xs[i], ys[j]);
-            if (wp <= 0) continue;
-            const V4& c = pv.at(xs[i], ys[j]);
-            for (int ch = 0; ch < 4; ++ch) acc[ch] += b * wp * c[ch];
-            swb += b * wp;
-          }
-        }
+        const Up u = gather_parents(pw, pv, x, y);
+        const float sb = u.sb, swb = u.swb;
+        const V4& acc = u.acc;
         if (!(swb > 0)) continue;
         const float wup = swb / sb;  // parents' weight, 0..1
         const float a = (1.0f - w0) * wup;
@@ -297,23 +307,9 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
         out.color.data[i] = Vec3f{r[0], r[1], r[2]};
         continue;
       }
-      const int xs[2] = {px, qx}, ys[2] = {py, qy};
-      const float bw[2] = {0.75f, 0.25f};
-      float sb = 0, swb = 0;
-      V4 acc{0, 0, 0, 0};
-      for (int j = 0; j < 2; ++j) {
-        if (ys[j] < 0 || ys[j] >= pw.height) continue;
-        for (int k = 0; k < 2; ++k) {
-          if (xs[k] < 0 || xs[k] >= pw.width) continue;
-          const float b = bw[k] * bw[j];
-          sb += b;
-          const float wp = pw.at(xs[k], ys[j]);
-          if (wp <= 0) continue;
-          const V4& c = pv.at(xs[k], ys[j]);
-          for (int ch = 0; ch < 4; ++ch) acc[ch] += b * wp * c[ch];
-          swb += b * wp;
-        }
-      }
+      const Up u = gather_parents(pw, pv, x, y);
+      const float sb = u.sb, swb = u.swb;
+      const V4& acc = u.acc;
       const float total = swb / sb;  // 0 + (1 - 0) x up(w)
       if (!(swb > 0) || !(total > 0)) continue;
       out.weight.data[i] = std::min(1.0f, total);

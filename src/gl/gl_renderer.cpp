@@ -476,11 +476,7 @@ void GlRenderer::Impl::draw(const Camera& cam, const RenderOptions& o) {
   current();
 
   RenderStats& st = stats;
-  st = RenderStats{};
-  st.method = o.method;
-  st.param = resolved_param(o);
-  st.threshold = o.threshold;
-  st.e = o.e;
+  st = initial_stats(o);
   Timer total, t;
   layout_frame(cam, o);
   const uint32_t zero[C_COUNT] = {};
