@@ -40,6 +40,8 @@ struct PointImage {
   Image<float> depth;       // view-space z of the winning point, 0 where none
   Image<uint32_t> index;    // its index in the cloud, kNoPoint where none
   std::vector<Image<uint64_t>> thread_keys;  // scratch: a key buffer per extra thread
+  std::vector<uint8_t> batch_visible;        // scratch: per batch, may be in view
+  std::vector<int64_t> batch_visible_before; // scratch: batches in view before each
 };
 
 struct ProjectStats {

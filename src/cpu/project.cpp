@@ -90,6 +90,20 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   // Each thread keeps the nearest key per pixel in a buffer of its own
   // (plain loads and stores, no atomics); the buffers are then merged by
   // minimum, which does not depend on the order.
+  // Which batches may be in view, and how many are before each (a few
+  // thousand box tests: serial).
+  std::vector<uint8_t>& visible = out.batch_visible;
+  std::vector<int64_t>& visible_before = out.batch_visible_before;
+  if (batches) {
+    const size_t nb = batches->bounds.size();
+    visible.resize(nb);
+    visible_before.resize(nb + 1);
+    visible_before[0] = 0;
+    for (size_t b = 0; b < nb; ++b) {
+      visible[b] = box_in_view(batches->bounds[b], view);
+      visible_before[b + 1] = visible_before[b] + visible[b];
+    }
+  }
   const int T = std::max(1, omp_get_max_threads());
   out.thread_keys.resize(size_t(T));
 #pragma omp parallel num_threads(T) reduction(+ : culled)
@@ -100,14 +114,25 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     kb.data.assign(size_t(W) * size_t(H) + 1, UINT64_MAX);
     kb.width = W, kb.height = H;
     uint64_t* keys = kb.data.data();
-    // Threads take contiguous runs of batches (or of points).
+    // Threads take contiguous runs of batches (or of points): contiguous,
+    // so that a thread's writes stay in one region of the image (the points
+    // are in a coherent order), and of equal numbers of batches in view.
     const int64_t bs = batches ? int64_t(batches->size) : n;
     const int64_t nbt = batches ? int64_t(batches->bounds.size()) : 1;
-    const int64_t b0 = batches ? nbt * tid / nt : 0, b1 = batches ? nbt * (tid + 1) / nt : 1;
+    int64_t b0 = 0, b1 = 1;
+    if (batches) {
+      const int64_t total = visible_before.back();
+      const int64_t lo = total * tid / nt, hi = total * (tid + 1) / nt;
+      // First batch with at least lo (hi) visible batches before it.
+      b0 = std::lower_bound(visible_before.begin(), visible_before.end(), lo) - visible_before.begin();
+      b1 = tid == nt - 1 ? nbt
+                         : std::lower_bound(visible_before.begin(), visible_before.end(), hi) -
+                               visible_before.begin();
+    }
     for (int64_t b = b0; b < b1; ++b) {
       const int64_t i0 = batches ? b * bs : n * tid / nt;
       const int64_t i1 = batches ? std::min(n, i0 + bs) : n * (tid + 1) / nt;
-      if (batches && !box_in_view(batches->bounds[size_t(b)], view)) {
+      if (batches && !visible[size_t(b)]) {
         culled += size_t(i1 - i0);
         continue;
       }
