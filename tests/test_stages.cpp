@@ -98,6 +98,30 @@ TEST(Project, SameResultForAnyThreadCount) {
   EXPECT_EQ(a.key.data, b.key.data);
 }
 
+// One PointImage through frames of changing size, view and thread count
+// (its per-thread buffers are cleared by the merge and reused): every frame
+// equals a fresh projection.
+TEST(Project, ReusedBuffersGiveFreshResults) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(-1, 1), z(1, 3);
+  PointCloud c;
+  for (int i = 0; i < 50000; ++i) c.positions.push_back({u(rng), u(rng), z(rng)});
+  c.positions.push_back({0, 0, -1});  // culled: lands in the extra slot
+  const PointBatches batches = make_batches(c, 512);
+  PointImage reused;
+  const int sizes[][3] = {{64, 48, 2}, {64, 48, 2}, {31, 17, 2}, {64, 48, 1}, {64, 48, 2}, {80, 80, 2}};
+  for (int f = 0; f < 6; ++f) {
+    set_thread_count(sizes[f][2]);
+    Camera cam = axis_camera(sizes[f][0], sizes[f][1], 30 + 5 * f);
+    PointImage fresh;
+    project(c, cam, reused, nullptr, &batches);
+    project(c, cam, fresh, nullptr, &batches);
+    ASSERT_EQ(reused.key.data, fresh.key.data) << "frame " << f;
+    ASSERT_EQ(reused.index.data, fresh.index.data) << "frame " << f;
+  }
+  set_thread_count(0);
+}
+
 // ---- pyramid
 
 TEST(Pyramid, KeepsTheNearestChild) {
