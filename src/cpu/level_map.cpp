@@ -132,20 +132,24 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
     const int y0 = cy * c, y1 = std::min(H, y0 + c);
     for (int cx = 0; cx < gw; ++cx) {
       const int x0 = cx * c, x1 = std::min(W, x0 + c);
+      // Branch-free rows (empty pixels count as +inf), so they vectorize.
       float zmin = inf;
-      for (int y = y0; y < y1; ++y)
+      for (int y = y0; y < y1; ++y) {
+        const uint32_t* index = &points.index.at(0, y);
+        const float* depth = &points.depth.at(0, y);
         for (int x = x0; x < x1; ++x) {
-          const size_t i = size_t(y) * size_t(W) + size_t(x);
-          if (points.index.data[i] != kNoPoint) zmin = std::min(zmin, points.depth.data[i]);
+          const float z = index[x] != kNoPoint ? depth[x] : inf;
+          zmin = z < zmin ? z : zmin;
         }
+      }
       if (zmin == inf) continue;  // empty cell: no level
       const float e = relative ? e_scale * zmin : e_fixed;
       uint32_t count = 0;
-      for (int y = y0; y < y1; ++y)
-        for (int x = x0; x < x1; ++x) {
-          const size_t i = size_t(y) * size_t(W) + size_t(x);
-          if (points.index.data[i] != kNoPoint && points.depth.data[i] - zmin < e) ++count;
-        }
+      for (int y = y0; y < y1; ++y) {
+        const uint32_t* index = &points.index.at(0, y);
+        const float* depth = &points.depth.at(0, y);
+        for (int x = x0; x < x1; ++x) count += (index[x] != kNoPoint) & (depth[x] - zmin < e);
+      }
       const float sigma = float(count) / float((x1 - x0) * (y1 - y0));
       g.zmin.at(cx, cy) = zmin;
       g.front_count.at(cx, cy) = count;
@@ -159,14 +163,20 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
   else
     g.cell_level = g.raw_level;
 
-  out.level.resize(W, H, 0);
+  // Each pixel with a point takes its cell's level: cell by cell along each
+  // row (no division per pixel); every pixel is written.
+  out.level.reshape(W, H);
 #pragma omp parallel for schedule(static)
-  for (int y = 0; y < H; ++y)
-    for (int x = 0; x < W; ++x) {
-      const size_t i = size_t(y) * size_t(W) + size_t(x);
-      if (points.index.data[i] != kNoPoint)
-        out.level.data[i] = uint8_t(std::max<int8_t>(0, g.cell_level.at(x / c, y / c)));
+  for (int y = 0; y < H; ++y) {
+    const int8_t* cells = &g.cell_level.at(0, y / c);
+    const uint32_t* index = &points.index.at(0, y);
+    uint8_t* level = &out.level.at(0, y);
+    for (int cx = 0; cx < gw; ++cx) {
+      const uint8_t l = uint8_t(std::max<int8_t>(0, cells[cx]));
+      const int x0 = cx * c, x1 = std::min(W, x0 + c);
+      for (int x = x0; x < x1; ++x) level[x] = index[x] != kNoPoint ? l : uint8_t(0);
     }
+  }
 }
 
 }  // namespace ssvis
