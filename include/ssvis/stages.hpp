@@ -90,6 +90,7 @@ struct DepthPyramid {
   std::vector<Image<float>> z;       // depth; +infinity where the block is empty
   std::vector<Image<uint32_t>> src;  // level-0 pixel of that point: y << 16 | x
   float cx = 0, cy = 0, inv_fx = 1, inv_fy = 1;  // the camera's, to rebuild positions
+  int src0_filled = 0;  // 1 once src[0] holds its constant y << 16 | x for its size
   int levels() const { return int(z.size()); }
   Vec3f position(int level, int x, int y) const {
     const size_t i = size_t(y) * size_t(z[size_t(level)].width) + size_t(x);
