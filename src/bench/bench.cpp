@@ -103,14 +103,17 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   else
 #endif
     r.floors = measure_floors(cloud, o.width, o.height);
+  // The path once (a file's orbit needs the cloud's bounds: a pass over it).
+  std::vector<Camera> path;
+  for (int i = 0; i < o.frames; ++i) path.push_back(bench_camera(cloud, o.room_path, i, o.frames, o.width, o.height));
   for (Method m : o.methods) {
     RenderOptions ro;
     ro.method = m;
     // Frames are drawn, not read back: what a viewer pays per frame.
-    renderer->draw(bench_camera(cloud, o.room_path, 0, o.frames, o.width, o.height), ro);  // warm up
+    renderer->draw(path[0], ro);  // warm up
     std::vector<double> tot, pr, py, lv, oc, fi, sh;
     for (int i = 0; i < o.frames; ++i) {
-      renderer->draw(bench_camera(cloud, o.room_path, i, o.frames, o.width, o.height), ro);
+      renderer->draw(path[size_t(i)], ro);
       const RenderStats& s = renderer->stats();
       tot.push_back(s.ms_total), pr.push_back(s.ms_project), py.push_back(s.ms_pyramid);
       lv.push_back(s.ms_levels), oc.push_back(s.ms_occlusion), fi.push_back(s.ms_fill), sh.push_back(s.ms_shade);
