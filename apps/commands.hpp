@@ -37,6 +37,7 @@ struct DemoArgs {
   int width = 1024, height = 1024;
   uint64_t seed = 1;
   std::string save_cloud;  // optional PLY of the scanned scene
+  Backend backend = Backend::Cpu;
 };
 
 int run_render(const RenderArgs& a);

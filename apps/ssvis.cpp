@@ -145,7 +145,10 @@ int main(int argc, char** argv) {
   demo->add_option("--size", demo_size, "image size WxH [1024x1024]");
   demo->add_option("--seed", d.seed, "scanner seed")->capture_default_str();
   demo->add_option("--save-cloud", d.save_cloud, "also write the scanned cloud as PLY");
-  demo->add_option("--threads", demo_threads, "worker threads, 0 = all cores")->capture_default_str();
+  std::string demo_backend = "cpu";
+  demo->add_option("--backend", demo_backend, kBackendHelp)->capture_default_str();
+  demo->add_option("--threads", demo_threads, "worker threads of the cpu backend, 0 = all cores")
+      ->capture_default_str();
 
   cli::EvalArgs ev;
   auto* eval = app.add_subcommand(
@@ -229,6 +232,8 @@ int main(int argc, char** argv) {
       set_thread_count(demo_threads);
       if (!demo_size.empty()) cli::parse_size(demo_size, d.width, d.height);
       if (d.points < 1 || d.points > 200'000'000) fail_usage("--points must be in 1..200000000");
+      d.backend = parse_backend(demo_backend);
+      check_backend(d.backend);
       return cli::run_demo(d);
     }
   } catch (const Error& e) {

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <sstream>
 #include <nlohmann/json.hpp>
 
 #include "helpers.hpp"
@@ -319,4 +320,31 @@ TEST(Cli, DemoWritesItsImages) {
     for (const char* m : {"none", "fixed", "depth", "density"})
       EXPECT_TRUE(std::filesystem::exists(o + "/" + v + "_" + m + ".png")) << v << m;
   EXPECT_NE(r.out.find("see-through"), std::string::npos);
+#ifdef SSVIS_HAVE_GL
+  // On the GL backend: the same images and the same scores (the table's
+  // last column, ms, aside).
+  const std::string g = f.dir + "/demo_gl";
+  const CliRun rg = run("demo --backend gl --out " + g + " --points 60000 --size 96x96");
+  ASSERT_EQ(rg.code, 0) << rg.out;
+  for (const char* v : {"A", "B"})
+    for (const char* m : {"none", "fixed", "depth", "density"}) {
+      const std::string name = std::string("/") + v + "_" + m;
+      EXPECT_EQ(read_file(o + name + ".png"), read_file(g + name + ".png")) << name;
+      EXPECT_EQ(read_file(o + name + "_mask.png"), read_file(g + name + "_mask.png")) << name;
+    }
+  auto scores = [](const std::string& out) {
+    std::string rows;
+    std::istringstream in(out);
+    for (std::string line; std::getline(in, line);)
+      if (line.size() > 2 && (line[0] == 'A' || line[0] == 'B') && line[1] == ' ')
+      {
+        std::string row = line.substr(0, line.find_last_of(' '));
+        row.erase(row.find_last_not_of(' ') + 1);  // the ms column's padding
+        rows += row + "\n";
+      }
+    return rows;
+  };
+  EXPECT_FALSE(scores(r.out).empty());
+  EXPECT_EQ(scores(r.out), scores(rg.out));
+#endif
 }
