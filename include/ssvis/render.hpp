@@ -107,7 +107,7 @@ class FrameRenderer {
 };
 
 // A renderer on `backend` for `cloud`, which must outlive it. Throws
-// Error(Usage) when the backend cannot start (the GL backend says which
+// Error(Device) when the backend cannot start (the GL backend says which
 // platforms it tried and why each failed).
 std::unique_ptr<FrameRenderer> make_renderer(const PointCloud& cloud, Backend backend);
 // Throws what make_renderer would when `backend` cannot start here, without

@@ -87,9 +87,6 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   const int64_t n = int64_t(cloud.size());
   size_t culled = 0;
 
-  // Each thread keeps the nearest key per pixel in a buffer of its own
-  // (plain loads and stores, no atomics); the buffers are then merged by
-  // minimum, which does not depend on the order.
   // Which batches may be in view, and how many are before each (a few
   // thousand box tests: serial).
   std::vector<uint8_t>& visible = out.batch_visible;
@@ -104,6 +101,9 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
       visible_before[b + 1] = visible_before[b] + visible[b];
     }
   }
+  // Each thread keeps the nearest key per pixel in a buffer of its own
+  // (plain loads and stores, no atomics); the buffers are then merged by
+  // minimum, which does not depend on the order.
   const int T = std::max(1, omp_get_max_threads());
   out.thread_keys.resize(size_t(T));
 #pragma omp parallel num_threads(T) reduction(+ : culled)

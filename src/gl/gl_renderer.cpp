@@ -121,14 +121,15 @@ struct GlRenderer::Impl {
     if (timers) glBeginQuery(GL_TIME_ELAPSED, queries[s]);
     t = Timer();
   }
-  void end(Stage s, Timer& t, double& ms) {
+  // With queries the stage's time is read after the frame; without, it is
+  // the wall time up to the stage's glFinish.
+  void end(const Timer& t, double& ms) {
     if (timers) {
       glEndQuery(GL_TIME_ELAPSED);
     } else {
       glFinish();
       ms = t.ms();
     }
-    (void)s;
   }
 
   void upload_cloud(size_t chunk_points);
@@ -484,7 +485,7 @@ void GlRenderer::Impl::draw(const Camera& cam, const RenderOptions& o) {
 
   begin(kProject, t);
   stage_project(cam);
-  end(kProject, t, st.ms_project);
+  end(t, st.ms_project);
   if (o.method == Method::None) {
     begin(kOcclusion, t);
     glProgramUniform2i(keep_all.id(), U_SIZE, image.w, image.h);
@@ -492,27 +493,27 @@ void GlRenderer::Impl::draw(const Camera& cam, const RenderOptions& o) {
     mask.bind(B_MASK);
     counters.bind(B_COUNTERS);
     keep_all.dispatch_2d(image.w, image.h);
-    end(kOcclusion, t, st.ms_occlusion);
+    end(t, st.ms_occlusion);
     pyramid_built = false;
   } else {
     begin(kPyramid, t);
     stage_pyramid();
-    end(kPyramid, t, st.ms_pyramid);
+    end(t, st.ms_pyramid);
     begin(kLevels, t);
     stage_levels(o, st.param, cam);
-    end(kLevels, t, st.ms_levels);
+    end(t, st.ms_levels);
     begin(kOcclusion, t);
     stage_occlusion(o.threshold);
-    end(kOcclusion, t, st.ms_occlusion);
+    end(t, st.ms_occlusion);
   }
   begin(kFill, t);
   stage_fill(o, shading.source);
-  end(kFill, t, st.ms_fill);
+  end(t, st.ms_fill);
   begin(kShade, t);
   ShadeOptions so = o.shading;
   so.edl = shading.edl;
   stage_shade(so);
-  end(kShade, t, st.ms_shade);
+  end(t, st.ms_shade);
 
   uint32_t c[C_COUNT];
   counters.download(c, sizeof c);  // waits for the frame
