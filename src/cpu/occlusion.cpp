@@ -32,10 +32,11 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
     for (int x = 0; x < W; ++x) {
       const size_t i = size_t(y) * size_t(W) + size_t(x);
       if (!(z0.data[i] < INFINITY)) continue;  // background: not tested
-      const Vec3f p = pyr.position_of(pyr.src[0].data[i], z0.data[i]);
+      // Level 0's source is the pixel itself (y << 16 | x).
+      const Vec3f p = pyr.position_of(uint32_t(y) << 16 | uint32_t(x), z0.data[i]);
       const float il = 1.0f / std::sqrt(p.x * p.x + p.y * p.y + p.z * p.z);
       const float ex = -p.x * il, ey = -p.y * il, ez = -p.z * il;  // toward the eye
-      float sector[8] = {1, 1, 1, 1, 1, 1, 1, 1};
+      alignas(32) float sector[8] = {1, 1, 1, 1, 1, 1, 1, 1};  // a vector register
       const int l = std::min(int(levels.level.data[i]), top);
       for (int k = 0; k <= l; ++k) {
         const Image<float>& zk = pyr.z[size_t(k)];
@@ -46,7 +47,7 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
           // the compiler vectorizes.
           const float* zp = zk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
           const uint32_t* sp = sk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
-          float open[8];
+          alignas(32) float open[8];
 #pragma omp simd
           for (int s = 0; s < 8; ++s) {
             const int o = kDy[s] * w + kDx[s];
@@ -60,6 +61,7 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
             // An empty cell (+inf) or the same point (d2 = 0) leaves it open.
             open[s] = (zq < INFINITY) & (d2 > 0) ? op : 1.0f;
           }
+#pragma omp simd
           for (int s = 0; s < 8; ++s) sector[s] = open[s] < sector[s] ? open[s] : sector[s];
           continue;
         }
