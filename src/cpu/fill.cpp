@@ -42,6 +42,29 @@ inline Up gather_parents(const Image<float>& pw, const Image<V4>& pv, int x, int
   return u;
 }
 
+// One pull level: each texel of the level above a cw x ch level is the
+// weighted mean of its 2x2 children (fewer at the right and bottom edges),
+// with weight min(1, sum); child(x, y, acc, sw) adds one child's weight x
+// value to acc and its weight to sw.
+template <class Child>
+void pull_level(int cw, int ch, Image<float>& pw, Image<V4>& pv, Child child) {
+  const int w = (cw + 1) / 2, h = (ch + 1) / 2;
+  pw.reshape(w, h);
+  pv.reshape(w, h);
+#pragma omp parallel for schedule(static)
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      float sw = 0;
+      V4 acc{0, 0, 0, 0};
+      for (int dy = 0; dy < 2 && 2 * y + dy < ch; ++dy)
+        for (int dx = 0; dx < 2 && 2 * x + dx < cw; ++dx) child(2 * x + dx, 2 * y + dy, acc, sw);
+      if (sw > 0)
+        for (int c = 0; c < 4; ++c) acc[c] /= sw;
+      pw.at(x, y) = std::min(1.0f, sw);
+      pv.at(x, y) = acc;
+    }
+}
+
 // Level 0 of the pull-push is never stored: a kept pixel has weight 1 and
 // (albedo, depth), any other weight 0, so the first pull reads the point
 // image directly and the last push writes the output. `albedo(i)` gives
@@ -60,69 +83,27 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   const uint8_t* code = mask.code.data.data();
   const float* depth = points.depth.data.data();
 
-  // Pull: weighted mean of the 2x2 children, weight min(1, sum).
-  // Level 1 from the point image (children of weight 1 or 0: the same sums).
-  if (levels > 1) {
-    const int w = (W + 1) / 2, h = (H + 1) / 2;
-    s.w[1].reshape(w, h);
-    s.v[1].reshape(w, h);
-    Image<float>& pw = s.w[1];
-    Image<V4>& pv = s.v[1];
-#pragma omp parallel for schedule(static)
-    for (int y = 0; y < h; ++y)
-      for (int x = 0; x < w; ++x) {
-        float sw = 0;
-        V4 acc{0, 0, 0, 0};
-        for (int dy = 0; dy < 2; ++dy) {
-          const int yy = 2 * y + dy;
-          if (yy >= H) break;
-          for (int dx = 0; dx < 2; ++dx) {
-            const int xx = 2 * x + dx;
-            if (xx >= W) break;
-            const size_t i = size_t(yy) * size_t(W) + size_t(xx);
-            if (code[i] != kMaskKept) continue;
-            const Vec3f c = albedo(i);
-            acc[0] += c.x, acc[1] += c.y, acc[2] += c.z, acc[3] += depth[i];
-            sw += 1.0f;
-          }
-        }
-        if (sw > 0)
-          for (int ch = 0; ch < 4; ++ch) acc[ch] /= sw;
-        pw.at(x, y) = std::min(1.0f, sw);
-        pv.at(x, y) = acc;
-      }
-  }
+  // Pull: weighted mean of the 2x2 children, weight min(1, sum). Level 1
+  // from the point image (children of weight 1 or 0: the same sums).
+  if (levels > 1)
+    pull_level(W, H, s.w[1], s.v[1], [&](int xx, int yy, V4& acc, float& sw) {
+      const size_t i = size_t(yy) * size_t(W) + size_t(xx);
+      if (code[i] != kMaskKept) return;
+      const Vec3f c = albedo(i);
+      acc[0] += c.x, acc[1] += c.y, acc[2] += c.z, acc[3] += depth[i];
+      sw += 1.0f;
+    });
   for (int k = 2; k < levels; ++k) {
     const Image<float>& cw = s.w[size_t(k - 1)];
     const Image<V4>& cv = s.v[size_t(k - 1)];
-    const int w = (cw.width + 1) / 2, h = (cw.height + 1) / 2;
-    s.w[size_t(k)].reshape(w, h);
-    s.v[size_t(k)].reshape(w, h);
-    Image<float>& pw = s.w[size_t(k)];
-    Image<V4>& pv = s.v[size_t(k)];
-#pragma omp parallel for schedule(static)
-    for (int y = 0; y < h; ++y)
-      for (int x = 0; x < w; ++x) {
-        float sw = 0;
-        V4 acc{0, 0, 0, 0};
-        for (int dy = 0; dy < 2; ++dy) {
-          const int yy = 2 * y + dy;
-          if (yy >= cw.height) break;
-          for (int dx = 0; dx < 2; ++dx) {
-            const int xx = 2 * x + dx;
-            if (xx >= cw.width) break;
-            const float wc = cw.at(xx, yy);
-            if (wc <= 0) continue;
-            const V4& c = cv.at(xx, yy);
-            for (int ch = 0; ch < 4; ++ch) acc[ch] += wc * c[ch];
-            sw += wc;
-          }
-        }
-        if (sw > 0)
-          for (int ch = 0; ch < 4; ++ch) acc[ch] /= sw;
-        pw.at(x, y) = std::min(1.0f, sw);
-        pv.at(x, y) = acc;
-      }
+    pull_level(cw.width, cw.height, s.w[size_t(k)], s.v[size_t(k)],
+               [&](int xx, int yy, V4& acc, float& sw) {
+                 const float wc = cw.at(xx, yy);
+                 if (wc <= 0) return;
+                 const V4& c = cv.at(xx, yy);
+                 for (int ch = 0; ch < 4; ++ch) acc[ch] += wc * c[ch];
+                 sw += wc;
+               });
   }
 
   // Background test on an occupancy pyramid of the projected points, kept or
