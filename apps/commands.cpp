@@ -436,6 +436,9 @@ int run_bench(const BenchArgs& a) {
   }
   std::printf("x floor: project and frame against streaming the points once; image stages against\n"
               "touching the frame buffers once.\n");
+  if (r.frame_state_mib > 0)
+    std::printf("memory: the points %.0f MiB; the renderer and its frame state %.0f MiB more\n",
+                r.points_mib, r.frame_state_mib);
   const BenchMethod* dn = nullptr;
   const BenchMethod* dp = nullptr;
   for (const BenchMethod& m : r.methods) {
@@ -452,6 +455,7 @@ int run_bench(const BenchArgs& a) {
     j["frames"] = r.frames;
     j["threads"] = r.threads;
     j["backend"] = backend_name(r.backend);
+    j["memory_mib"] = {{"points", r.points_mib}, {"frame_state", r.frame_state_mib}};
     j["device"] = r.device;
     j["floors"] = {{"stream_ms", f.stream_ms}, {"stream_bytes", f.stream_bytes},
                    {"framebuffer_ms", f.framebuffer_ms}, {"framebuffer_bytes", f.framebuffer_bytes}};

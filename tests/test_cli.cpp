@@ -255,6 +255,7 @@ TEST(Cli, BenchRunsAndWritesJson) {
   EXPECT_EQ(j["methods"][1]["method"], "density");
   EXPECT_GT(j["methods"][1]["ms"]["total"]["median"].get<double>(), 0.0);
   EXPECT_GT(j["floors"]["stream_ms"].get<double>(), 0.0);
+  EXPECT_GT(j["memory_mib"]["frame_state"].get<double>(), 0.0);
   EXPECT_NE(r.out.find("x floor"), std::string::npos);
   r = run("bench " + f.cloud + " --frames 2 --size 32x32 --methods depth");
   EXPECT_EQ(r.code, 0) << r.out;

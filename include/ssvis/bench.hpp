@@ -45,6 +45,10 @@ struct BenchResult {
   int width = 0, height = 0, frames = 0, threads = 0;
   BenchFloors floors;
   std::vector<BenchMethod> methods;
+  // Resident memory (Linux /proc/self/status), MiB: the cloud's arrays, and
+  // what making the renderer and rendering every frame added (0 where it
+  // cannot be read).
+  double points_mib = 0, frame_state_mib = 0;
 };
 
 // Camera `i` of `n` on the benchmark path: through the built-in room, or an

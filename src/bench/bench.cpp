@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <vector>
 
@@ -17,6 +19,18 @@ namespace ssvis {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
+
+// Resident set size in MiB, 0 where /proc/self/status cannot be read.
+double resident_mib() {
+  std::FILE* f = std::fopen("/proc/self/status", "r");
+  if (!f) return 0;
+  char line[256];
+  double kib = 0;
+  while (std::fgets(line, sizeof line, f))
+    if (std::strncmp(line, "VmRSS:", 6) == 0) kib = std::atof(line + 6);
+  std::fclose(f);
+  return kib / 1024.0;
+}
 
 Spread spread(std::vector<double> v) {
   std::sort(v.begin(), v.end());
@@ -95,6 +109,12 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   r.frames = o.frames;
   r.threads = thread_count();
   r.backend = o.backend;
+  r.points_mib = double(cloud.positions.size() * sizeof(Vec3f) + cloud.colors.size() * 4 +
+                        cloud.intensity.size() * 4) / (1 << 20);
+  // The path once (a file's orbit needs the cloud's bounds: a pass over it).
+  std::vector<Camera> path;
+  for (int i = 0; i < o.frames; ++i) path.push_back(bench_camera(cloud, o.room_path, i, o.frames, o.width, o.height));
+  const double rss0 = resident_mib();
   std::unique_ptr<FrameRenderer> renderer = make_renderer(cloud, o.backend);
   r.device = renderer->describe();
 #ifdef SSVIS_HAVE_GL
@@ -103,9 +123,6 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   else
 #endif
     r.floors = measure_floors(cloud, o.width, o.height);
-  // The path once (a file's orbit needs the cloud's bounds: a pass over it).
-  std::vector<Camera> path;
-  for (int i = 0; i < o.frames; ++i) path.push_back(bench_camera(cloud, o.room_path, i, o.frames, o.width, o.height));
   for (Method m : o.methods) {
     RenderOptions ro;
     ro.method = m;
@@ -126,6 +143,9 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
     b.points_per_s = double(cloud.size()) / (b.total.median / 1000.0);
     r.methods.push_back(b);
   }
+  // The floors' buffer is freed by now (large blocks go back to the system).
+  const double rss1 = resident_mib();
+  r.frame_state_mib = rss0 > 0 && rss1 > 0 ? std::max(0.0, rss1 - rss0) : 0.0;
   return r;
 }
 
