@@ -98,6 +98,66 @@ TEST(Project, SameResultForAnyThreadCount) {
   EXPECT_EQ(a.key.data, b.key.data);
 }
 
+// Threads own bands of rows and batches are assigned by the rows their
+// boxes can reach: with the camera inside the cloud (boxes that straddle
+// the eye plane reach every row) and odd thread counts, the keys are those
+// of one thread without batches.
+TEST(Project, BandsAndBatchesChangeNothing) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(-2, 2);
+  PointCloud c;
+  for (int i = 0; i < 120000; ++i) c.positions.push_back({u(rng), u(rng), u(rng)});
+  sort_morton(c);
+  const PointBatches batches = make_batches(c, 256);
+  const Camera cam = look_at({0.1, 0.2, 0.3}, {1, 0.5, 2}, {0, -1, 0}, 90, 97, 61);
+  PointImage ref;
+  ProjectStats rs;
+  set_thread_count(1);
+  project(c, cam, ref, &rs);
+  for (int threads : {1, 2, 3, 5}) {
+    set_thread_count(threads);
+    PointImage p;
+    ProjectStats ps;
+    project(c, cam, p, &ps, &batches);
+    EXPECT_EQ(p.key.data, ref.key.data) << threads << " threads";
+    EXPECT_EQ(ps.projected, rs.projected);
+    EXPECT_EQ(ps.pixels, rs.pixels);
+  }
+  set_thread_count(0);
+  EXPECT_GT(rs.pixels, 3000u);
+}
+
+// box_rows is conservative: every point of a box that lands on the image
+// lands on one of the box's rows, for boxes in front of, around and beside
+// the camera.
+TEST(Project, BoxRowsHoldEveryPointOfTheBox) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> c(-3, 3), e(0.01f, 1.5f), f(0, 1);
+  const Camera cam = look_at({0, 0, 0}, {0.3, 0.2, 1}, {0, -1, 0}, 80, 120, 90);
+  PointCloud none;
+  const ViewTransform v = view_transform(none, cam);
+  size_t landed = 0;
+  for (int b = 0; b < 400; ++b) {
+    const float x = c(rng), y = c(rng), z = c(rng), s = e(rng);
+    const std::array<float, 6> box{x, y, z, x + s, y + s * f(rng), z + s};
+    int lo = 0, hi = 0;
+    box_rows(box, v, cam.height, lo, hi);
+    PointCloud pts;
+    for (int i = 0; i < 300; ++i)
+      pts.positions.push_back({box[0] + (box[3] - box[0]) * f(rng), box[1] + (box[4] - box[1]) * f(rng),
+                               box[2] + (box[5] - box[2]) * f(rng)});
+    PointImage img;
+    project(pts, cam, img);
+    for (int row = 0; row < cam.height; ++row)
+      for (int col = 0; col < cam.width; ++col)
+        if (img.index.at(col, row) != kNoPoint) {
+          ++landed;
+          ASSERT_TRUE(row >= lo && row <= hi) << "box " << b << ": row " << row << " outside " << lo << ".." << hi;
+        }
+  }
+  EXPECT_GT(landed, 5000u);
+}
+
 // One PointImage through frames of changing size, view and thread count
 // (its per-thread buffers are cleared by the merge and reused): every frame
 // equals a fresh projection.

@@ -29,19 +29,22 @@ namespace ssvis {
 // ---- 1. project (src/cpu/project.cpp) --------------------------------------
 
 constexpr uint32_t kNoPoint = 0xffffffffu;
+constexpr int kProjectThreads = 256;  // most threads the projection uses
 
 // One pixel per point: the nearest point wins, ties go to the lowest index.
 struct PointImage {
   // (bits of the float depth) << 32 | point index; UINT64_MAX where no point.
   // Positive floats order like their bits, so the smallest key is the nearest
-  // point, then the lowest index. Holds one slot more than W x H pixels,
-  // past the last row, where culled points go.
+  // point, then the lowest index. Holds kProjectThreads slots past the last
+  // row (where each thread's culled points go; UINT64_MAX after the stage).
   Image<uint64_t> key;
   Image<float> depth;       // view-space z of the winning point, 0 where none
   Image<uint32_t> index;    // its index in the cloud, kNoPoint where none
-  std::vector<Image<uint64_t>> thread_keys;  // scratch: a key buffer per extra thread
-  std::vector<uint8_t> batch_visible;        // scratch: per batch, may be in view
-  std::vector<int64_t> batch_visible_before; // scratch: batches in view before each
+  // Scratch: the batches in view (first, end, rows they can reach), points
+  // per row, and each thread's band of rows.
+  std::vector<std::array<int64_t, 4>> units;
+  std::vector<int64_t> row_points;
+  std::vector<int> band_rows;
 };
 
 struct ProjectStats {
@@ -73,6 +76,10 @@ ViewTransform view_transform(const PointCloud& cloud, const Camera& camera);
 // False when the box (min x y z, max x y z, relative to the offset) lies
 // wholly behind the near plane or beyond one side plane of the view.
 bool box_in_view(const std::array<float, 6>& box, const ViewTransform& view);
+// Rows lo..hi (inclusive, within 0..H-1) that points of the box can land
+// on, conservatively; lo > hi when none can. The projection gives each
+// thread the batches that reach its band of rows.
+void box_rows(const std::array<float, 6>& box, const ViewTransform& view, int H, int& lo, int& hi);
 
 // `batches`, when given, must come from make_batches(cloud).
 void project(const PointCloud& cloud, const Camera& camera, PointImage& out,

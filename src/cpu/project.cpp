@@ -1,8 +1,8 @@
 // Stage 1: project every point to one pixel; the nearest wins.
 //
 // Each pixel holds a 64-bit key (depth bits << 32 | point index); the
-// smallest key wins: the nearest point, then the lowest index. Threads take
-// minima in buffers of their own, merged by minimum, so the winner does not
+// smallest key wins: the nearest point, then the lowest index. Each thread
+// owns a band of rows and takes the minima there, so the winner does not
 // depend on the order or the thread count.
 #include <omp.h>
 
@@ -72,6 +72,29 @@ PointBatches make_batches(const PointCloud& cloud, size_t size) {
   return b;
 }
 
+// From the 8 corners' projections, 2 rows wider for rounding; the whole
+// image when a corner is not in front of the eye (the projection of the box
+// is then not bounded by its corners').
+void box_rows(const std::array<float, 6>& b, const ViewTransform& v, int H, int& lo, int& hi) {
+  float vmin = INFINITY, vmax = -INFINITY;
+  bool front = true;
+  for (int c = 0; c < 8; ++c) {
+    const float px = b[(c & 1) ? 3 : 0], py = b[(c & 2) ? 4 : 1], pz = b[(c & 4) ? 5 : 2];
+    const float y = v.R[3] * px + v.R[4] * py + v.R[5] * pz + v.t[1];
+    const float z = v.R[6] * px + v.R[7] * py + v.R[8] * pz + v.t[2];
+    front &= z > 0;
+    const float r = v.fy * y / z + v.cy;
+    vmin = std::min(vmin, r), vmax = std::max(vmax, r);
+  }
+  if (!front || !std::isfinite(vmin) || !std::isfinite(vmax)) {
+    lo = 0, hi = H - 1;
+    return;
+  }
+  lo = int(std::max(-1.0f, std::floor(vmin) - 2.0f));
+  hi = int(std::min(float(H), std::floor(vmax) + 2.0f));
+  lo = std::max(lo, 0), hi = std::min(hi, H - 1);
+}
+
 void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
              ProjectStats* stats, const PointBatches* batches) {
   const int W = camera.width, H = camera.height;
@@ -85,66 +108,72 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   const float fW = view.width, fH = view.height;
   const Vec3f* pts = cloud.positions.data();
   const int64_t n = int64_t(cloud.size());
-  size_t culled = 0;
 
-  // Which batches may be in view, and how many are before each (a few
-  // thousand box tests: serial).
-  std::vector<uint8_t>& visible = out.batch_visible;
-  std::vector<int64_t>& visible_before = out.batch_visible_before;
+  // Work units: the batches in view with the rows their points can reach
+  // (a few thousand box tests: serial), or without batches all points and
+  // all rows.
+  std::vector<std::array<int64_t, 4>>& units = out.units;  // first, end, row lo, row hi
+  units.clear();
   if (batches) {
-    const size_t nb = batches->bounds.size();
-    visible.resize(nb);
-    visible_before.resize(nb + 1);
-    visible_before[0] = 0;
-    for (size_t b = 0; b < nb; ++b) {
-      visible[b] = box_in_view(batches->bounds[b], view);
-      visible_before[b + 1] = visible_before[b] + visible[b];
+    const int64_t bs = int64_t(batches->size);
+    for (size_t b = 0; b < batches->bounds.size(); ++b) {
+      if (!box_in_view(batches->bounds[b], view)) continue;
+      int lo = 0, hi = 0;
+      box_rows(batches->bounds[b], view, H, lo, hi);
+      if (lo > hi) continue;
+      const int64_t i0 = int64_t(b) * bs;
+      units.push_back({i0, std::min(n, i0 + bs), lo, hi});
     }
+  } else if (n > 0) {
+    units.push_back({0, n, 0, H - 1});
   }
-  // Each thread keeps the nearest key per pixel in a buffer of its own
-  // (plain loads and stores, no atomics); the buffers are then merged by
-  // minimum, which does not depend on the order.
-  const int T = std::max(1, omp_get_max_threads());
-  out.thread_keys.resize(size_t(T));
-#pragma omp parallel num_threads(T) reduction(+ : culled)
+
+  // Each thread owns a band of rows: it projects every unit that reaches
+  // its band and keeps only the points that land in it, so each pixel has
+  // one writer (plain loads and stores, no atomics, no per-thread copies
+  // of the image to merge) and the nearest point wins whatever the thread
+  // count. Bands hold about equal numbers of points (each unit counted at
+  // its middle row).
+  const int T = std::max(1, std::min({omp_get_max_threads(), H, kProjectThreads}));
+  std::vector<int64_t>& rows = out.row_points;
+  rows.assign(size_t(H) + 1, 0);
+  for (const auto& unit : units) rows[size_t((unit[2] + unit[3]) / 2) + 1] += unit[1] - unit[0];
+  for (int y = 0; y < H; ++y) rows[size_t(y) + 1] += rows[size_t(y)];
+  std::vector<int>& band = out.band_rows;
+  band.assign(size_t(T) + 1, H);
+  band[0] = 0;
+  for (int k = 1; k < T; ++k)
+    band[size_t(k)] = int(std::lower_bound(rows.begin(), rows.end(), rows.back() * k / T) - rows.begin());
+  for (int k = 1; k <= T; ++k) band[size_t(k)] = std::max(band[size_t(k)], band[size_t(k) - 1]);
+
+  // One slot per thread past the image takes its culled points.
+  out.key.width = W, out.key.height = H;
+  out.key.data.resize(size_t(W) * size_t(H) + size_t(kProjectThreads));
+  out.depth.reshape(W, H);
+  out.index.reshape(W, H);
+  size_t landed = 0, pixels = 0;
+#pragma omp parallel num_threads(T) reduction(+ : landed, pixels)
   {
     const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
-    Image<uint64_t>& kb = tid == 0 ? out.key : out.thread_keys[size_t(tid)];
-    // One slot past the image takes the culled points.
-    kb.data.assign(size_t(W) * size_t(H) + 1, UINT64_MAX);
-    kb.width = W, kb.height = H;
-    uint64_t* keys = kb.data.data();
-    // Threads take contiguous runs of batches (or of points): contiguous,
-    // so that a thread's writes stay in one region of the image (the points
-    // are in a coherent order), and of equal numbers of batches in view.
-    const int64_t bs = batches ? int64_t(batches->size) : n;
-    const int64_t nbt = batches ? int64_t(batches->bounds.size()) : 1;
-    int64_t b0 = 0, b1 = 1;
-    if (batches) {
-      const int64_t total = visible_before.back();
-      const int64_t lo = total * tid / nt, hi = total * (tid + 1) / nt;
-      // First batch with at least lo (hi) visible batches before it.
-      b0 = std::lower_bound(visible_before.begin(), visible_before.end(), lo) - visible_before.begin();
-      b1 = tid == nt - 1 ? nbt
-                         : std::lower_bound(visible_before.begin(), visible_before.end(), hi) -
-                               visible_before.begin();
-    }
-    for (int64_t b = b0; b < b1; ++b) {
-      const int64_t i0 = batches ? b * bs : n * tid / nt;
-      const int64_t i1 = batches ? std::min(n, i0 + bs) : n * (tid + 1) / nt;
-      if (batches && !visible[size_t(b)]) {
-        culled += size_t(i1 - i0);
-        continue;
-      }
+    // With fewer threads than asked, the last one takes the rest.
+    const int r0 = band[size_t(tid)], r1 = tid == nt - 1 ? H : band[size_t(tid) + 1];
+    uint64_t* keys = out.key.data.data();
+    std::fill(keys + size_t(r0) * size_t(W), keys + size_t(r1) * size_t(W), UINT64_MAX);
+    const uint32_t dummy = uint32_t(W) * uint32_t(H) + uint32_t(tid);
+    if (tid == 0)  // the slots of threads that do not run stay clear too
+      std::fill(keys + size_t(W) * size_t(H), keys + out.key.data.size(), UINT64_MAX);
+#pragma omp barrier
+    const float band_lo = float(r0), band_hi = float(r1);
+    for (const auto& unit : units) {
+      if (unit[3] < r0 || unit[2] >= r1) continue;
       // Chunks of points: a branch-free pass (vectorized) computes each
-      // point's pixel, or a dummy slot past the image when it is culled, then a
-      // second pass takes the minima.
+      // point's pixel, or this thread's dummy slot when it is culled or
+      // lands outside the band, then a second pass takes the minima.
       constexpr int kChunk = 512;
       uint32_t pix[kChunk];
       uint64_t kk[kChunk];
-      const uint32_t dummy = uint32_t(W) * uint32_t(H);
-      for (int64_t c0 = i0; c0 < i1; c0 += kChunk) {
-        const int cn = int(std::min<int64_t>(kChunk, i1 - c0));
+      for (int64_t c0 = unit[0]; c0 < unit[1]; c0 += kChunk) {
+        const int cn = int(std::min<int64_t>(kChunk, unit[1] - c0));
         int valid = 0;
 #pragma omp simd reduction(+ : valid)
         for (int j = 0; j < cn; ++j) {
@@ -158,57 +187,36 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
           const bool ok = (z > near) & (u >= 0.0f) & (u < fW) & (v >= 0.0f) & (v < fH);
           // u < fW in float can still round to W when cast; clamp.
           const int px = std::min(int(ok ? u : 0.0f), W - 1), py = std::min(int(ok ? v : 0.0f), H - 1);
-          pix[j] = ok ? uint32_t(py) * uint32_t(W) + uint32_t(px) : dummy;
+          const bool mine = ok & (float(py) >= band_lo) & (float(py) < band_hi);
+          pix[j] = mine ? uint32_t(py) * uint32_t(W) + uint32_t(px) : dummy;
           kk[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
-          valid += ok;
+          valid += mine;
         }
-        culled += size_t(cn - valid);
+        landed += size_t(valid);
         for (int j = 0; j < cn; ++j) {
           uint64_t& slot = keys[pix[j]];
           slot = kk[j] < slot ? kk[j] : slot;
         }
       }
     }
-#pragma omp barrier
-    // Merge into out.key, each thread a band of pixels.
-    if (nt > 1) {
-      const int64_t np = int64_t(W) * H, k0 = np * tid / nt, k1 = np * (tid + 1) / nt;
-      uint64_t* dst = out.key.data.data();
-      for (int o = 1; o < nt; ++o) {
-        const uint64_t* src = out.thread_keys[size_t(o)].data.data();
-        for (int64_t k = k0; k < k1; ++k) dst[k] = src[k] < dst[k] ? src[k] : dst[k];
-      }
+    keys[dummy] = UINT64_MAX;  // the culled points' slot holds no point
+    // Resolve the band's keys into depth and index (every pixel written, so
+    // the images need no clearing).
+    size_t found = 0;
+    for (size_t k = size_t(r0) * size_t(W); k < size_t(r1) * size_t(W); ++k) {
+      const uint64_t key = keys[k];
+      const bool has = key != UINT64_MAX;
+      out.depth.data[k] = has ? std::bit_cast<float>(uint32_t(key >> 32)) : 0.0f;
+      out.index.data[k] = has ? uint32_t(key) : kNoPoint;
+      found += has;
     }
-  }
-  out.key.data.back() = UINT64_MAX;  // the culled points' slot holds no point
-  const uint64_t* keys = out.key.data.data();
-
-  // Resolve keys into depth and index. Every pixel is written, so the
-  // images need no clearing.
-  out.depth.reshape(W, H);
-  out.index.reshape(W, H);
-  size_t pixels = 0;
-#pragma omp parallel for schedule(static) reduction(+ : pixels)
-  for (int y = 0; y < H; ++y) {
-    const size_t row = size_t(y) * size_t(W);
-    for (int x = 0; x < W; ++x) {
-      const uint64_t key = keys[row + size_t(x)];
-      if (key == UINT64_MAX) {
-        out.depth.data[row + size_t(x)] = 0.0f;
-        out.index.data[row + size_t(x)] = kNoPoint;
-        continue;
-      }
-      const float z = std::bit_cast<float>(uint32_t(key >> 32));
-      out.depth.data[row + size_t(x)] = z;
-      out.index.data[row + size_t(x)] = uint32_t(key);
-      ++pixels;
-    }
+    pixels += found;
   }
 
   if (stats) {
     stats->points_in = size_t(n);
-    stats->culled = culled;
-    stats->projected = size_t(n) - culled;
+    stats->culled = size_t(n) - landed;
+    stats->projected = landed;
     stats->pixels = pixels;
   }
 }
