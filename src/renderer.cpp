@@ -149,6 +149,13 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   const AlbedoSource source = shading.source;
   const bool edl = shading.edl;
 
+  // The frame's depth, point depth and mask are stage outputs moved out at
+  // the end of the last render: take their storage back (no copies, no
+  // allocation once the size is stable).
+  std::swap(points_.depth, frame_.point_depth);
+  std::swap(mask_.code, frame_.mask);
+  std::swap(filled_.depth, frame_.depth);
+
   RenderStats& st = stats_;
   st = initial_stats(o);
   Timer total;
@@ -213,11 +220,10 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   shade(filled_, so, log_depth_, frame_.color);
   st.ms_shade = t.ms();
 
-  // The frame keeps copies of the stage results it reports (storage reused
-  // across frames; a copy of a Frame stays valid after the next render).
-  frame_.depth = filled_.depth;
-  frame_.point_depth = points_.depth;
-  frame_.mask = mask_.code;
+  // Move the results the frame reports into it.
+  std::swap(points_.depth, frame_.point_depth);
+  std::swap(mask_.code, frame_.mask);
+  std::swap(filled_.depth, frame_.depth);
   st.ms_total = total.ms();
   return frame_;
 }

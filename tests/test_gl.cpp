@@ -108,7 +108,7 @@ void expect_same(const PointCloud& cloud, GlRenderer& gl, const Camera& cam, con
   PointImage pg;
   gl.read_points(pg);
   EXPECT_EQ(diff_exact(cpu.points().index, pg.index, "winner index"), "");
-  EXPECT_EQ(diff_float(cpu.points().depth, pg.depth, "point depth", 0), "");
+  EXPECT_EQ(diff_float(fc.point_depth, pg.depth, "point depth", 0), "");  // moved into the frame
   const RenderStats &sc = cpu.stats(), &sg = gl.stats();
   EXPECT_EQ(sc.project.culled, sg.project.culled);
   EXPECT_EQ(sc.project.projected, sg.project.projected);
@@ -141,14 +141,14 @@ void expect_same(const PointCloud& cloud, GlRenderer& gl, const Camera& cam, con
   }
   OcclusionMask mg;
   gl.read_mask(mg);
-  EXPECT_EQ(diff_exact(cpu.occlusion().code, mg.code, "mask"), "");
+  EXPECT_EQ(diff_exact(fc.mask, mg.code, "mask"), "");  // the CPU's, moved into the frame
   EXPECT_EQ(diff_exact(fc.mask, fg.mask, "frame mask"), "");
 
   FilledImage flg;
   gl.read_filled(flg);
   const FilledImage& flc = cpu.filled();
   EXPECT_EQ(diff_float(flc.weight, flg.weight, "fill weight"), "");
-  EXPECT_EQ(diff_float(flc.depth, flg.depth, "fill depth"), "");
+  EXPECT_EQ(diff_float(fc.depth, flg.depth, "fill depth"), "");  // the CPU's, moved into the frame
   for (int c = 0; c < 3; ++c)
     EXPECT_EQ(diff_float(channel(flc.color, c), channel(flg.color, c), "fill color"), "") << "channel " << c;
   EXPECT_EQ(diff_float(fc.depth, fg.depth, "frame depth"), "");

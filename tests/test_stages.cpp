@@ -789,12 +789,20 @@ TEST(Renderer, ReusesItsBuffersAcrossFrames) {
   Planes pl = plane_behind_plane(cam, 3);
   Renderer r(pl.cloud);
   RenderOptions o;
-  r.render(cam, o);
+  const Frame& f = r.render(cam, o);
   const void* p0 = r.points().key.data.data();
-  const void* p1 = r.filled().depth.data.data();
-  r.render(cam, o);
+  const void* p1 = f.depth.data.data();
+  const void* p2 = f.mask.data.data();
+  const Frame copy = f;  // a copy owns its images
+  r.render(axis_camera(64, 64, 80), o);
   EXPECT_EQ(p0, r.points().key.data.data());
-  EXPECT_EQ(p1, r.filled().depth.data.data());
+  EXPECT_EQ(p1, f.depth.data.data());  // moved out and back, not reallocated
+  EXPECT_EQ(p2, f.mask.data.data());
+  EXPECT_NE(copy.depth.data, f.depth.data);  // the copy kept the first view
+  // The stage outputs moved into the frame leave nothing behind.
+  EXPECT_TRUE(r.filled().depth.data.empty());
+  EXPECT_TRUE(r.points().depth.data.empty());
+  EXPECT_TRUE(r.occlusion().code.data.empty());
 }
 
 // ---- point order and batches

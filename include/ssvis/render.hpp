@@ -141,7 +141,10 @@ class Renderer final : public FrameRenderer {
   const RenderStats& stats() const override { return stats_; }
   Backend backend() const override { return Backend::Cpu; }
   std::string describe() const override;
-  // Intermediate results of the last render, for tests and debugging.
+  // Intermediate results of the last render, for tests and debugging. The
+  // point depth, the mask codes and the filled depth are moved into the
+  // frame (points().depth, occlusion().code and filled().depth are empty
+  // after a render: read frame.point_depth, frame.mask, frame.depth).
   const PointImage& points() const { return points_; }
   const DepthPyramid& pyramid() const { return pyramid_; }
   const LevelMap& levels() const { return levels_; }
