@@ -437,8 +437,9 @@ int run_bench(const BenchArgs& a) {
   std::printf("x floor: project and frame against streaming the points once; image stages against\n"
               "touching the frame buffers once.\n");
   if (r.frame_state_mib > 0)
-    std::printf("memory: the points %.0f MiB; the renderer and its frame state %.0f MiB more\n",
+    std::printf("memory: the points %.0f MiB; the renderer and its frame state %.0f MiB more (resident)\n",
                 r.points_mib, r.frame_state_mib);
+  if (r.buffers_mib > 0) std::printf("        the renderer's buffers: %.1f MiB\n", r.buffers_mib);
   const BenchMethod* dn = nullptr;
   const BenchMethod* dp = nullptr;
   for (const BenchMethod& m : r.methods) {
@@ -455,7 +456,7 @@ int run_bench(const BenchArgs& a) {
     j["frames"] = r.frames;
     j["threads"] = r.threads;
     j["backend"] = backend_name(r.backend);
-    j["memory_mib"] = {{"points", r.points_mib}, {"frame_state", r.frame_state_mib}};
+    j["memory_mib"] = {{"points", r.points_mib}, {"frame_state", r.frame_state_mib}, {"buffers", r.buffers_mib}};
     j["device"] = r.device;
     j["floors"] = {{"stream_ms", f.stream_ms}, {"stream_bytes", f.stream_bytes},
                    {"framebuffer_ms", f.framebuffer_ms}, {"framebuffer_bytes", f.framebuffer_bytes}};

@@ -137,6 +137,37 @@ Renderer::Renderer(const PointCloud& cloud) : cloud_(cloud) {
   intensity_min_ = r[0], intensity_max_ = r[1];
 }
 
+namespace {
+
+template <class T>
+size_t bytes(const std::vector<T>& v) {
+  return v.capacity() * sizeof(T);
+}
+template <class T>
+size_t bytes(const Image<T>& i) {
+  return bytes(i.data);
+}
+template <class T>
+size_t bytes(const std::vector<Image<T>>& levels) {
+  size_t n = 0;
+  for (const Image<T>& i : levels) n += bytes(i);
+  return n;
+}
+
+}  // namespace
+
+size_t Renderer::memory_bytes() const {
+  const FillScratch& f = fill_scratch_;
+  return bytes(batches_.bounds) + bytes(points_.key) + bytes(points_.depth) + bytes(points_.index) +
+         bytes(points_.units) + bytes(points_.row_points) + bytes(points_.band_rows) +
+         bytes(pyramid_.z) + bytes(pyramid_.src) + bytes(levels_.level) + bytes(grid_.zmin) +
+         bytes(grid_.front_count) + bytes(grid_.sigma) + bytes(grid_.raw_level) +
+         bytes(grid_.cell_level) + bytes(mask_.code) + bytes(albedo_.word) + bytes(f.w) +
+         bytes(f.v) + bytes(f.occupied) + bytes(f.neighbours) + bytes(f.background) +
+         bytes(filled_.depth) + bytes(filled_.weight) + bytes(filled_.color) + bytes(log_depth_) +
+         bytes(frame_.color) + bytes(frame_.depth) + bytes(frame_.point_depth) + bytes(frame_.mask);
+}
+
 std::string Renderer::describe() const {
   const int t = thread_count();
   return "cpu, " + std::to_string(t) + (t == 1 ? " thread" : " threads");

@@ -123,7 +123,9 @@ void expect_same(const PointCloud& cloud, GlRenderer& gl, const Camera& cam, con
     for (int k = 0; k < yg.levels(); ++k) {
       SCOPED_TRACE("pyramid level " + std::to_string(k));
       EXPECT_EQ(diff_float(cpu.pyramid().z[size_t(k)], yg.z[size_t(k)], "pyramid z", 0), "");
-      EXPECT_EQ(diff_exact(cpu.pyramid().src[size_t(k)], yg.src[size_t(k)], "pyramid source"), "");
+      if (k > 0) {  // level 0 stores no sources
+        EXPECT_EQ(diff_exact(cpu.pyramid().src[size_t(k)], yg.src[size_t(k)], "pyramid source"), "");
+      }
     }
     LevelMap lg;
     gl.read_levels(lg);

@@ -6,6 +6,7 @@
 #include "helpers.hpp"
 #include "ssvis/error.hpp"
 #include "ssvis/render.hpp"
+#include "ssvis/scene.hpp"
 #include "ssvis/stages.hpp"
 
 using namespace ssvis;
@@ -803,6 +804,26 @@ TEST(Renderer, ReusesItsBuffersAcrossFrames) {
   EXPECT_TRUE(r.filled().depth.data.empty());
   EXPECT_TRUE(r.points().depth.data.empty());
   EXPECT_TRUE(r.occlusion().code.data.empty());
+}
+
+// The memory target (issue: speed on the CPU): at 1024x1024 with two
+// threads, everything the renderer holds for its frames stays within
+// 64 MiB, whichever method ran last (the buffers of all of them are kept).
+TEST(Renderer, FrameStateFitsIn64MiB) {
+  ScanOptions so;
+  so.points = 200'000;
+  const PointCloud cloud = scan_scene(make_indoor_scene(), so);
+  Renderer r(cloud);
+  set_thread_count(2);
+  for (Method m : {Method::None, Method::Fixed, Method::Depth, Method::Density}) {
+    RenderOptions o;
+    o.method = m;
+    r.render(demo_view('A', 1024, 1024), o);
+  }
+  set_thread_count(0);
+  const double mib = double(r.memory_bytes()) / (1 << 20);
+  EXPECT_LE(mib, 64.0);
+  EXPECT_GT(mib, 40.0);  // it counts the frame buffers at all
 }
 
 // ---- point order and batches

@@ -49,6 +49,7 @@ struct BenchResult {
   // what making the renderer and rendering every frame added (0 where it
   // cannot be read).
   double points_mib = 0, frame_state_mib = 0;
+  double buffers_mib = 0;  // CPU: Renderer::memory_bytes() after the last frame
 };
 
 // Camera `i` of `n` on the benchmark path: through the built-in room, or an

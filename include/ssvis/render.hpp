@@ -141,6 +141,9 @@ class Renderer final : public FrameRenderer {
   const RenderStats& stats() const override { return stats_; }
   Backend backend() const override { return Backend::Cpu; }
   std::string describe() const override;
+  // Bytes the renderer holds for its frames (every buffer's capacity): the
+  // frame state the memory target is about (the cloud itself not counted).
+  size_t memory_bytes() const;
   // Intermediate results of the last render, for tests and debugging. The
   // point depth, the mask codes and the filled depth are moved into the
   // frame (points().depth, occlusion().code and filled().depth are empty

@@ -95,13 +95,16 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
 // pixel's centre and the depth, within half a pixel of the point's own.
 struct DepthPyramid {
   std::vector<Image<float>> z;       // depth; +infinity where the block is empty
-  std::vector<Image<uint32_t>> src;  // level-0 pixel of that point: y << 16 | x
+  // Level-0 pixel of that point, y << 16 | x, for levels 1 and up; src[0]
+  // is empty (a level-0 texel's source is itself: see source()).
+  std::vector<Image<uint32_t>> src;
   float cx = 0, cy = 0, inv_fx = 1, inv_fy = 1;  // the camera's, to rebuild positions
-  int src0_filled = 0;  // 1 once src[0] holds its constant y << 16 | x for its size
   int levels() const { return int(z.size()); }
+  uint32_t source(int level, int x, int y) const {
+    return level == 0 ? uint32_t(y) << 16 | uint32_t(x) : src[size_t(level)].at(x, y);
+  }
   Vec3f position(int level, int x, int y) const {
-    const size_t i = size_t(y) * size_t(z[size_t(level)].width) + size_t(x);
-    return position_of(src[size_t(level)].data[i], z[size_t(level)].data[i]);
+    return position_of(source(level, x, y), z[size_t(level)].at(x, y));
   }
   Vec3f position_of(uint32_t source, float depth) const {
     // (x + 0.5 - cx) written as x - (cx - 0.5), as the occlusion loop does.
@@ -269,8 +272,8 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
 
 // The same albedo in one word a pixel (4 bytes instead of 12; what the
 // Renderer uses): the point's packed color (Color), the bits of its gray
-// value (Intensity), unused (Gray: 0.8). Decoded to exactly pixel_albedo's
-// floats.
+// value (Intensity), or none at all (Gray: 0.8; `word` is left as it was).
+// Decoded to exactly pixel_albedo's floats.
 struct PixelAlbedo {
   AlbedoSource source = AlbedoSource::Gray;
   Image<uint32_t> word;

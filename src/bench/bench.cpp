@@ -146,6 +146,8 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   // The floors' buffer is freed by now (large blocks go back to the system).
   const double rss1 = resident_mib();
   r.frame_state_mib = rss0 > 0 && rss1 > 0 ? std::max(0.0, rss1 - rss0) : 0.0;
+  if (auto* cpu = dynamic_cast<Renderer*>(renderer.get()))
+    r.buffers_mib = double(cpu->memory_bytes()) / (1 << 20);
   return r;
 }
 

@@ -46,20 +46,28 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
           // All 8 cells inside: a branch-free pass over the sectors, which
           // the compiler vectorizes.
           const float* zp = zk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
-          const uint32_t* sp = sk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
           alignas(32) float open[8];
+          auto openness = [&](auto source) {
 #pragma omp simd
-          for (int s = 0; s < 8; ++s) {
-            const int o = kDy[s] * w + kDx[s];
-            const uint32_t sq = sp[o];
-            const float zq = zp[o];
-            const float dx = (float(int32_t(sq & 0xffffu)) - pcx) * ifx * zq - p.x;
-            const float dy = (float(int32_t(sq >> 16)) - pcy) * ify * zq - p.y;
-            const float dz = zq - p.z;
-            const float d2 = dx * dx + dy * dy + dz * dz;
-            const float op = 1.0f - (dx * ex + dy * ey + dz * ez) / std::sqrt(d2);
-            // An empty cell (+inf) or the same point (d2 = 0) leaves it open.
-            open[s] = (zq < INFINITY) & (d2 > 0) ? op : 1.0f;
+            for (int s = 0; s < 8; ++s) {
+              const int o = kDy[s] * w + kDx[s];
+              const uint32_t sq = source(s, o);
+              const float zq = zp[o];
+              const float dx = (float(int32_t(sq & 0xffffu)) - pcx) * ifx * zq - p.x;
+              const float dy = (float(int32_t(sq >> 16)) - pcy) * ify * zq - p.y;
+              const float dz = zq - p.z;
+              const float d2 = dx * dx + dy * dy + dz * dz;
+              const float op = 1.0f - (dx * ex + dy * ey + dz * ez) / std::sqrt(d2);
+              // An empty cell (+inf) or the same point (d2 = 0) leaves it open.
+              open[s] = (zq < INFINITY) & (d2 > 0) ? op : 1.0f;
+            }
+          };
+          if (k == 0) {  // level 0 stores no sources: a texel's is itself
+            const uint32_t c0 = uint32_t(cy) << 16 | uint32_t(cx);
+            openness([&](int s, int) { return c0 + (uint32_t(kDy[s]) << 16) + uint32_t(kDx[s]); });
+          } else {
+            const uint32_t* sp = sk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
+            openness([&](int, int o) { return sp[o]; });
           }
 #pragma omp simd
           for (int s = 0; s < 8; ++s) sector[s] = open[s] < sector[s] ? open[s] : sector[s];
@@ -70,7 +78,7 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
           if (nx < 0 || ny < 0 || nx >= zk.width || ny >= zk.height) continue;
           const size_t j = size_t(ny) * size_t(zk.width) + size_t(nx);
           if (!(zk.data[j] < INFINITY)) continue;
-          const Vec3f q = pyr.position_of(sk.data[j], zk.data[j]);
+          const Vec3f q = pyr.position_of(k == 0 ? uint32_t(ny) << 16 | uint32_t(nx) : sk.data[j], zk.data[j]);
           const float dx = q.x - p.x, dy = q.y - p.y, dz = q.z - p.z;
           const float d2 = dx * dx + dy * dy + dz * dz;
           if (!(d2 > 0)) continue;  // the same point: no direction

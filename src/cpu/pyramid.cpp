@@ -18,26 +18,24 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
   out.inv_fx = float(1.0 / camera.fx);
   out.inv_fy = float(1.0 / camera.fy);
   const int W = points.depth.width, H = points.depth.height;
-  // Every texel is written by its loop: reshape, no clearing. Level 0's
-  // sources are each pixel's own coordinates: written when the size changes.
+  // Every texel is written by its loop: reshape, no clearing. Level 0 has
+  // no stored sources: each pixel's is its own coordinates.
   out.z[0].reshape(W, H);
-  const bool fill_src = out.src[0].width != W || out.src[0].height != H || out.src0_filled != 1;
-  out.src[0].reshape(W, H);
+  out.src[0] = Image<uint32_t>();
 #pragma omp parallel for schedule(static)
   for (int y = 0; y < H; ++y) {
     const uint32_t* index = &points.index.at(0, y);
     const float* depth = &points.depth.at(0, y);
     float* z = &out.z[0].at(0, y);
     for (int x = 0; x < W; ++x) z[x] = index[x] != kNoPoint ? depth[x] : inf;
-    if (fill_src) {
-      uint32_t* src = &out.src[0].at(0, y);
-      for (int x = 0; x < W; ++x) src[x] = uint32_t(y) << 16 | uint32_t(x);
-    }
   }
-  out.src0_filled = 1;
   for (int k = 1; k < levels; ++k) {
     const Image<float>& cz = out.z[size_t(k - 1)];
     const Image<uint32_t>& cs = out.src[size_t(k - 1)];
+    const bool from_pixels = k == 1;  // level 0's sources are the pixels
+    auto source = [&](int xx, int yy) {
+      return from_pixels ? uint32_t(yy) << 16 | uint32_t(xx) : cs.at(xx, yy);
+    };
     const int w = (cz.width + 1) / 2, h = (cz.height + 1) / 2;
     out.z[size_t(k)].reshape(w, h);
     out.src[size_t(k)].reshape(w, h);
@@ -51,25 +49,40 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
       if (full_w > 0) {
         const float* z0 = &cz.at(0, 2 * y);
         const float* z1 = &cz.at(0, 2 * y + 1);
-        const uint32_t* s0 = &cs.at(0, 2 * y);
-        const uint32_t* s1 = &cs.at(0, 2 * y + 1);
         float* zo = &z.at(0, y);
         uint32_t* so = &sr.at(0, y);
-#pragma omp simd
-        for (int x = 0; x < full_w; ++x) {
+        // Which child (0..3 in x, then y order) is nearest.
+        auto pick = [&](int x) {
           float m = z0[2 * x];
-          uint32_t f = s0[2 * x];
+          int which = 0;
           const float b = z0[2 * x + 1], c = z1[2 * x], d = z1[2 * x + 1];
-          f = b < m ? s0[2 * x + 1] : f, m = b < m ? b : m;
-          f = c < m ? s1[2 * x] : f, m = c < m ? c : m;
-          f = d < m ? s1[2 * x + 1] : f, m = d < m ? d : m;
+          which = b < m ? 1 : which, m = b < m ? b : m;
+          which = c < m ? 2 : which, m = c < m ? c : m;
+          which = d < m ? 3 : which, m = d < m ? d : m;
           zo[x] = m;
-          so[x] = f;
+          return which;
+        };
+        if (from_pixels) {
+          const uint32_t row = uint32_t(2 * y) << 16;
+#pragma omp simd
+          for (int x = 0; x < full_w; ++x) {
+            const int which = pick(x);
+            so[x] = (row + (uint32_t(which >> 1) << 16)) | uint32_t(2 * x + (which & 1));
+          }
+        } else {
+          const uint32_t* s0 = &cs.at(0, 2 * y);
+          const uint32_t* s1 = &cs.at(0, 2 * y + 1);
+#pragma omp simd
+          for (int x = 0; x < full_w; ++x) {
+            const int which = pick(x);
+            const uint32_t* sp = which >> 1 ? s1 : s0;
+            so[x] = sp[2 * x + (which & 1)];
+          }
         }
       }
       for (int x = full_w; x < w; ++x) {
         float best = inf;
-        uint32_t from = cs.at(2 * x, 2 * y);
+        uint32_t from = source(2 * x, 2 * y);
         // Children in a fixed order; ties keep the first, so the result is
         // deterministic.
         for (int dy = 0; dy < 2; ++dy) {
@@ -79,7 +92,7 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
             const int xx = 2 * x + dx;
             if (xx >= cz.width) break;
             const float v = cz.at(xx, yy);
-            if (v < best) best = v, from = cs.at(xx, yy);
+            if (v < best) best = v, from = source(xx, yy);
           }
         }
         z.at(x, y) = best;

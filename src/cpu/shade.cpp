@@ -35,8 +35,8 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
                   float imin, float imax, PixelAlbedo& out) {
   const int W = points.index.width, H = points.index.height;
   out.source = source;
+  if (source == AlbedoSource::Gray) return;  // one gray: no words (nor their memory)
   out.word.reshape(W, H);  // only pixels with a point are read
-  if (source == AlbedoSource::Gray) return;
   const int64_t n = int64_t(W) * H;
   const float iscale = imax > imin ? 1.0f / (imax - imin) : 0.0f;
   const uint32_t* index = points.index.data.data();

@@ -692,8 +692,7 @@ void GlRenderer::read_pyramid(DepthPyramid& out) const {
     const size_t n = size_t(w) * size_t(h);
     if (k == 0) {
       m.z0.download(out.z[0].data.data(), n * 4);
-      for (int y = 0; y < h; ++y)
-        for (int x = 0; x < w; ++x) out.src[0].at(x, y) = uint32_t(y) << 16 | uint32_t(x);
+      out.src[0] = Image<uint32_t>();  // as on the CPU: level 0 stores no sources
     } else {
       m.zup.download(out.z[k].data.data(), n * 4, size_t(m.pyr_offset[k]) * 4);
       m.srcup.download(out.src[k].data.data(), n * 4, size_t(m.pyr_offset[k]) * 4);
