@@ -90,9 +90,10 @@ void box_rows(const std::array<float, 6>& b, const ViewTransform& v, int H, int&
     lo = 0, hi = H - 1;
     return;
   }
-  lo = int(std::max(-1.0f, std::floor(vmin) - 2.0f));
-  hi = int(std::min(float(H), std::floor(vmax) + 2.0f));
-  lo = std::max(lo, 0), hi = std::min(hi, H - 1);
+  // Clamped in float first: a corner just in front of the eye can project
+  // far beyond any int.
+  lo = int(std::clamp(std::floor(vmin) - 2.0f, 0.0f, float(H)));
+  hi = int(std::clamp(std::floor(vmax) + 2.0f, -1.0f, float(H - 1)));
 }
 
 void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
