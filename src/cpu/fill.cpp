@@ -79,7 +79,6 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     w = (w + 1) / 2, h = (h + 1) / 2;
   s.w.resize(size_t(levels));
   s.v.resize(size_t(levels));
-  const int64_t n = int64_t(W) * H;
   const uint8_t* code = mask.code.data.data();
   const float* depth = points.depth.data.data();
 
@@ -110,31 +109,35 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   // removed: a removed point still shows that a surface lies that way. Each
   // cell of each level first gathers the occupancy of its 8 neighbours into a
   // byte (bit d = sector d); a pixel then ORs one byte per level.
+  // (The decision itself is taken per empty pixel in the last pass below.)
   s.background.reshape(W, H);
-  if (options.background_sectors <= 0)
-    std::fill(s.background.data.begin(), s.background.data.end(), uint8_t(0));
-  if (options.background_sectors > 0) {
+  const bool test_background = options.background_sectors > 0;
+  const int top = std::min(levels - 1, std::max(0, options.background_levels));
+  uint8_t decide[16][256];
+  const uint8_t* nb0 = nullptr;  // level 0's closed sectors, per pixel
+  const uint8_t* nb1 = nullptr;  // levels 1..top's, ORed, per level-1 cell
+  int nb1_width = 0, top_w = 0, top_h = 0;
+  if (test_background) {
     constexpr int kDx[8] = {-1, 0, 1, 1, 1, 0, -1, -1};
     constexpr int kDy[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
-    const int top = std::min(levels - 1, options.background_levels);
     s.occupied.resize(size_t(top + 1));
     s.neighbours.resize(size_t(top + 1));
-    s.occupied[0].reshape(W, H);
-#pragma omp parallel for schedule(static)
-    for (int64_t i = 0; i < n; ++i) s.occupied[0].data[size_t(i)] = mask.code.data[size_t(i)] != kMaskEmpty;
+    // Level 0's occupancy is the mask itself (a code is nonzero where a
+    // point was projected): not stored, read as code != 0.
+    s.occupied[0] = Image<uint8_t>();
     for (int k = 1; k <= top; ++k) {
-      const Image<uint8_t>& c = s.occupied[size_t(k - 1)];
+      const Image<uint8_t>& c = k == 1 ? mask.code : s.occupied[size_t(k - 1)];
       Image<uint8_t>& p = s.occupied[size_t(k)];
       p.reshape((c.width + 1) / 2, (c.height + 1) / 2);
 #pragma omp parallel for schedule(static)
       for (int y = 0; y < p.height; ++y)
         for (int x = 0; x < p.width; ++x) {
           const int x1 = std::min(2 * x + 1, c.width - 1), y1 = std::min(2 * y + 1, c.height - 1);
-          p.at(x, y) = c.at(2 * x, 2 * y) | c.at(x1, 2 * y) | c.at(2 * x, y1) | c.at(x1, y1);
+          p.at(x, y) = (c.at(2 * x, 2 * y) | c.at(x1, 2 * y) | c.at(2 * x, y1) | c.at(x1, y1)) != 0;
         }
     }
     for (int k = 0; k <= top; ++k) {
-      const Image<uint8_t>& o = s.occupied[size_t(k)];
+      const Image<uint8_t>& o = k == 0 ? mask.code : s.occupied[size_t(k)];
       Image<uint8_t>& nb = s.neighbours[size_t(k)];
       const int ow = o.width, oh = o.height;
       nb.reshape(ow, oh);
@@ -143,7 +146,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
         uint8_t bits = 0;
         for (int d = 0; d < 8; ++d) {
           const int nx = x + kDx[d], ny = y + kDy[d];
-          if (nx >= 0 && ny >= 0 && nx < ow && ny < oh && o.at(nx, ny)) bits |= uint8_t(1u << d);
+          if (nx >= 0 && ny >= 0 && nx < ow && ny < oh && o.at(nx, ny) != 0) bits |= uint8_t(1u << d);
         }
         nb.at(x, y) = bits;
       };
@@ -163,8 +166,9 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
         uint8_t* out = &nb.at(0, y);
 #pragma omp simd
         for (int x = 1; x < ow - 1; ++x)
-          out[x] = uint8_t(up[x - 1] | up[x] << 1 | up[x + 1] << 2 | mid[x + 1] << 3 | dn[x + 1] << 4 |
-                           dn[x] << 5 | dn[x - 1] << 6 | mid[x - 1] << 7);
+          out[x] = uint8_t((up[x - 1] != 0) | (up[x] != 0) << 1 | (up[x + 1] != 0) << 2 |
+                           (mid[x + 1] != 0) << 3 | (dn[x + 1] != 0) << 4 | (dn[x] != 0) << 5 |
+                           (dn[x - 1] != 0) << 6 | (mid[x - 1] != 0) << 7);
       }
     }
     // OR each level's bits into the level below, from the top down: cell
@@ -181,7 +185,6 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     // right, 2 top, 3 bottom cell on the top level): sectors whose cell on
     // the top level leaves the image are not counted, so a pixel near the
     // border needs the same share of its remaining sectors closed.
-    uint8_t decide[16][256];
     for (int f = 0; f < 16; ++f) {
       unsigned inside = 0xffu;
       if (f & 1) inside &= ~0xc1u;  // sectors 0, 6, 7 (left)
@@ -191,24 +194,10 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       for (unsigned c = 0; c < 256; ++c)
         decide[f][c] = 8 * std::popcount(c & inside) < options.background_sectors * std::popcount(inside);
     }
-    const Image<uint8_t>& ot = s.occupied[size_t(top)];
-    const Image<uint8_t>& nb0 = s.neighbours[0];
-    const Image<uint8_t>* nb1 = top >= 1 ? &s.neighbours[1] : nullptr;
-#pragma omp parallel for schedule(static)
-    for (int y = 0; y < H; ++y) {
-      const int ty = y >> top;
-      const int fy = (ty == 0 ? 4 : 0) | (ty == ot.height - 1 ? 8 : 0);
-      const uint8_t* n0 = &nb0.at(0, y);
-      const uint8_t* n1 = nb1 ? &nb1->at(0, y >> 1) : nullptr;
-      const uint8_t* mrow = &mask.code.at(0, y);
-      uint8_t* bg = &s.background.at(0, y);
-      for (int x = 0; x < W; ++x) {
-        const int tx = x >> top;
-        const int f = fy | (tx == 0 ? 1 : 0) | (tx == ot.width - 1 ? 2 : 0);
-        const unsigned closed = n0[x] | (n1 ? n1[x >> 1] : 0u);
-        bg[x] = mrow[x] == kMaskEmpty ? decide[f][closed] : uint8_t(0);
-      }
-    }
+    const Image<uint8_t>& ot = top == 0 ? mask.code : s.occupied[size_t(top)];
+    top_w = ot.width, top_h = ot.height;
+    nb0 = s.neighbours[0].data.data();
+    if (top >= 1) nb1 = s.neighbours[1].data.data(), nb1_width = s.neighbours[1].width;
   }
 
   // Push: blend each level with the bilinear interpolation of its parents.
@@ -245,19 +234,32 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   const Image<float>* pw1 = has_parent ? &s.w[1] : nullptr;
   const Image<V4>* pv1 = has_parent ? &s.v[1] : nullptr;
 #pragma omp parallel for schedule(static)
-  for (int y = 0; y < H; ++y)
+  for (int y = 0; y < H; ++y) {
+    const int ty = y >> top;
+    const int fy = (ty == 0 ? 4 : 0) | (ty == top_h - 1 ? 8 : 0);
+    const uint8_t* n1 = nb1 ? nb1 + size_t(y >> 1) * size_t(nb1_width) : nullptr;
     for (int x = 0; x < W; ++x) {
       const size_t i = size_t(y) * size_t(W) + size_t(x);
       if (code[i] == kMaskKept) {
         out.weight.data[i] = 1.0f;
         out.depth.data[i] = depth[i];
         out.color.data[i] = albedo(i);
+        s.background.data[i] = 0;
         continue;
       }
       out.weight.data[i] = 0.0f;
       out.depth.data[i] = 0.0f;
       out.color.data[i] = Vec3f{};
-      if (!has_parent || s.background.data[i]) continue;
+      // The background test, for a pixel with no point at all.
+      uint8_t background = 0;
+      if (test_background && code[i] == kMaskEmpty) {
+        const int tx = x >> top;
+        const int f = fy | (tx == 0 ? 1 : 0) | (tx == top_w - 1 ? 2 : 0);
+        const unsigned closed = nb0[i] | (n1 ? n1[x >> 1] : 0u);
+        background = decide[f][closed];
+      }
+      s.background.data[i] = background;
+      if (!has_parent || background) continue;
       const Image<float>& pw = *pw1;
       const Image<V4>& pv = *pv1;
       const int px = x >> 1, py = y >> 1;
@@ -297,6 +299,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       out.depth.data[i] = acc[3] / sb / total;
       out.color.data[i] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
     }
+  }
 }
 
 }  // namespace
