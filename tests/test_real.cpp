@@ -3,6 +3,7 @@
 // headers, read here independently of the readers.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -120,3 +121,38 @@ TEST(RealData, RenderTheTableSceneWithEveryMethod) {
     EXPECT_GT(lit, s.project.pixels) << "the fill closes gaps between the points";
   }
 }
+
+#ifdef SSVIS_HAVE_GL
+// The GL backend on real scans: LiDAR with intensity (and eye-dome lighting)
+// and the statue's merged LAS tiles with colors; same masks and depths as
+// the CPU, colors equal (within 1 of 255 with eye-dome lighting).
+TEST(RealData, GlBackendMatchesTheCpuOnRealScans) {
+  REQUIRE_DATA("pcl/table_scene_lms400.pcd");
+  REQUIRE_DATA("lion/r.las");
+  std::vector<std::string> tiles;
+  for (const auto& e : fs::directory_iterator(kData + "/lion"))
+    if (e.path().extension() == ".las") tiles.push_back(e.path().string());
+  std::sort(tiles.begin(), tiles.end());
+  const PointCloud clouds[] = {read_cloud(kData + "/pcl/table_scene_lms400.pcd"), read_clouds(tiles)};
+  for (const PointCloud& c : clouds) {
+    const Camera cam = frame_cloud(c, 320, 240);
+    Renderer cpu(c);
+    std::unique_ptr<FrameRenderer> gl = make_renderer(c, Backend::Gl);
+    for (ShadeMode shade : {ShadeMode::Auto, ShadeMode::Edl}) {
+      RenderOptions o;
+      o.shade = shade;
+      const Frame& fc = cpu.render(cam, o);
+      const Frame& fg = gl->render(cam, o);
+      EXPECT_EQ(fc.mask.data, fg.mask.data);
+      EXPECT_EQ(fc.point_depth.data, fg.point_depth.data);
+      EXPECT_EQ(fc.depth.data, fg.depth.data);
+      int worst = 0;
+      for (size_t i = 0; i < fc.color.size(); ++i)
+        worst = std::max({worst, std::abs(fc.color.data[i].r - fg.color.data[i].r),
+                          std::abs(fc.color.data[i].g - fg.color.data[i].g),
+                          std::abs(fc.color.data[i].b - fg.color.data[i].b)});
+      EXPECT_LE(worst, shade == ShadeMode::Edl || !c.has_color() ? 1 : 0) << c.size() << " points";
+    }
+  }
+}
+#endif
