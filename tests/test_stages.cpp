@@ -719,6 +719,55 @@ TEST(Shade, EdlDarkensTheFarSideOfAStepOnly) {
   EXPECT_EQ(out.at(6, 1).r, 255);  // flat far side
 }
 
+// The log depths live in a ring of rows per thread: any thread count and
+// radius gives the image of a direct computation over the whole image.
+TEST(Shade, EdlRingMatchesADirectComputation) {
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<float> z(0.5f, 6.0f);
+  FilledImage f;
+  f.depth.resize(53, 37);
+  f.weight.resize(53, 37, 1.0f);
+  f.color.resize(53, 37, Vec3f{0.9f, 0.6f, 0.3f});
+  for (size_t i = 0; i < f.depth.size(); ++i) {
+    const bool hole = rng() % 7 == 0;
+    f.depth.data[i] = hole ? 0.0f : z(rng);
+    if (hole) f.weight.data[i] = 0.0f;
+  }
+  for (int r : {1, 3, 8}) {
+    ShadeOptions o;
+    o.edl = true;
+    o.edl_radius = r;
+    Image<Rgb8> expect(53, 37);
+    for (int y = 0; y < 37; ++y)
+      for (int x = 0; x < 53; ++x) {
+        const float w = f.weight.at(x, y);
+        if (!(w > 0)) continue;
+        const int dx[8] = {-r, 0, r, r, r, 0, -r, -r}, dy[8] = {-r, -r, -r, 0, r, r, r, 0};
+        const float lz = std::log2(f.depth.at(x, y));
+        float sum = 0;
+        for (int s = 0; s < 8; ++s) {
+          const int xx = x + dx[s], yy = y + dy[s];
+          if (xx < 0 || yy < 0 || xx >= 53 || yy >= 37) continue;
+          const float zn = f.depth.at(xx, yy);
+          const float d = lz - (zn > 0 ? std::log2(zn) : NAN);
+          sum += d > 0 ? d : 0.0f;
+        }
+        const float k = std::exp(-float(o.edl_strength) * sum / 8.0f);
+        auto to8 = [](float v) { return uint8_t(std::clamp(v * 255.0f + 0.5f, 0.0f, 255.0f)); };
+        const Vec3f a = f.color.at(x, y);
+        expect.at(x, y) = Rgb8{to8(a.x * k * w), to8(a.y * k * w), to8(a.z * k * w)};
+      }
+    for (int threads : {1, 2, 3, 7}) {
+      set_thread_count(threads);
+      Image<Rgb8> out;
+      Image<float> scratch;
+      shade(f, o, scratch, out);
+      EXPECT_EQ(out.data, expect.data) << "radius " << r << ", " << threads << " threads";
+    }
+  }
+  set_thread_count(0);
+}
+
 TEST(Shade, BlendsWithTheBackgroundByWeight) {
   FilledImage f;
   f.depth.resize(2, 1, 1.0f);
@@ -820,6 +869,10 @@ TEST(Renderer, FrameStateFitsIn64MiB) {
     o.method = m;
     r.render(demo_view('A', 1024, 1024), o);
   }
+  RenderOptions edl;  // eye-dome lighting's log depths too
+  edl.shade = ShadeMode::Edl;
+  edl.shading.edl_radius = 8;
+  r.render(demo_view('A', 1024, 1024), edl);
   set_thread_count(0);
   const double mib = double(r.memory_bytes()) / (1 << 20);
   EXPECT_LE(mib, 64.0);

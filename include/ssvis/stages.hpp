@@ -303,7 +303,8 @@ struct ShadeOptions {
 };
 
 // color = background * (1 - weight) + albedo * weight * edl factor.
-// `log_depth` is scratch reused across frames.
+// `log_depth` is scratch reused across frames (a ring of 2 r + 1 rows per
+// thread, not an image).
 void shade(const FilledImage& filled, const ShadeOptions& options, Image<float>& log_depth,
            Image<Rgb8>& out);
 // The same with a scratch of its own (allocates).

@@ -1,6 +1,8 @@
 // Stage 6: the final color, with optional eye-dome lighting (Boucheny 2009,
 // "Interactive scientific visualization of large datasets: towards a
 // perceptive-based approach", PhD thesis; as used in CloudCompare and Potree).
+#include <omp.h>
+
 #include <algorithm>
 #include <bit>
 #include <cmath>
@@ -67,41 +69,62 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
   const int r = std::max(1, o.edl_radius);
   const int dx[8] = {-r, 0, r, r, r, 0, -r, -r};
   const int dy[8] = {-r, -r, -r, 0, r, r, r, 0};
+  constexpr int kRow[8] = {0, 0, 0, 1, 2, 2, 2, 1};  // sector s's row: y - r, y, y + r
   const float strength = float(o.edl_strength);
-  if (o.edl) {
-    // log2 of each depth once (NaN where unfilled), not once per neighbour.
-    log_depth.reshape(W, H);
-#pragma omp parallel for schedule(static)
-    for (int64_t i = 0; i < int64_t(W) * H; ++i) {
-      const float z = f.depth.data[size_t(i)];
-      log_depth.data[size_t(i)] = z > 0 ? std::log2(z) : NAN;
+  // Eye-dome lighting takes log2 of each depth once (NaN where unfilled),
+  // not once per neighbour, into a ring of the 2r + 1 rows around the row
+  // being shaded: each thread shades a contiguous block of rows with a ring
+  // of its own, so the log depths never take a whole image.
+  const int ring_rows = 2 * r + 1;
+  const int T = std::max(1, std::min(omp_get_max_threads(), H));
+  if (o.edl) log_depth.reshape(W, T * ring_rows);
+#pragma omp parallel num_threads(T)
+  {
+    const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
+    const int y0 = int(int64_t(H) * tid / nt), y1 = int(int64_t(H) * (tid + 1) / nt);
+    float* ring = o.edl ? &log_depth.at(0, tid * ring_rows) : nullptr;
+    auto log_row = [&](int yy) { return ring + size_t(yy % ring_rows) * size_t(W); };
+    int next = std::max(0, y0 - r);  // the next row to take logs of
+    for (int y = y0; y < y1; ++y) {
+      if (o.edl) {
+        for (; next <= std::min(H - 1, y + r); ++next) {
+          const float* z = &f.depth.at(0, next);
+          float* l = log_row(next);
+          for (int x = 0; x < W; ++x) l[x] = z[x] > 0 ? std::log2(z[x]) : NAN;
+        }
+      }
+      // The ring's rows y - r .. y + r (those inside the image).
+      const float* lrow[3] = {nullptr, nullptr, nullptr};  // y - r, y, y + r
+      if (o.edl) {
+        lrow[0] = y - r >= 0 ? log_row(y - r) : nullptr;
+        lrow[1] = log_row(y);
+        lrow[2] = y + r < H ? log_row(y + r) : nullptr;
+      }
+      for (int x = 0; x < W; ++x) {
+        const float w = f.weight.at(x, y);
+        if (!(w > 0)) {
+          out.at(x, y) = o.background;
+          continue;
+        }
+        float k = 1.0f;
+        if (o.edl) {
+          const float lz = lrow[1][x];
+          float sum = 0;
+          for (int s = 0; s < 8; ++s) {
+            const int xx = x + dx[s], yy = y + dy[s];
+            if (xx < 0 || yy < 0 || xx >= W || yy >= H) continue;
+            // Unfilled neighbours (NaN) are far: no shadow.
+            const float d = lz - lrow[kRow[s]][xx];
+            sum += d > 0 ? d : 0.0f;
+          }
+          k = std::exp(-strength * sum / 8.0f);
+        }
+        const Vec3f a = f.color.at(x, y);
+        out.at(x, y) = Rgb8{to8(bg[0] * (1 - w) + a.x * k * w), to8(bg[1] * (1 - w) + a.y * k * w),
+                            to8(bg[2] * (1 - w) + a.z * k * w)};
+      }
     }
   }
-#pragma omp parallel for schedule(static)
-  for (int y = 0; y < H; ++y)
-    for (int x = 0; x < W; ++x) {
-      const float w = f.weight.at(x, y);
-      if (!(w > 0)) {
-        out.at(x, y) = o.background;
-        continue;
-      }
-      float k = 1.0f;
-      if (o.edl) {
-        const float lz = log_depth.at(x, y);
-        float sum = 0;
-        for (int s = 0; s < 8; ++s) {
-          const int xx = x + dx[s], yy = y + dy[s];
-          if (xx < 0 || yy < 0 || xx >= W || yy >= H) continue;
-          // Unfilled neighbours (NaN) are far: no shadow.
-          const float d = lz - log_depth.at(xx, yy);
-          sum += d > 0 ? d : 0.0f;
-        }
-        k = std::exp(-strength * sum / 8.0f);
-      }
-      const Vec3f a = f.color.at(x, y);
-      out.at(x, y) = Rgb8{to8(bg[0] * (1 - w) + a.x * k * w), to8(bg[1] * (1 - w) + a.y * k * w),
-                          to8(bg[2] * (1 - w) + a.z * k * w)};
-    }
 }
 
 void shade(const FilledImage& f, const ShadeOptions& o, Image<Rgb8>& out) {
