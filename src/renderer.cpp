@@ -55,6 +55,10 @@ void validate(const RenderOptions& o) {
   if (o.density_cell < 1 || o.density_cell > 256) bad("--cell must be in 1..256 pixels");
   if (o.max_level < 0 || o.max_level > 12) bad("--max-level must be in 0..12");
   if (o.fill.levels < 0 || o.fill.levels > 16) bad("--fill-levels must be in 0..16");
+  if (o.fill.background_sectors < 0 || o.fill.background_sectors > 8)
+    bad("--fill-background must be in 0..8");
+  if (o.fill.background_levels < 0 || o.fill.background_levels > 16)
+    bad("the background test's levels must be in 0..16");
   if (o.shading.edl_radius < 1 || o.shading.edl_radius > 8) bad("--edl-radius must be in 1..8");
   if (!(o.shading.edl_strength >= 0 && std::isfinite(o.shading.edl_strength)))
     bad("--edl-strength must be a non-negative number");

@@ -832,6 +832,12 @@ TEST(Renderer, RejectsBadOptions) {
   o = RenderOptions{};
   o.e = 0;
   EXPECT_THROW(r.render(cam, o), Error);
+  o = RenderOptions{};
+  o.fill.background_levels = -1;
+  EXPECT_THROW(r.render(cam, o), Error);
+  o = RenderOptions{};
+  o.fill.background_sectors = 9;
+  EXPECT_THROW(r.render(cam, o), Error);
 }
 
 TEST(Renderer, ReusesItsBuffersAcrossFrames) {

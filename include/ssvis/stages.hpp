@@ -252,7 +252,7 @@ struct FillScratch {
   // Per level from 1 (level 0, the image, is never stored: see fill.cpp).
   std::vector<Image<float>> w;
   std::vector<Image<std::array<float, 4>>> v;     // r, g, b, z
-  std::vector<Image<uint8_t>> occupied;           // any projected point, per level
+  std::vector<Image<uint8_t>> occupied;           // any projected point, per level from 1 (0: the mask)
   std::vector<Image<uint8_t>> neighbours;         // per level: bit d = neighbour d occupied
   Image<uint8_t> background;                      // 1 where an empty pixel is background
 };
