@@ -39,6 +39,20 @@ inline void add_plane(PointCloud& cloud, const Camera& cam, double depth, int st
     }
 }
 
+// n points uniform in the cube [lo, hi)^3 (seeded), in Morton order when
+// `sorted`.
+inline PointCloud random_cube(size_t n, float lo, float hi, unsigned seed, bool sorted) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(lo, hi);
+  PointCloud c;
+  for (size_t i = 0; i < n; ++i) {
+    const float x = u(rng), y = u(rng), z = u(rng);
+    c.positions.push_back({x, y, z});
+  }
+  if (sorted) sort_morton(c);
+  return c;
+}
+
 // A fresh empty folder under the system temp dir, private to this process
 // (ctest runs tests in parallel processes).
 inline std::string temp_dir(const std::string& name) {

@@ -12,6 +12,7 @@
 using namespace ssvis;
 using ssvis::test::add_plane;
 using ssvis::test::axis_camera;
+using ssvis::test::random_cube;
 
 // ---- project
 
@@ -104,11 +105,7 @@ TEST(Project, SameResultForAnyThreadCount) {
 // the eye plane reach every row) and odd thread counts, the keys are those
 // of one thread without batches.
 TEST(Project, BandsAndBatchesChangeNothing) {
-  std::mt19937 rng(11);
-  std::uniform_real_distribution<float> u(-2, 2);
-  PointCloud c;
-  for (int i = 0; i < 120000; ++i) c.positions.push_back({u(rng), u(rng), u(rng)});
-  sort_morton(c);
+  const PointCloud c = random_cube(120000, -2, 2, 11, true);
   const PointBatches batches = make_batches(c, 256);
   const Camera cam = look_at({0.1, 0.2, 0.3}, {1, 0.5, 2}, {0, -1, 0}, 90, 97, 61);
   PointImage ref;
@@ -915,11 +912,7 @@ TEST(PointOrder, MortonIsAPermutationThatGroupsNeighbours) {
 }
 
 TEST(PointOrder, BatchesBoundTheirPointsAndCullingChangesNothing) {
-  std::mt19937 rng(5);
-  std::uniform_real_distribution<float> u(-3, 3);
-  PointCloud c;
-  for (int i = 0; i < 50000; ++i) c.positions.push_back({u(rng), u(rng), u(rng)});
-  sort_morton(c);
+  const PointCloud c = random_cube(50000, -3, 3, 5, true);
   const PointBatches b = make_batches(c, 1000);
   ASSERT_EQ(b.bounds.size(), 50u);
   for (size_t i = 0; i < c.size(); ++i) {
