@@ -20,7 +20,8 @@ const char* kMethodHelp =
 
 const char* kBackendHelp =
     "where the pipeline runs: cpu (all cores), or gl (OpenGL 4.5 compute shaders, headless "
-    "through EGL: a GPU, or Mesa's llvmpipe in software); both give the same frames";
+    "through EGL: a GPU, or Mesa's llvmpipe in software); both give the same frames (with "
+    "eye-dome lighting, within 1/255)";
 
 std::string fmt(double v) {
   std::ostringstream o;
