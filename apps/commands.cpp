@@ -447,6 +447,22 @@ int run_bench(const BenchArgs& a) {
     if (m.method == Method::Depth) dp = &m;
   }
   if (dn && dp) std::printf("density / depth frame time: %.3f\n", dn->total.median / dp->total.median);
+  // The CPU issue's targets, for the density rule (or the last method run).
+  if (r.backend == Backend::Cpu && !r.methods.empty()) {
+    const BenchMethod& m = dn ? *dn : r.methods.back();
+    auto verdict = [](bool ok) { return ok ? "met" : "not met"; };
+    std::printf("\ntargets (%s; set for 10M points at 1024x1024 on 2 cores):\n", method_name(m.method));
+    if (dn && dp) {
+      const double ratio = dn->total.median / dp->total.median;
+      std::printf("  density / depth <= 1.05:             %.3f  %s\n", ratio, verdict(ratio <= 1.05));
+    }
+    const double proj = m.project.median / f.stream_ms, frame = m.total.median / f.stream_ms;
+    std::printf("  projection <= 1.5 x stream floor:    %.2f  %s\n", proj, verdict(proj <= 1.5));
+    std::printf("  frame <= 3 x projection floor:       %.2f  %s\n", frame, verdict(frame <= 3));
+    if (r.buffers_mib > 0)
+      std::printf("  frame state <= 64 MiB:               %.1f MiB  %s\n", r.buffers_mib,
+                  verdict(r.buffers_mib <= 64));
+  }
   if (!a.json.empty()) {
     nlohmann::json j;
     j["source"] = source;

@@ -257,6 +257,7 @@ TEST(Cli, BenchRunsAndWritesJson) {
   EXPECT_GT(j["floors"]["stream_ms"].get<double>(), 0.0);
   EXPECT_GT(j["memory_mib"]["frame_state"].get<double>(), 0.0);
   EXPECT_NE(r.out.find("x floor"), std::string::npos);
+  EXPECT_NE(r.out.find("frame state <= 64 MiB"), std::string::npos) << r.out;
   r = run("bench " + f.cloud + " --frames 2 --size 32x32 --methods depth");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_EQ(run("bench --frames 2 --methods magic").code, 2);
