@@ -13,9 +13,6 @@
 #include "ssvis/bench.hpp"
 #include "ssvis/error.hpp"
 #include "ssvis/eval.hpp"
-#ifdef SSVIS_HAVE_GL
-#include "ssvis/gl.hpp"
-#endif
 #include "ssvis/io.hpp"
 #include "ssvis/scene.hpp"
 #include "ssvis/timer.hpp"
@@ -301,7 +298,7 @@ int run_demo(const DemoArgs& a) {
   const Method methods[] = {Method::None, Method::Fixed, Method::Depth, Method::Density};
   std::unique_ptr<FrameRenderer> renderer = make_renderer(cloud, a.backend);
   std::printf("backend: %s\n", renderer->describe().c_str());
-  PointImage winners;  // each pixel's point, to score against the truth
+  Image<uint32_t> winners;  // each pixel's point, to score against the truth
   // Side by side: rows = views, columns = methods, at half size.
   const int hw = std::max(1, a.width / 2), hh = std::max(1, a.height / 2);
   Image<Rgb8> side(hw * 4, hh * 2);
@@ -325,13 +322,8 @@ int run_demo(const DemoArgs& a) {
       // Against the scene's true surfaces: occluded points kept (see-through)
       // and visible points removed.
       size_t occluded = 0, see_through = 0, wrong = 0;
-#ifdef SSVIS_HAVE_GL
-      if (auto* gl = dynamic_cast<GlRenderer*>(renderer.get())) gl->read_points(winners);
-      const auto& idx = a.backend == Backend::Gl ? winners.index.data
-                                                 : static_cast<Renderer&>(*renderer).points().index.data;
-#else
-      const auto& idx = static_cast<Renderer&>(*renderer).points().index.data;
-#endif
+      renderer->read_winners(winners);
+      const auto& idx = winners.data;
       for (size_t i = 0; i < idx.size(); ++i) {
         if (idx[i] == kNoPoint) continue;
         const bool occ = truth[idx[i]] != 0;

@@ -132,10 +132,14 @@ std::array<float, 2> intensity_range(const PointCloud& cloud) {
   return {a, v[hi]};
 }
 
-Renderer::Renderer(const PointCloud& cloud) : cloud_(cloud) {
+void validate_cloud(const PointCloud& cloud) {
   if (cloud.size() >= kNoPoint)
     fail_usage("the cloud has " + std::to_string(cloud.size()) +
                " points; ssvis renders at most 4294967294");
+}
+
+Renderer::Renderer(const PointCloud& cloud) : cloud_(cloud) {
+  validate_cloud(cloud);
   batches_ = make_batches(cloud);
   const std::array<float, 2> r = intensity_range(cloud);
   intensity_min_ = r[0], intensity_max_ = r[1];

@@ -40,6 +40,7 @@ class GlRenderer final : public FrameRenderer {
   const Frame& render(const Camera& camera, const RenderOptions& options) override;
   void draw(const Camera& camera, const RenderOptions& options) override;
   const RenderStats& stats() const override;
+  void read_winners(Image<uint32_t>& out) const override;
   Backend backend() const override { return Backend::Gl; }
   std::string describe() const override;
   // True when stage times come from GL_TIME_ELAPSED queries; false when the

@@ -101,6 +101,9 @@ class FrameRenderer {
   // renders.
   virtual void draw(const Camera& camera, const RenderOptions& options) = 0;
   virtual const RenderStats& stats() const = 0;
+  // Each pixel's winning point of the last frame (its index in the cloud,
+  // kNoPoint where none): what scoring against a ground truth needs.
+  virtual void read_winners(Image<uint32_t>& out) const = 0;
   virtual Backend backend() const = 0;
   // A line naming what renders (e.g. "cpu, 2 threads", "gl: llvmpipe ...").
   virtual std::string describe() const = 0;
@@ -125,8 +128,9 @@ ShadingChoice choose_shading(const PointCloud& cloud, ShadeMode mode);
 double resolved_param(const RenderOptions& options);
 // ... the stats a frame starts from (resolved options, zero counts) ...
 RenderStats initial_stats(const RenderOptions& options);
-// ... the camera checks (Error(Usage)) ...
+// ... the camera and cloud checks (Error(Usage)) ...
 void validate_camera(const Camera& camera);
+void validate_cloud(const PointCloud& cloud);
 // ... and the gray range of the intensity: its 1st and 99th percentile on an
 // even sample of at most 65536 points ({0, 1} without intensity).
 std::array<float, 2> intensity_range(const PointCloud& cloud);
@@ -139,6 +143,7 @@ class Renderer final : public FrameRenderer {
   const Frame& render(const Camera& camera, const RenderOptions& options) override;
   void draw(const Camera& camera, const RenderOptions& options) override { render(camera, options); }
   const RenderStats& stats() const override { return stats_; }
+  void read_winners(Image<uint32_t>& out) const override { out = points_.index; }
   Backend backend() const override { return Backend::Cpu; }
   std::string describe() const override;
   // Bytes the renderer holds for its frames (every buffer's capacity): the

@@ -542,10 +542,7 @@ void GlRenderer::Impl::draw(const Camera& cam, const RenderOptions& o) {
 // ---- the public class --------------------------------------------------------
 
 GlRenderer::GlRenderer(const PointCloud& cloud, const GlOptions& options)
-    : impl_(std::make_unique<Impl>(cloud, options.own_context)) {
-  if (cloud.size() >= kNoPoint)
-    fail_usage("the cloud has " + std::to_string(cloud.size()) +
-               " points; ssvis renders at most 4294967294");
+    : impl_((validate_cloud(cloud), std::make_unique<Impl>(cloud, options.own_context))) {
   Impl& m = *impl_;
   m.intensity = intensity_range(cloud);
   m.upload_cloud(options.chunk_points);
@@ -663,6 +660,13 @@ BenchFloors GlRenderer::measure_floors(int width, int height) {
     m.floor_touch.dispatch_2d(width, rows);
   });
   return f;
+}
+
+void GlRenderer::read_winners(Image<uint32_t>& out) const {
+  const Impl& m = *impl_;
+  m.current();
+  out.reshape(m.image.w, m.image.h);
+  m.index.download(out.data.data(), m.pixels() * 4);
 }
 
 void GlRenderer::read_points(PointImage& out) const {
