@@ -317,7 +317,7 @@ void fill(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo
       // decode_color's quotients, looked up.
       static const std::array<float, 256> unit = [] {
         std::array<float, 256> u{};
-        for (int v = 0; v < 256; ++v) u[size_t(v)] = float(v) / 255.0f;
+        for (uint32_t v = 0; v < 256; ++v) u[v] = decode_color(v).x;
         return u;
       }();
       fill_impl(

@@ -24,7 +24,7 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
     Vec3f a{0.8f, 0.8f, 0.8f};
     if (source == AlbedoSource::Color) {
       const uint32_t c = cloud.colors[idx];
-      a = Vec3f{red(c) / 255.0f, green(c) / 255.0f, blue(c) / 255.0f};
+      a = decode_color(c);
     } else if (source == AlbedoSource::Intensity) {
       const float g = std::clamp((cloud.intensity[idx] - imin) * iscale, 0.0f, 1.0f);
       a = Vec3f{g, g, g};
