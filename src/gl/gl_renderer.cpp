@@ -140,6 +140,7 @@ struct GlRenderer::Impl {
   void stage_levels(const RenderOptions& o, double param, const Camera& cam);
   void stage_occlusion(double threshold);
   void stage_fill(const RenderOptions& o, AlbedoSource source);
+  void fill_level_pass(const gl::Program& pass, int from, int to);
   void stage_shade(const ShadeOptions& so);
   void set_level_uniforms(GLuint prog) const;
   size_t pixels() const { return size_t(image.w) * size_t(image.h); }
@@ -364,6 +365,18 @@ void GlRenderer::Impl::stage_occlusion(double threshold) {
   occlusion.dispatch_2d(image.w, image.h);
 }
 
+// One pull or push pass: fill level `from` is read, level `to` written.
+void GlRenderer::Impl::fill_level_pass(const gl::Program& pass, int from, int to) {
+  const Size in = fill_size[size_t(from)], out = fill_size[size_t(to)];
+  glProgramUniform2i(pass.id(), U_SIZE, out.w, out.h);
+  glProgramUniform2i(pass.id(), U_IN_SIZE, in.w, in.h);
+  fill_w[size_t(from)].bind(B_FILL_W_IN);
+  fill_v[size_t(from)].bind(B_FILL_V_IN);
+  fill_w[size_t(to)].bind(B_FILL_W_OUT);
+  fill_v[size_t(to)].bind(B_FILL_V_OUT);
+  pass.dispatch_2d(out.w, out.h);
+}
+
 void GlRenderer::Impl::stage_fill(const RenderOptions& o, AlbedoSource source) {
   const int W = image.w, H = image.h;
   // Albedo of each pixel's winner, chunk by chunk, into level 0's rgb.
@@ -393,16 +406,7 @@ void GlRenderer::Impl::stage_fill(const RenderOptions& o, AlbedoSource source) {
   fill_init.dispatch_2d(W, H);
 
   const int levels = int(fill_size.size());
-  for (int k = 1; k < levels; ++k) {
-    const Size c = fill_size[size_t(k - 1)], p = fill_size[size_t(k)];
-    glProgramUniform2i(fill_pull.id(), U_SIZE, p.w, p.h);
-    glProgramUniform2i(fill_pull.id(), U_IN_SIZE, c.w, c.h);
-    fill_w[size_t(k - 1)].bind(B_FILL_W_IN);
-    fill_v[size_t(k - 1)].bind(B_FILL_V_IN);
-    fill_w[size_t(k)].bind(B_FILL_W_OUT);
-    fill_v[size_t(k)].bind(B_FILL_V_OUT);
-    fill_pull.dispatch_2d(p.w, p.h);
-  }
+  for (int k = 1; k < levels; ++k) fill_level_pass(fill_pull, k - 1, k);
 
   // Background test: occupancy pyramid, then closed sectors level by level.
   if (o.fill.background_sectors > 0) {
@@ -426,16 +430,7 @@ void GlRenderer::Impl::stage_fill(const RenderOptions& o, AlbedoSource source) {
     }
   }
 
-  for (int k = levels - 2; k >= 0; --k) {
-    const Size c = fill_size[size_t(k)], p = fill_size[size_t(k + 1)];
-    glProgramUniform2i(fill_push.id(), U_SIZE, c.w, c.h);
-    glProgramUniform2i(fill_push.id(), U_IN_SIZE, p.w, p.h);
-    fill_w[size_t(k + 1)].bind(B_FILL_W_IN);
-    fill_v[size_t(k + 1)].bind(B_FILL_V_IN);
-    fill_w[size_t(k)].bind(B_FILL_W_OUT);
-    fill_v[size_t(k)].bind(B_FILL_V_OUT);
-    fill_push.dispatch_2d(c.w, c.h);
-  }
+  for (int k = levels - 2; k >= 0; --k) fill_level_pass(fill_push, k + 1, k);
 
   const GLuint id = fill_final.id();
   glProgramUniform2i(id, U_SIZE, W, H);
