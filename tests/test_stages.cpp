@@ -156,6 +156,72 @@ TEST(Project, BoxRowsHoldEveryPointOfTheBox) {
   EXPECT_GT(landed, 5000u);
 }
 
+// box_inside is conservative: every point of a box it passes lands on the
+// image, and it passes many boxes in front of the camera.
+TEST(Project, BoxInsideHoldsOnlyBoxesWhosePointsAllLand) {
+  std::mt19937 rng(6);
+  std::uniform_real_distribution<float> c(-3, 3), e(0.01f, 1.5f), f(0, 1);
+  const Camera cam = look_at({0, 0, 0}, {0.3, 0.2, 1}, {0, -1, 0}, 80, 120, 90);
+  PointCloud none;
+  const ViewTransform v = view_transform(none, cam);
+  int inside = 0;
+  for (int b = 0; b < 600; ++b) {
+    const float x = c(rng), y = c(rng), z = c(rng) + 3, s = e(rng);
+    const std::array<float, 6> box{x, y, z, x + s, y + s * f(rng), z + s};
+    if (!box_inside(box, v)) continue;
+    ++inside;
+    PointCloud pts;
+    for (int i = 0; i < 8; ++i)  // the corners themselves, then points within
+      pts.positions.push_back({box[(i & 1) ? 3 : 0], box[(i & 2) ? 4 : 1], box[(i & 4) ? 5 : 2]});
+    for (int i = 0; i < 200; ++i)
+      pts.positions.push_back({box[0] + (box[3] - box[0]) * f(rng), box[1] + (box[4] - box[1]) * f(rng),
+                               box[2] + (box[5] - box[2]) * f(rng)});
+    PointImage img;
+    ProjectStats st;
+    project(pts, cam, img, &st);
+    ASSERT_EQ(st.culled, 0u) << "box " << b;
+  }
+  EXPECT_GT(inside, 30);
+}
+
+// Units wholly inside the view and a thread's band skip the per-point tests;
+// a batch that holds a non-finite point never does. With many such units,
+// non-finite points among them and several thread counts, the keys are
+// those of one thread without batches.
+TEST(Project, UntestedUnitsGiveTheTestedKeys) {
+  std::mt19937 rng(8);
+  std::uniform_real_distribution<float> u(-1, 1), z(2, 4);
+  PointCloud c;
+  for (int i = 0; i < 60000; ++i) c.positions.push_back({u(rng), u(rng), z(rng)});
+  sort_morton(c);
+  c.positions[777] = {NAN, 0.1f, 3.0f};  // inside a batch that is otherwise in view
+  c.positions[20000] = {0.2f, INFINITY, 3.0f};
+  c.positions[31000].z = -1.0f;  // behind the eye: that batch is tested
+  const PointBatches batches = make_batches(c, 256);
+  EXPECT_EQ(batches.finite[777 / 256], 0);
+  EXPECT_EQ(batches.finite[20000 / 256], 0);
+  EXPECT_EQ(batches.finite[0], 1);
+  const Camera cam = axis_camera(90, 70, 60);
+  PointImage ref;
+  ProjectStats rs;
+  set_thread_count(1);
+  project(c, cam, ref, &rs);
+  for (int threads : {1, 2, 3}) {
+    set_thread_count(threads);
+    PointImage p;
+    ProjectStats ps;
+    project(c, cam, p, &ps, &batches);
+    size_t untested = 0;
+    for (const auto& unit : p.units) untested += size_t(unit[4]);
+    EXPECT_GT(untested, p.units.size() / 4) << threads << " threads";
+    EXPECT_EQ(p.key.data, ref.key.data) << threads << " threads";
+    EXPECT_EQ(ps.projected, rs.projected);
+    EXPECT_EQ(ps.culled, rs.culled);
+  }
+  set_thread_count(0);
+  EXPECT_GE(rs.culled, 2u);
+}
+
 // One PointImage through frames of changing size, view and thread count
 // (its per-thread buffers are cleared by the merge and reused): every frame
 // equals a fresh projection.

@@ -42,7 +42,7 @@ struct PointImage {
   Image<uint32_t> index;    // its index in the cloud, kNoPoint where none
   // Scratch: the batches in view (first, end, rows they can reach), points
   // per row, and each thread's band of rows.
-  std::vector<std::array<int64_t, 4>> units;
+  std::vector<std::array<int64_t, 5>> units;
   std::vector<int64_t> row_points;
   std::vector<int> band_rows;
 };
@@ -59,7 +59,8 @@ struct ProjectStats {
 // the view. Tight when the cloud is in a coherent order (sort_morton).
 struct PointBatches {
   size_t size = 4096;
-  std::vector<std::array<float, 6>> bounds;  // min x y z, max x y z per run
+  std::vector<std::array<float, 6>> bounds;  // min x y z, max x y z per run (of its finite points)
+  std::vector<uint8_t> finite;               // 1 where every point of the run is finite
 };
 PointBatches make_batches(const PointCloud& cloud, size_t size = 4096);
 
@@ -80,6 +81,12 @@ bool box_in_view(const std::array<float, 6>& box, const ViewTransform& view);
 // on, conservatively; lo > hi when none can. The projection gives each
 // thread the batches that reach its band of rows.
 void box_rows(const std::array<float, 6>& box, const ViewTransform& view, int H, int& lo, int& hi);
+// True when the box lies well inside the view: every corner at least twice
+// the near distance (plus 1e-3) in front of the eye and 2 pixels inside
+// every edge of the image. Every finite point of the box then lands on a
+// pixel (the projection of a box in front of the eye is the convex hull of
+// its corners'), so the projection needs no per-point tests for it.
+bool box_inside(const std::array<float, 6>& box, const ViewTransform& view);
 
 // `batches`, when given, must come from make_batches(cloud).
 void project(const PointCloud& cloud, const Camera& camera, PointImage& out,

@@ -12,6 +12,12 @@
 #include "ssvis/stages.hpp"
 
 namespace ssvis {
+namespace {
+// Culled points go to one of a few slots per thread, so that their
+// read-min-write steps do not form one chain through a single word.
+constexpr int kDummySlots = 16;
+}  // namespace
+
 ViewTransform view_transform(const PointCloud& cloud, const Camera& camera) {
   // Fold the cloud's offset into the translation (in double), then work in
   // float relative to the offset.
@@ -53,21 +59,42 @@ bool box_in_view(const std::array<float, 6>& b, const ViewTransform& v) {
   return any_front && any_l && any_r && any_t && any_b;
 }
 
+bool box_inside(const std::array<float, 6>& b, const ViewTransform& v) {
+  const float* R = v.R;
+  const float* t = v.t;
+  const float zmin = 2.0f * v.near + 1e-3f;
+  bool inside = true;
+  for (int c = 0; c < 8; ++c) {
+    const float px = b[(c & 1) ? 3 : 0], py = b[(c & 2) ? 4 : 1], pz = b[(c & 4) ? 5 : 2];
+    const float x = R[0] * px + R[1] * py + R[2] * pz + t[0];
+    const float y = R[3] * px + R[4] * py + R[5] * pz + t[1];
+    const float z = R[6] * px + R[7] * py + R[8] * pz + t[2];
+    const float u = v.fx * x / z + v.cx, w = v.fy * y / z + v.cy;
+    inside &= (z > zmin) & (u >= 2.0f) & (u <= v.width - 2.0f) & (w >= 2.0f) & (w <= v.height - 2.0f);
+  }
+  return inside;
+}
+
 PointBatches make_batches(const PointCloud& cloud, size_t size) {
   PointBatches b;
   b.size = std::max<size_t>(1, size);
   const size_t n = cloud.size(), nb = (n + b.size - 1) / b.size;
   b.bounds.resize(nb);
+  b.finite.resize(nb);
 #pragma omp parallel for schedule(static)
   for (int64_t k = 0; k < int64_t(nb); ++k) {
     const size_t i0 = size_t(k) * b.size, i1 = std::min(n, i0 + b.size);
     std::array<float, 6> bb{INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY};
+    bool finite = true;
     for (size_t i = i0; i < i1; ++i) {
       const Vec3f p = cloud.positions[i];
+      // std::min and std::max keep the bound when p is NaN.
       bb[0] = std::min(bb[0], p.x), bb[1] = std::min(bb[1], p.y), bb[2] = std::min(bb[2], p.z);
       bb[3] = std::max(bb[3], p.x), bb[4] = std::max(bb[4], p.y), bb[5] = std::max(bb[5], p.z);
+      finite &= std::isfinite(p.x) & std::isfinite(p.y) & std::isfinite(p.z);
     }
     b.bounds[size_t(k)] = bb;
+    b.finite[size_t(k)] = finite ? 1 : 0;
   }
   return b;
 }
@@ -113,7 +140,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   // Work units: the batches in view with the rows their points can reach
   // (a few thousand box tests: serial), or without batches all points and
   // all rows.
-  std::vector<std::array<int64_t, 4>>& units = out.units;  // first, end, row lo, row hi
+  std::vector<std::array<int64_t, 5>>& units = out.units;  // first, end, row lo, row hi, inside
   units.clear();
   if (batches) {
     const int64_t bs = int64_t(batches->size);
@@ -123,10 +150,11 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
       box_rows(batches->bounds[b], view, H, lo, hi);
       if (lo > hi) continue;
       const int64_t i0 = int64_t(b) * bs;
-      units.push_back({i0, std::min(n, i0 + bs), lo, hi});
+      const bool inside = batches->finite[b] && box_inside(batches->bounds[b], view);
+      units.push_back({i0, std::min(n, i0 + bs), lo, hi, inside});
     }
   } else if (n > 0) {
-    units.push_back({0, n, 0, H - 1});
+    units.push_back({0, n, 0, H - 1, 0});
   }
 
   // Each thread owns a band of rows: it projects every unit that reaches
@@ -149,7 +177,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
 
   // One slot per thread past the image takes its culled points.
   out.key.width = W, out.key.height = H;
-  out.key.data.resize(size_t(W) * size_t(H) + size_t(kProjectThreads));
+  out.key.data.resize(size_t(W) * size_t(H) + size_t(kProjectThreads) * kDummySlots);
   out.depth.reshape(W, H);
   out.index.reshape(W, H);
   size_t landed = 0, pixels = 0;
@@ -160,7 +188,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     const int r0 = band[size_t(tid)], r1 = tid == nt - 1 ? H : band[size_t(tid) + 1];
     uint64_t* keys = out.key.data.data();
     std::fill(keys + size_t(r0) * size_t(W), keys + size_t(r1) * size_t(W), UINT64_MAX);
-    const uint32_t dummy = uint32_t(W) * uint32_t(H) + uint32_t(tid);
+    const uint32_t dummy = uint32_t(W) * uint32_t(H) + uint32_t(tid) * kDummySlots;
     if (tid == 0)  // the slots of threads that do not run stay clear too
       std::fill(keys + size_t(W) * size_t(H), keys + out.key.data.size(), UINT64_MAX);
 #pragma omp barrier
@@ -173,25 +201,44 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
       constexpr int kChunk = 512;
       uint32_t pix[kChunk];
       uint64_t kk[kChunk];
+      // A unit well inside the view and within the band needs no tests:
+      // every point lands on a pixel of this band (box_inside, box_rows).
+      const bool checked = !(unit[4] && unit[2] >= r0 && unit[3] < r1);
       for (int64_t c0 = unit[0]; c0 < unit[1]; c0 += kChunk) {
         const int cn = int(std::min<int64_t>(kChunk, unit[1] - c0));
         int valid = 0;
+        if (checked) {
 #pragma omp simd reduction(+ : valid)
-        for (int j = 0; j < cn; ++j) {
-          const Vec3f p = pts[c0 + j];
-          const float z = R[6] * p.x + R[7] * p.y + R[8] * p.z + t[2];
-          const float x = R[0] * p.x + R[1] * p.y + R[2] * p.z + t[0];
-          const float y = R[3] * p.x + R[4] * p.y + R[5] * p.z + t[1];
-          const float inv = 1.0f / z;
-          const float u = fx * x * inv + cx, v = fy * y * inv + cy;
-          // Comparisons are false for NaN, so non-finite points are culled.
-          const bool ok = (z > near) & (u >= 0.0f) & (u < fW) & (v >= 0.0f) & (v < fH);
-          // u < fW in float can still round to W when cast; clamp.
-          const int px = std::min(int(ok ? u : 0.0f), W - 1), py = std::min(int(ok ? v : 0.0f), H - 1);
-          const bool mine = ok & (float(py) >= band_lo) & (float(py) < band_hi);
-          pix[j] = mine ? uint32_t(py) * uint32_t(W) + uint32_t(px) : dummy;
-          kk[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
-          valid += mine;
+          for (int j = 0; j < cn; ++j) {
+            const Vec3f p = pts[c0 + j];
+            const float z = R[6] * p.x + R[7] * p.y + R[8] * p.z + t[2];
+            const float x = R[0] * p.x + R[1] * p.y + R[2] * p.z + t[0];
+            const float y = R[3] * p.x + R[4] * p.y + R[5] * p.z + t[1];
+            const float inv = 1.0f / z;
+            const float u = fx * x * inv + cx, v = fy * y * inv + cy;
+            // Comparisons are false for NaN, so non-finite points are culled.
+            const bool ok = (z > near) & (u >= 0.0f) & (u < fW) & (v >= 0.0f) & (v < fH);
+            // u < fW in float can still round to W when cast; clamp.
+            const int px = std::min(int(ok ? u : 0.0f), W - 1), py = std::min(int(ok ? v : 0.0f), H - 1);
+            const bool mine = ok & (float(py) >= band_lo) & (float(py) < band_hi);
+            pix[j] = mine ? uint32_t(py) * uint32_t(W) + uint32_t(px) : dummy + uint32_t(j % kDummySlots);
+            kk[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
+            valid += mine;
+          }
+        } else {
+          // The same arithmetic, so the same pixels and keys.
+#pragma omp simd
+          for (int j = 0; j < cn; ++j) {
+            const Vec3f p = pts[c0 + j];
+            const float z = R[6] * p.x + R[7] * p.y + R[8] * p.z + t[2];
+            const float x = R[0] * p.x + R[1] * p.y + R[2] * p.z + t[0];
+            const float y = R[3] * p.x + R[4] * p.y + R[5] * p.z + t[1];
+            const float inv = 1.0f / z;
+            const float u = fx * x * inv + cx, v = fy * y * inv + cy;
+            pix[j] = uint32_t(int(v)) * uint32_t(W) + uint32_t(int(u));
+            kk[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
+          }
+          valid = cn;
         }
         landed += size_t(valid);
         for (int j = 0; j < cn; ++j) {
@@ -200,7 +247,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
         }
       }
     }
-    keys[dummy] = UINT64_MAX;  // the culled points' slot holds no point
+    std::fill(keys + dummy, keys + dummy + kDummySlots, UINT64_MAX);  // the culled points' slots hold no point
     // Resolve the band's keys into depth and index (every pixel written, so
     // the images need no clearing).
     size_t found = 0;
