@@ -586,6 +586,56 @@ TEST(Occlusion, IsolatedPointBehindACrossIsRemovedOnlyWhenSurrounded) {
   }
 }
 
+// The rule of stages.hpp written out plainly, cell by cell with bounds
+// checks: estimate_occlusion (vectorized) gives the same mask, bit for bit,
+// for random scenes with levels 0..6 per pixel and a pyramid of 5 levels.
+TEST(Occlusion, MatchesThePlainRuleExactly) {
+  const PointCloud c = random_cube(40000, -1, 1, 21, true);
+  const Camera cam = look_at({0.1, -2.6, 0.4}, {0, 0, 0}, {0, 0, 1}, 60, 131, 97);
+  PointImage img;
+  project(c, cam, img);
+  DepthPyramid pyr;
+  build_depth_pyramid(img, cam, 5, pyr);
+  LevelMap lm;
+  lm.level.resize(cam.width, cam.height, 0);
+  std::mt19937 rng(4);
+  for (auto& l : lm.level.data) l = uint8_t(rng() % 7);
+  OcclusionMask m;
+  estimate_occlusion(pyr, lm, 0.2, m);
+  const int dx8[8] = {-1, 0, 1, 1, 1, 0, -1, -1}, dy8[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
+  size_t removed = 0;
+  for (int y = 0; y < cam.height; ++y)
+    for (int x = 0; x < cam.width; ++x) {
+      if (!(pyr.z[0].at(x, y) < INFINITY)) {
+        ASSERT_EQ(m.code.at(x, y), kMaskEmpty);
+        continue;
+      }
+      const Vec3f p = pyr.position(0, x, y);
+      const float il = 1.0f / std::sqrt(p.x * p.x + p.y * p.y + p.z * p.z);
+      const float ex = -p.x * il, ey = -p.y * il, ez = -p.z * il;
+      float sector[8] = {1, 1, 1, 1, 1, 1, 1, 1};
+      for (int k = 0; k <= std::min(int(lm.level.at(x, y)), pyr.levels() - 1); ++k)
+        for (int s = 0; s < 8; ++s) {
+          const int nx = (x >> k) + dx8[s], ny = (y >> k) + dy8[s];
+          const Image<float>& zk = pyr.z[size_t(k)];
+          if (nx < 0 || ny < 0 || nx >= zk.width || ny >= zk.height || !(zk.at(nx, ny) < INFINITY)) continue;
+          const Vec3f q = pyr.position(k, nx, ny);
+          const float ddx = q.x - p.x, ddy = q.y - p.y, ddz = q.z - p.z;
+          const float d2 = ddx * ddx + ddy * ddy + ddz * ddz;
+          if (!(d2 > 0)) continue;
+          sector[s] = std::min(sector[s], 1.0f - (ddx * ex + ddy * ey + ddz * ez) / std::sqrt(d2));
+        }
+      float sum = 0;
+      for (float v : sector) sum += v;
+      const uint8_t want = sum < float(0.2 * 8.0) ? kMaskRemoved : kMaskKept;
+      removed += want == kMaskRemoved;
+      ASSERT_EQ(m.code.at(x, y), want) << "pixel " << x << ", " << y;
+    }
+  EXPECT_EQ(m.removed, removed);
+  EXPECT_GT(removed, 500u);
+  EXPECT_GT(m.kept, 2000u);
+}
+
 // ---- fill
 
 namespace {
