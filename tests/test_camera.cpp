@@ -4,10 +4,12 @@
 #include <cmath>
 
 #include "helpers.hpp"
+#include "ssvis/bench.hpp"
 #include "ssvis/error.hpp"
 #include "ssvis/stages.hpp"
 
 using namespace ssvis;
+using ssvis::test::random_cube;
 using ssvis::test::temp_dir;
 using ssvis::test::write_file;
 
@@ -139,5 +141,37 @@ TEST(Camera, BadJson) {
     ADD_FAILURE();
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::Input);
+  }
+}
+
+// The bench's orbit: n cameras at the default framing's distance and height
+// from the bounds' centre, swinging +-30 degrees around it; the first is the
+// default framing itself. The room path stays inside the room at eye height.
+TEST(BenchPath, OrbitSwingsAroundTheDefaultFraming) {
+  const PointCloud c = random_cube(2000, -1, 3, 2, false);
+  const int n = 12;
+  const std::vector<Camera> path = bench_path(c, false, n, 64, 48);
+  ASSERT_EQ(path.size(), size_t(n));
+  const Camera base = frame_cloud(c, 64, 48);
+  const Vec3d e0 = base.eye(), centre{1, 1, 1};
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(path[0].eye()[k], e0[k], 1e-9);
+  const double r0 = std::hypot(e0[0] - centre[0], e0[1] - centre[1]);
+  double widest = 0;
+  for (const Camera& cam : path) {
+    const Vec3d e = cam.eye();
+    EXPECT_NEAR(std::hypot(e[0] - centre[0], e[1] - centre[1]), r0, 0.02 * r0);
+    EXPECT_NEAR(e[2], e0[2], 1e-9);
+    EXPECT_EQ(cam.near, base.near);
+    const double a = std::atan2(e[1] - centre[1], e[0] - centre[0]) - std::atan2(e0[1] - centre[1], e0[0] - centre[0]);
+    widest = std::max(widest, std::abs(std::remainder(a, 2 * 3.14159265358979)));
+  }
+  EXPECT_NEAR(widest, 3.14159265358979 / 6, 0.05);
+  for (const Camera& cam : bench_path(c, true, n, 64, 48)) {
+    const Vec3d e = cam.eye();
+    EXPECT_GT(e[0], 0.5);
+    EXPECT_LT(e[0], 7.5);
+    EXPECT_GT(e[1], 0.5);
+    EXPECT_LT(e[1], 5.5);
+    EXPECT_DOUBLE_EQ(e[2], 1.6);
   }
 }

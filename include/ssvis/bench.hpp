@@ -52,9 +52,9 @@ struct BenchResult {
   double buffers_mib = 0;  // CPU: Renderer::memory_bytes() after the last frame
 };
 
-// Camera `i` of `n` on the benchmark path: through the built-in room, or an
-// orbit around the cloud's bounds.
-Camera bench_camera(const PointCloud& cloud, bool room_path, int i, int n, int width, int height);
+// The `n` cameras of the benchmark path: an ellipse through the built-in
+// room, or an orbit of +-30 degrees around the cloud's default framing.
+std::vector<Camera> bench_path(const PointCloud& cloud, bool room_path, int n, int width, int height);
 
 BenchResult run_bench(const PointCloud& cloud, const BenchOptions& options);
 

@@ -40,26 +40,33 @@ Spread spread(std::vector<double> v) {
 
 }  // namespace
 
-Camera bench_camera(const PointCloud& cloud, bool room_path, int i, int n, int w, int h) {
-  const double t = n > 1 ? double(i) / double(n) : 0.0;
+std::vector<Camera> bench_path(const PointCloud& cloud, bool room_path, int n, int w, int h) {
+  std::vector<Camera> path;
   if (room_path) {
-    // An ellipse through the room at eye height, looking across it.
-    const double a = 2 * kPi * t;
-    const Vec3d eye{4.0 + 2.4 * std::cos(a), 3.0 + 1.7 * std::sin(a), 1.6};
-    const Vec3d target{4.0 - 1.5 * std::cos(a + 0.6), 3.0 - 1.2 * std::sin(a + 0.6), 0.8};
-    return look_at(eye, target, {0, 0, 1}, 60, w, h);
+    for (int i = 0; i < n; ++i) {
+      // An ellipse through the room at eye height, looking across it.
+      const double a = 2 * kPi * (n > 1 ? double(i) / double(n) : 0.0);
+      const Vec3d eye{4.0 + 2.4 * std::cos(a), 3.0 + 1.7 * std::sin(a), 1.6};
+      const Vec3d target{4.0 - 1.5 * std::cos(a + 0.6), 3.0 - 1.2 * std::sin(a + 0.6), 0.8};
+      path.push_back(look_at(eye, target, {0, 0, 1}, 60, w, h));
+    }
+    return path;
   }
-  // An orbit of +-30 degrees around the default framing.
+  // An orbit of +-30 degrees around the default framing (the framing and
+  // the bounds each take a pass over the cloud: once for the path).
   const Camera base = frame_cloud(cloud, w, h);
   const Bounds b = cloud.bounds();
   const Vec3d c{(b.min[0] + b.max[0]) / 2, (b.min[1] + b.max[1]) / 2, (b.min[2] + b.max[2]) / 2};
   const Vec3d e = base.eye();
-  const double a = (kPi / 6) * std::sin(2 * kPi * t);
   const double dx = e[0] - c[0], dy = e[1] - c[1];
-  const Vec3d eye{c[0] + dx * std::cos(a) - dy * std::sin(a), c[1] + dx * std::sin(a) + dy * std::cos(a), e[2]};
-  Camera cam = look_at(eye, c, {0, 0, 1}, 60, w, h);
-  cam.near = base.near;
-  return cam;
+  for (int i = 0; i < n; ++i) {
+    const double a = (kPi / 6) * std::sin(2 * kPi * (n > 1 ? double(i) / double(n) : 0.0));
+    const Vec3d eye{c[0] + dx * std::cos(a) - dy * std::sin(a), c[1] + dx * std::sin(a) + dy * std::cos(a), e[2]};
+    Camera cam = look_at(eye, c, {0, 0, 1}, 60, w, h);
+    cam.near = base.near;
+    path.push_back(cam);
+  }
+  return path;
 }
 
 BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
@@ -111,9 +118,7 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   r.backend = o.backend;
   r.points_mib = double(cloud.positions.size() * sizeof(Vec3f) + cloud.colors.size() * 4 +
                         cloud.intensity.size() * 4) / (1 << 20);
-  // The path once (a file's orbit needs the cloud's bounds: a pass over it).
-  std::vector<Camera> path;
-  for (int i = 0; i < o.frames; ++i) path.push_back(bench_camera(cloud, o.room_path, i, o.frames, o.width, o.height));
+  const std::vector<Camera> path = bench_path(cloud, o.room_path, o.frames, o.width, o.height);
   const double rss0 = resident_mib();
   std::unique_ptr<FrameRenderer> renderer = make_renderer(cloud, o.backend);
   r.device = renderer->describe();
