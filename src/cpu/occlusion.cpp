@@ -147,13 +147,11 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
       }
       float sum = 0;
       for (float v : sector) sum += v;
-      if (sum < thr8) {
-        out.code.data[i] = kMaskRemoved;
-        ++removed;
-      } else {
-        out.code.data[i] = kMaskKept;
-        ++kept;
-      }
+      // Branch-free: whether a point is occluded is hard to predict.
+      const bool occluded = sum < thr8;
+      out.code.data[i] = occluded ? kMaskRemoved : kMaskKept;
+      removed += size_t(occluded);
+      kept += size_t(!occluded);
     }
   }
   out.removed = removed;
