@@ -12,7 +12,7 @@
 #define SSVIS_LOCAL_1D 256  // threads per group, 1D passes (points, cells)
 #define SSVIS_LOCAL_2D 16   // 16 x 16 threads per group, image passes
 #define SSVIS_NO_POINT 0xffffffffu
-#define SSVIS_BATCH 4096    // points per culling batch (PointBatches::size)
+#define SSVIS_BATCH 4096    // points per culling batch of the GL backend (its PointBatches::size)
 #define SSVIS_MAX_LEVELS 16 // pyramid levels a shader can address
 
 // Storage-buffer binding points, one per role (drivers give 80 or more;

@@ -57,12 +57,16 @@ struct ProjectStats {
 // Bounds of consecutive runs of `size` points (positions relative to the
 // cloud's offset), so the projection can skip a run that lies wholly outside
 // the view. Tight when the cloud is in a coherent order (sort_morton).
+// 2048 by measurement: 10M points on the bench path project in 4.1 ms with
+// runs of 4096, 3.8 with 2048 or 1024 (fewer points of runs that straddle
+// the view's or a thread band's edge), 3.9 with 512 (more box tests).
+constexpr size_t kDefaultBatch = 2048;
 struct PointBatches {
-  size_t size = 4096;
+  size_t size = kDefaultBatch;
   std::vector<std::array<float, 6>> bounds;  // min x y z, max x y z per run (of its finite points)
   std::vector<uint8_t> finite;               // 1 where every point of the run is finite
 };
-PointBatches make_batches(const PointCloud& cloud, size_t size = 4096);
+PointBatches make_batches(const PointCloud& cloud, size_t size = kDefaultBatch);
 
 // The camera folded with the cloud's offset (in double, then rounded to
 // float): camera-space p = R x + t for a position x relative to the offset;

@@ -138,21 +138,26 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   const int64_t n = int64_t(cloud.size());
 
   // Work units: the batches in view with the rows their points can reach
-  // (a few thousand box tests: serial), or without batches all points and
-  // all rows.
+  // (the box tests in parallel, one slot per batch, then compacted in
+  // order), or without batches all points and all rows.
   std::vector<std::array<int64_t, 5>>& units = out.units;  // first, end, row lo, row hi, inside
   units.clear();
   if (batches) {
-    const int64_t bs = int64_t(batches->size);
-    for (size_t b = 0; b < batches->bounds.size(); ++b) {
-      if (!box_in_view(batches->bounds[b], view)) continue;
-      int lo = 0, hi = 0;
-      box_rows(batches->bounds[b], view, H, lo, hi);
-      if (lo > hi) continue;
-      const int64_t i0 = int64_t(b) * bs;
-      const bool inside = batches->finite[b] && box_inside(batches->bounds[b], view);
-      units.push_back({i0, std::min(n, i0 + bs), lo, hi, inside});
+    const int64_t bs = int64_t(batches->size), nb = int64_t(batches->bounds.size());
+    units.resize(size_t(nb));
+#pragma omp parallel for schedule(static)
+    for (int64_t b = 0; b < nb; ++b) {
+      const auto& box = batches->bounds[size_t(b)];
+      int lo = 0, hi = -1;
+      if (box_in_view(box, view)) box_rows(box, view, H, lo, hi);
+      const int64_t i0 = b * bs;
+      const bool inside = lo <= hi && batches->finite[size_t(b)] && box_inside(box, view);
+      units[size_t(b)] = {i0, std::min(n, i0 + bs), lo, hi, inside};
     }
+    size_t kept = 0;
+    for (const auto& unit : units)
+      if (unit[2] <= unit[3]) units[kept++] = unit;
+    units.resize(kept);
   } else if (n > 0) {
     units.push_back({0, n, 0, H - 1, 0});
   }
