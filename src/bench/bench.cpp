@@ -70,6 +70,9 @@ std::vector<Camera> bench_path(const PointCloud& cloud, bool room_path, int n, i
 }
 
 BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
+  // The best of 20 runs each (about 40 ms at 10M points): with 5, the stream
+  // floor on the 2-core VM ranged from 1.65 to 2.45 ms between runs.
+  constexpr int kFloorRuns = 20;
   BenchFloors f;
   // Stream: read every position once (what the projection must read).
   const float* p = reinterpret_cast<const float*>(cloud.positions.data());
@@ -77,7 +80,7 @@ BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
   f.stream_bytes = double(n) * sizeof(float);
   double best = 1e300;
   volatile float sink = 0;
-  for (int rep = 0; rep < 5; ++rep) {
+  for (int rep = 0; rep < kFloorRuns; ++rep) {
     Timer t;
     float sum = 0;
 #pragma omp parallel for simd schedule(static) reduction(+ : sum)
@@ -93,7 +96,7 @@ BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
   std::vector<uint64_t> buf((px * bytes_per_px + 7) / 8);
   f.framebuffer_bytes = double(buf.size() * 8);
   best = 1e300;
-  for (int rep = 0; rep < 5; ++rep) {
+  for (int rep = 0; rep < kFloorRuns; ++rep) {
     Timer t;
     const int64_t m = int64_t(buf.size());
     uint64_t acc = 0;
