@@ -125,29 +125,45 @@ TEST(Project, BandsAndBatchesChangeNothing) {
   EXPECT_GT(rs.pixels, 3000u);
 }
 
+namespace {
+
+// Random boxes (min x y z, max x y z) beside, around and in front of the
+// camera of BoxTests, with points in them: its 8 corners, then `n` within.
+struct BoxTests {
+  std::mt19937 rng;
+  std::uniform_real_distribution<float> c{-3, 3}, e{0.01f, 1.5f}, f{0, 1};
+  Camera cam = look_at({0, 0, 0}, {0.3, 0.2, 1}, {0, -1, 0}, 80, 120, 90);
+  ViewTransform view = view_transform(PointCloud{}, cam);
+  explicit BoxTests(unsigned seed) : rng(seed) {}
+  std::array<float, 6> box(float dz) {
+    const float x = c(rng), y = c(rng), z = c(rng) + dz, s = e(rng);
+    return {x, y, z, x + s, y + s * f(rng), z + s};
+  }
+  PointCloud points(const std::array<float, 6>& b, int n) {
+    PointCloud pts;
+    for (int i = 0; i < 8; ++i)
+      pts.positions.push_back({b[(i & 1) ? 3 : 0], b[(i & 2) ? 4 : 1], b[(i & 4) ? 5 : 2]});
+    for (int i = 0; i < n; ++i)
+      pts.positions.push_back({b[0] + (b[3] - b[0]) * f(rng), b[1] + (b[4] - b[1]) * f(rng), b[2] + (b[5] - b[2]) * f(rng)});
+    return pts;
+  }
+};
+
+}  // namespace
+
 // box_rows is conservative: every point of a box that lands on the image
-// lands on one of the box's rows, for boxes in front of, around and beside
-// the camera.
+// lands on one of the box's rows.
 TEST(Project, BoxRowsHoldEveryPointOfTheBox) {
-  std::mt19937 rng(5);
-  std::uniform_real_distribution<float> c(-3, 3), e(0.01f, 1.5f), f(0, 1);
-  const Camera cam = look_at({0, 0, 0}, {0.3, 0.2, 1}, {0, -1, 0}, 80, 120, 90);
-  PointCloud none;
-  const ViewTransform v = view_transform(none, cam);
+  BoxTests t(5);
   size_t landed = 0;
   for (int b = 0; b < 400; ++b) {
-    const float x = c(rng), y = c(rng), z = c(rng), s = e(rng);
-    const std::array<float, 6> box{x, y, z, x + s, y + s * f(rng), z + s};
+    const std::array<float, 6> box = t.box(0);
     int lo = 0, hi = 0;
-    box_rows(box, v, cam.height, lo, hi);
-    PointCloud pts;
-    for (int i = 0; i < 300; ++i)
-      pts.positions.push_back({box[0] + (box[3] - box[0]) * f(rng), box[1] + (box[4] - box[1]) * f(rng),
-                               box[2] + (box[5] - box[2]) * f(rng)});
+    box_rows(box, t.view, t.cam.height, lo, hi);
     PointImage img;
-    project(pts, cam, img);
-    for (int row = 0; row < cam.height; ++row)
-      for (int col = 0; col < cam.width; ++col)
+    project(t.points(box, 300), t.cam, img);
+    for (int row = 0; row < t.cam.height; ++row)
+      for (int col = 0; col < t.cam.width; ++col)
         if (img.index.at(col, row) != kNoPoint) {
           ++landed;
           ASSERT_TRUE(row >= lo && row <= hi) << "box " << b << ": row " << row << " outside " << lo << ".." << hi;
@@ -159,26 +175,15 @@ TEST(Project, BoxRowsHoldEveryPointOfTheBox) {
 // box_inside is conservative: every point of a box it passes lands on the
 // image, and it passes many boxes in front of the camera.
 TEST(Project, BoxInsideHoldsOnlyBoxesWhosePointsAllLand) {
-  std::mt19937 rng(6);
-  std::uniform_real_distribution<float> c(-3, 3), e(0.01f, 1.5f), f(0, 1);
-  const Camera cam = look_at({0, 0, 0}, {0.3, 0.2, 1}, {0, -1, 0}, 80, 120, 90);
-  PointCloud none;
-  const ViewTransform v = view_transform(none, cam);
+  BoxTests t(6);
   int inside = 0;
   for (int b = 0; b < 600; ++b) {
-    const float x = c(rng), y = c(rng), z = c(rng) + 3, s = e(rng);
-    const std::array<float, 6> box{x, y, z, x + s, y + s * f(rng), z + s};
-    if (!box_inside(box, v)) continue;
+    const std::array<float, 6> box = t.box(3);
+    if (!box_inside(box, t.view)) continue;
     ++inside;
-    PointCloud pts;
-    for (int i = 0; i < 8; ++i)  // the corners themselves, then points within
-      pts.positions.push_back({box[(i & 1) ? 3 : 0], box[(i & 2) ? 4 : 1], box[(i & 4) ? 5 : 2]});
-    for (int i = 0; i < 200; ++i)
-      pts.positions.push_back({box[0] + (box[3] - box[0]) * f(rng), box[1] + (box[4] - box[1]) * f(rng),
-                               box[2] + (box[5] - box[2]) * f(rng)});
     PointImage img;
     ProjectStats st;
-    project(pts, cam, img, &st);
+    project(t.points(box, 200), t.cam, img, &st);
     ASSERT_EQ(st.culled, 0u) << "box " << b;
   }
   EXPECT_GT(inside, 30);

@@ -212,15 +212,25 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
       for (int64_t c0 = unit[0]; c0 < unit[1]; c0 += kChunk) {
         const int cn = int(std::min<int64_t>(kChunk, unit[1] - c0));
         int valid = 0;
+        // Point i's depth and its pixel coordinates (both loops below),
+        // made here and captured by value: through references to R and t,
+        // GCC no longer vectorizes the loops (5.6 ms against 3.8), and made
+        // once for all units it runs slower too (spilled).
+        struct Zuv {
+          float z, u, v;
+        };
+        auto to_pixel = [=](int64_t i) {
+          const Vec3f p = pts[i];
+          const float z = R[6] * p.x + R[7] * p.y + R[8] * p.z + t[2];
+          const float x = R[0] * p.x + R[1] * p.y + R[2] * p.z + t[0];
+          const float y = R[3] * p.x + R[4] * p.y + R[5] * p.z + t[1];
+          const float inv = 1.0f / z;
+          return Zuv{z, fx * x * inv + cx, fy * y * inv + cy};
+        };
         if (checked) {
 #pragma omp simd reduction(+ : valid)
           for (int j = 0; j < cn; ++j) {
-            const Vec3f p = pts[c0 + j];
-            const float z = R[6] * p.x + R[7] * p.y + R[8] * p.z + t[2];
-            const float x = R[0] * p.x + R[1] * p.y + R[2] * p.z + t[0];
-            const float y = R[3] * p.x + R[4] * p.y + R[5] * p.z + t[1];
-            const float inv = 1.0f / z;
-            const float u = fx * x * inv + cx, v = fy * y * inv + cy;
+            const auto [z, u, v] = to_pixel(c0 + j);
             // Comparisons are false for NaN, so non-finite points are culled.
             const bool ok = (z > near) & (u >= 0.0f) & (u < fW) & (v >= 0.0f) & (v < fH);
             // u < fW in float can still round to W when cast; clamp.
@@ -234,12 +244,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
           // The same arithmetic, so the same pixels and keys.
 #pragma omp simd
           for (int j = 0; j < cn; ++j) {
-            const Vec3f p = pts[c0 + j];
-            const float z = R[6] * p.x + R[7] * p.y + R[8] * p.z + t[2];
-            const float x = R[0] * p.x + R[1] * p.y + R[2] * p.z + t[0];
-            const float y = R[3] * p.x + R[4] * p.y + R[5] * p.z + t[1];
-            const float inv = 1.0f / z;
-            const float u = fx * x * inv + cx, v = fy * y * inv + cy;
+            const auto [z, u, v] = to_pixel(c0 + j);
             pix[j] = uint32_t(int(v)) * uint32_t(W) + uint32_t(int(u));
             kk[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
           }
