@@ -4,6 +4,9 @@
 #include <algorithm>
 #include <array>
 #include <bit>
+#if defined(__SSE2__)
+#include <immintrin.h>
+#endif
 
 #include "ssvis/stages.hpp"
 
@@ -276,7 +279,16 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
         const V4 &c00 = pv.data[j00], &c01 = pv.data[j01], &c10 = pv.data[j10], &c11 = pv.data[j11];
         const float swb = t00 + t01 + t10 + t11;
         if (!(swb > 0)) continue;
-        float r[4];
+        alignas(16) float r[4];
+#if defined(__SSE2__)
+        // The four channels at once: the same operations, so the same bits.
+        __m128 a = _mm_setzero_ps();
+        a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t00), _mm_loadu_ps(c00.data())));
+        a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t01), _mm_loadu_ps(c01.data())));
+        a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t10), _mm_loadu_ps(c10.data())));
+        a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t11), _mm_loadu_ps(c11.data())));
+        _mm_store_ps(r, _mm_div_ps(a, _mm_set1_ps(swb)));  // (a / sb) / total with sb = 1, total = swb
+#else
         for (int ch = 0; ch < 4; ++ch) {
           float a = 0;
           a += t00 * c00[ch];
@@ -285,6 +297,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
           a += t11 * c11[ch];
           r[ch] = a / swb;  // (a / sb) / total with sb = 1, total = swb
         }
+#endif
         out.weight.data[i] = std::min(1.0f, swb);
         out.depth.data[i] = r[3];
         out.color.data[i] = Vec3f{r[0], r[1], r[2]};
