@@ -125,12 +125,13 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   const double rss0 = resident_mib();
   std::unique_ptr<FrameRenderer> renderer = make_renderer(cloud, o.backend);
   r.device = renderer->describe();
+  auto floors = [&] {
 #ifdef SSVIS_HAVE_GL
-  if (auto* gl = dynamic_cast<GlRenderer*>(renderer.get()))
-    r.floors = gl->measure_floors(o.width, o.height);
-  else
+    if (auto* gl = dynamic_cast<GlRenderer*>(renderer.get())) return gl->measure_floors(o.width, o.height);
 #endif
-    r.floors = measure_floors(cloud, o.width, o.height);
+    return measure_floors(cloud, o.width, o.height);
+  };
+  r.floors = floors();
   for (Method m : o.methods) {
     RenderOptions ro;
     ro.method = m;
@@ -156,6 +157,11 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   r.frame_state_mib = rss0 > 0 && rss1 > 0 ? std::max(0.0, rss1 - rss0) : 0.0;
   if (auto* cpu = dynamic_cast<Renderer*>(renderer.get()))
     r.buffers_mib = double(cpu->memory_bytes()) / (1 << 20);
+  // The floors again, after the frames (and after the memory figures): the
+  // VM's speed drifts, and the floor is the best the machine managed.
+  const BenchFloors again = floors();
+  r.floors.stream_ms = std::min(r.floors.stream_ms, again.stream_ms);
+  r.floors.framebuffer_ms = std::min(r.floors.framebuffer_ms, again.framebuffer_ms);
   return r;
 }
 
