@@ -54,7 +54,8 @@ class GlRenderer final : public FrameRenderer {
 
   // The bench's floors on the device: stream the uploaded positions once,
   // and write then read 64 bytes per pixel of a w x h frame (as the CPU's
-  // measure_floors), each the best of 5.
+  // measure_floors), each the best of 5 (ssvis bench calls it before and
+  // after the frames and keeps the better of the two).
   BenchFloors measure_floors(int width, int height);
 
   // The last frame's intermediate results, read back (for tests; slow).
