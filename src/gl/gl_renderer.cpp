@@ -63,6 +63,15 @@ std::unique_ptr<gl::Context> open_context(bool own) {
   return nullptr;
 }
 
+// A buffer of one uint per pixel (the shaders' levels and mask codes) read
+// back into a w x h image of bytes.
+void download_bytes(const gl::Buffer& b, int w, int h, Image<uint8_t>& out) {
+  std::vector<uint32_t> u(size_t(w) * size_t(h));
+  b.download(u.data(), u.size() * 4);
+  out.reshape(w, h);
+  for (size_t i = 0; i < u.size(); ++i) out.data[i] = uint8_t(u[i]);
+}
+
 }  // namespace
 
 struct GlRenderer::Impl {
@@ -702,10 +711,7 @@ void GlRenderer::read_pyramid(DepthPyramid& out) const {
 void GlRenderer::read_levels(LevelMap& out) const {
   const Impl& m = *impl_;
   m.current();
-  std::vector<uint32_t> u(m.pixels());
-  m.level.download(u.data(), u.size() * 4);
-  out.level.reshape(m.image.w, m.image.h);
-  for (size_t i = 0; i < u.size(); ++i) out.level.data[i] = uint8_t(u[i]);
+  download_bytes(m.level, m.image.w, m.image.h, out.level);
 }
 
 void GlRenderer::read_density_grid(DensityGrid& out) const {
@@ -732,10 +738,7 @@ void GlRenderer::read_density_grid(DensityGrid& out) const {
 void GlRenderer::read_mask(OcclusionMask& out) const {
   const Impl& m = *impl_;
   m.current();
-  std::vector<uint32_t> u(m.pixels());
-  m.mask.download(u.data(), u.size() * 4);
-  out.code.reshape(m.image.w, m.image.h);
-  for (size_t i = 0; i < u.size(); ++i) out.code.data[i] = uint8_t(u[i]);
+  download_bytes(m.mask, m.image.w, m.image.h, out.code);
   out.removed = m.stats.removed;
   out.kept = m.stats.kept;
 }
