@@ -35,8 +35,9 @@ constexpr int kProjectThreads = 256;  // most threads the projection uses
 struct PointImage {
   // (bits of the float depth) << 32 | point index; UINT64_MAX where no point.
   // Positive floats order like their bits, so the smallest key is the nearest
-  // point, then the lowest index. Holds kProjectThreads slots past the last
-  // row (where each thread's culled points go; UINT64_MAX after the stage).
+  // point, then the lowest index. Holds a few slots per thread (up to
+  // kProjectThreads threads) past the last row, where each thread's culled
+  // points go; UINT64_MAX after the stage.
   Image<uint64_t> key;
   Image<float> depth;       // view-space z of the winning point, 0 where none
   Image<uint32_t> index;    // its index in the cloud, kNoPoint where none

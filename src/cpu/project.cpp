@@ -180,7 +180,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     band[size_t(k)] = int(std::lower_bound(rows.begin(), rows.end(), rows.back() * k / T) - rows.begin());
   for (int k = 1; k <= T; ++k) band[size_t(k)] = std::max(band[size_t(k)], band[size_t(k) - 1]);
 
-  // One slot per thread past the image takes its culled points.
+  // kDummySlots slots per thread past the image take its culled points.
   out.key.width = W, out.key.height = H;
   out.key.data.resize(size_t(W) * size_t(H) + size_t(kProjectThreads) * kDummySlots);
   out.depth.reshape(W, H);
@@ -201,8 +201,9 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     for (const auto& unit : units) {
       if (unit[3] < r0 || unit[2] >= r1) continue;
       // Chunks of points: a branch-free pass (vectorized) computes each
-      // point's pixel, or this thread's dummy slot when it is culled or
-      // lands outside the band, then a second pass takes the minima.
+      // point's pixel, or one of this thread's dummy slots when it is
+      // culled or lands outside the band, then a second pass takes the
+      // minima.
       constexpr int kChunk = 512;
       uint32_t pix[kChunk];
       uint64_t kk[kChunk];
