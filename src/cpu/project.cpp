@@ -16,6 +16,16 @@ namespace {
 // Culled points go to one of a few slots per thread, so that their
 // read-min-write steps do not form one chain through a single word.
 constexpr int kDummySlots = 16;
+
+// Corner c of box b (bit 0: max x, bit 1: max y, bit 2: max z) in camera
+// space: the one transform of the three box tests below.
+Vec3f corner_in_camera(const std::array<float, 6>& b, int c, const ViewTransform& v) {
+  const float* R = v.R;
+  const float* t = v.t;
+  const float px = b[(c & 1) ? 3 : 0], py = b[(c & 2) ? 4 : 1], pz = b[(c & 4) ? 5 : 2];
+  return Vec3f{R[0] * px + R[1] * py + R[2] * pz + t[0], R[3] * px + R[4] * py + R[5] * pz + t[1],
+               R[6] * px + R[7] * py + R[8] * pz + t[2]};
+}
 }  // namespace
 
 ViewTransform view_transform(const PointCloud& cloud, const Camera& camera) {
@@ -42,14 +52,9 @@ ViewTransform view_transform(const PointCloud& cloud, const Camera& camera) {
 // left edge", and so on. Each test is linear, so testing the 8 corners
 // suffices.
 bool box_in_view(const std::array<float, 6>& b, const ViewTransform& v) {
-  const float* R = v.R;
-  const float* t = v.t;
   bool any_front = false, any_l = false, any_r = false, any_t = false, any_b = false;
   for (int c = 0; c < 8; ++c) {
-    const float px = b[(c & 1) ? 3 : 0], py = b[(c & 2) ? 4 : 1], pz = b[(c & 4) ? 5 : 2];
-    const float x = R[0] * px + R[1] * py + R[2] * pz + t[0];
-    const float y = R[3] * px + R[4] * py + R[5] * pz + t[1];
-    const float z = R[6] * px + R[7] * py + R[8] * pz + t[2];
+    const auto [x, y, z] = corner_in_camera(b, c, v);
     any_front |= z > v.near;
     any_l |= v.fx * x + v.cx * z >= 0;
     any_r |= v.fx * x + v.cx * z < v.width * z;
@@ -60,15 +65,10 @@ bool box_in_view(const std::array<float, 6>& b, const ViewTransform& v) {
 }
 
 bool box_inside(const std::array<float, 6>& b, const ViewTransform& v) {
-  const float* R = v.R;
-  const float* t = v.t;
   const float zmin = 2.0f * v.near + 1e-3f;
   bool inside = true;
   for (int c = 0; c < 8; ++c) {
-    const float px = b[(c & 1) ? 3 : 0], py = b[(c & 2) ? 4 : 1], pz = b[(c & 4) ? 5 : 2];
-    const float x = R[0] * px + R[1] * py + R[2] * pz + t[0];
-    const float y = R[3] * px + R[4] * py + R[5] * pz + t[1];
-    const float z = R[6] * px + R[7] * py + R[8] * pz + t[2];
+    const auto [x, y, z] = corner_in_camera(b, c, v);
     const float u = v.fx * x / z + v.cx, w = v.fy * y / z + v.cy;
     inside &= (z > zmin) & (u >= 2.0f) & (u <= v.width - 2.0f) & (w >= 2.0f) & (w <= v.height - 2.0f);
   }
@@ -106,11 +106,9 @@ void box_rows(const std::array<float, 6>& b, const ViewTransform& v, int H, int&
   float vmin = INFINITY, vmax = -INFINITY;
   bool front = true;
   for (int c = 0; c < 8; ++c) {
-    const float px = b[(c & 1) ? 3 : 0], py = b[(c & 2) ? 4 : 1], pz = b[(c & 4) ? 5 : 2];
-    const float y = v.R[3] * px + v.R[4] * py + v.R[5] * pz + v.t[1];
-    const float z = v.R[6] * px + v.R[7] * py + v.R[8] * pz + v.t[2];
-    front &= z > 0;
-    const float r = v.fy * y / z + v.cy;
+    const Vec3f q = corner_in_camera(b, c, v);
+    front &= q.z > 0;
+    const float r = v.fy * q.y / q.z + v.cy;
     vmin = std::min(vmin, r), vmax = std::max(vmax, r);
   }
   if (!front || !std::isfinite(vmin) || !std::isfinite(vmax)) {
