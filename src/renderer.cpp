@@ -178,7 +178,8 @@ size_t Renderer::memory_bytes() const {
 
 std::string Renderer::describe() const {
   const int t = thread_count();
-  return "cpu, " + std::to_string(t) + (t == 1 ? " thread" : " threads");
+  return "cpu, " + std::to_string(t) + (t == 1 ? " thread" : " threads") +
+         (wide_occlusion() ? ", occlusion in AVX-512" : "");
 }
 
 const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {

@@ -591,20 +591,26 @@ TEST(Occlusion, IsolatedPointBehindACrossIsRemovedOnlyWhenSurrounded) {
   }
 }
 
+namespace {
+
 // The rule of stages.hpp written out plainly, cell by cell with bounds
 // checks: estimate_occlusion (vectorized) gives the same mask, bit for bit,
-// for random scenes with levels 0..6 per pixel and a pyramid of 5 levels.
-TEST(Occlusion, MatchesThePlainRuleExactly) {
-  const PointCloud c = random_cube(40000, -1, 1, 21, true);
-  const Camera cam = look_at({0.1, -2.6, 0.4}, {0, 0, 0}, {0, 0, 1}, 60, 131, 97);
+// for a random scene at width x height with random levels 0..max_level per
+// pixel and a pyramid of `pyramid_levels` levels.
+void expect_plain_rule(int width, int height, int pyramid_levels, int max_level, uint32_t seed) {
+  SCOPED_TRACE(std::to_string(width) + "x" + std::to_string(height) + ", " +
+               std::to_string(pyramid_levels) + " pyramid levels");
+  // About 3 points a pixel.
+  const PointCloud c = random_cube(size_t(width) * size_t(height) * 3, -1, 1, 21, true);
+  const Camera cam = look_at({0.1, -2.6, 0.4}, {0, 0, 0}, {0, 0, 1}, 60, width, height);
   PointImage img;
   project(c, cam, img);
   DepthPyramid pyr;
-  build_depth_pyramid(img, cam, 5, pyr);
+  build_depth_pyramid(img, cam, pyramid_levels, pyr);
   LevelMap lm;
   lm.level.resize(cam.width, cam.height, 0);
-  std::mt19937 rng(4);
-  for (auto& l : lm.level.data) l = uint8_t(rng() % 7);
+  std::mt19937 rng(seed);
+  for (auto& l : lm.level.data) l = uint8_t(rng() % uint32_t(max_level + 1));
   OcclusionMask m;
   estimate_occlusion(pyr, lm, 0.2, m);
   const int dx8[8] = {-1, 0, 1, 1, 1, 0, -1, -1}, dy8[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
@@ -637,8 +643,36 @@ TEST(Occlusion, MatchesThePlainRuleExactly) {
       ASSERT_EQ(m.code.at(x, y), want) << "pixel " << x << ", " << y;
     }
   EXPECT_EQ(m.removed, removed);
-  EXPECT_GT(removed, 500u);
-  EXPECT_GT(m.kept, 2000u);
+  // Both outcomes common (about a third and a fifth of the pixels).
+  EXPECT_GT(removed, size_t(width) * size_t(height) / 20);
+  EXPECT_GT(m.kept, size_t(width) * size_t(height) / 10);
+}
+
+// Restores the wide path's default when a test ends.
+struct WideOcclusion {
+  explicit WideOcclusion(bool allowed) { allow_wide_occlusion(allowed); }
+  ~WideOcclusion() { allow_wide_occlusion(true); }
+};
+
+}  // namespace
+
+// The one-pixel path. Widths that are not a multiple of 16 and pyramids
+// whose top levels are narrower than 16 cells (their texels span whole
+// groups of 16 pixels) exercise the wide path's edges in the test below.
+TEST(Occlusion, MatchesThePlainRuleExactly) {
+  const WideOcclusion one_pixel(false);
+  ASSERT_FALSE(wide_occlusion());
+  expect_plain_rule(131, 97, 5, 6, 4);
+  expect_plain_rule(250, 170, 8, 9, 5);
+}
+
+// The 16-pixel path (AVX-512), where the CPU has it.
+TEST(Occlusion, WidePathMatchesThePlainRuleExactly) {
+  if (!wide_occlusion_supported()) GTEST_SKIP() << "this CPU or build has no AVX-512 path";
+  const WideOcclusion wide(true);
+  ASSERT_TRUE(wide_occlusion());
+  expect_plain_rule(131, 97, 5, 6, 4);
+  expect_plain_rule(250, 170, 8, 9, 5);
 }
 
 // ---- fill

@@ -2,9 +2,18 @@
 // Goulette 2018, after the horizon-based visibility of Pintus, Gobbetti,
 // Agus 2011). See stages.hpp for the exact rule.
 #include <algorithm>
+#include <atomic>
+#include <bit>
 #include <cmath>
 #if defined(__AVX2__)
 #include <immintrin.h>
+#endif
+// The 16-lane path needs GCC's target pragma; it is built with the AVX2
+// one, so a portable build (-DSSVIS_AVX2=OFF) keeps the generic code alone.
+#if defined(__AVX2__) && defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#define SSVIS_WIDE_OCCLUSION 1
+#else
+#define SSVIS_WIDE_OCCLUSION 0
 #endif
 
 #include "ssvis/stages.hpp"
@@ -35,120 +44,291 @@ inline __m256 ring_ps(const float* c, int w) {
 }
 #endif
 
+// The test's inputs, with the camera's constants, passed to the per-pixel
+// and per-group tests below (inlined, so the loops keep them in registers).
+struct Test {
+  const DepthPyramid& pyr;
+  const LevelMap& levels;
+  const Image<float>& z0;
+  int top;  // the pyramid's top level
+  float thr8;  // threshold x 8: the sectors' sum is compared with it
+  // Positions are rebuilt from a texel's source pixel and depth (see
+  // DepthPyramid::position_of).
+  float pcx, pcy, ifx, ify;
+};
+
+// Whether the point at pixel (x, y) (not background) is occluded: the rule
+// of stages.hpp one pixel at a time, its 8 sectors in one vector.
+[[gnu::always_inline]] inline bool occluded_at(const Test& t, int x, int y) {
+  const DepthPyramid& pyr = t.pyr;
+  const float pcx = t.pcx, pcy = t.pcy, ifx = t.ifx, ify = t.ify;
+  const size_t i = size_t(y) * size_t(t.z0.width) + size_t(x);
+  // Level 0's source is the pixel itself (y << 16 | x).
+  const Vec3f p = pyr.position_of(uint32_t(y) << 16 | uint32_t(x), t.z0.data[i]);
+  const float il = 1.0f / std::sqrt(p.x * p.x + p.y * p.y + p.z * p.z);
+  const float ex = -p.x * il, ey = -p.y * il, ez = -p.z * il;  // toward the eye
+  alignas(32) float sector[8] = {1, 1, 1, 1, 1, 1, 1, 1};  // a vector register
+  const int l = std::min(int(t.levels.level.data[i]), t.top);
+  for (int k = 0; k <= l; ++k) {
+    const Image<float>& zk = pyr.z[size_t(k)];
+    const Image<uint32_t>& sk = pyr.src[size_t(k)];
+    const int cx = x >> k, cy = y >> k, w = zk.width;
+    if (cx >= 1 && cy >= 1 && cx + 1 < w && cy + 1 < zk.height) {
+      // All 8 cells inside: a branch-free pass over the sectors, which
+      // the compiler vectorizes.
+      const float* zp = zk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
+#if defined(__AVX2__)
+      // The loop below in AVX2, with the same operations in the same
+      // order (no contraction: -ffp-contract=off), so the same bits.
+      {
+        const __m256 zq = ring_ps(zp, w);
+        __m256i sq;
+        if (k == 0) {  // (y + dy) << 16 | (x + dx), mod 2^32
+          const __m256i off = _mm256_setr_epi32(-65537, -65536, -65535, 1, 65537, 65536, 65535, -1);
+          sq = _mm256_add_epi32(_mm256_set1_epi32(int32_t(uint32_t(cy) << 16 | uint32_t(cx))), off);
+        } else {
+          sq = ring_epi32(reinterpret_cast<const int32_t*>(sk.data.data()) + size_t(cy) * size_t(w) + size_t(cx), w);
+        }
+        const __m256 sx = _mm256_cvtepi32_ps(_mm256_and_si256(sq, _mm256_set1_epi32(0xffff)));
+        const __m256 sy = _mm256_cvtepi32_ps(_mm256_srli_epi32(sq, 16));
+        const __m256 dx = _mm256_sub_ps(
+            _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(sx, _mm256_set1_ps(pcx)), _mm256_set1_ps(ifx)), zq),
+            _mm256_set1_ps(p.x));
+        const __m256 dy = _mm256_sub_ps(
+            _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(sy, _mm256_set1_ps(pcy)), _mm256_set1_ps(ify)), zq),
+            _mm256_set1_ps(p.y));
+        const __m256 dz = _mm256_sub_ps(zq, _mm256_set1_ps(p.z));
+        const __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
+                                        _mm256_mul_ps(dz, dz));
+        const __m256 dot = _mm256_add_ps(
+            _mm256_add_ps(_mm256_mul_ps(dx, _mm256_set1_ps(ex)), _mm256_mul_ps(dy, _mm256_set1_ps(ey))),
+            _mm256_mul_ps(dz, _mm256_set1_ps(ez)));
+        const __m256 one = _mm256_set1_ps(1.0f);
+        const __m256 op = _mm256_sub_ps(one, _mm256_div_ps(dot, _mm256_sqrt_ps(d2)));
+        const __m256 valid = _mm256_and_ps(_mm256_cmp_ps(zq, _mm256_set1_ps(INFINITY), _CMP_LT_OQ),
+                                           _mm256_cmp_ps(d2, _mm256_setzero_ps(), _CMP_GT_OQ));
+        const __m256 open = _mm256_blendv_ps(one, op, valid);
+        // min_ps(a, b) is a < b ? a : b, as the loop below.
+        _mm256_store_ps(sector, _mm256_min_ps(open, _mm256_load_ps(sector)));
+        continue;
+      }
+#endif
+      alignas(32) float open[8];
+      auto openness = [&](auto source) {
+#pragma omp simd
+        for (int s = 0; s < 8; ++s) {
+          const int o = kDy[s] * w + kDx[s];
+          const uint32_t sq = source(s, o);
+          const float zq = zp[o];
+          const float dx = (float(int32_t(sq & 0xffffu)) - pcx) * ifx * zq - p.x;
+          const float dy = (float(int32_t(sq >> 16)) - pcy) * ify * zq - p.y;
+          const float dz = zq - p.z;
+          const float d2 = dx * dx + dy * dy + dz * dz;
+          const float op = 1.0f - (dx * ex + dy * ey + dz * ez) / std::sqrt(d2);
+          // An empty cell (+inf) or the same point (d2 = 0) leaves it open.
+          open[s] = (zq < INFINITY) & (d2 > 0) ? op : 1.0f;
+        }
+      };
+      if (k == 0) {  // level 0 stores no sources: a texel's is itself
+        const uint32_t c0 = uint32_t(cy) << 16 | uint32_t(cx);
+        openness([&](int s, int) { return c0 + (uint32_t(kDy[s]) << 16) + uint32_t(kDx[s]); });
+      } else {
+        const uint32_t* sp = sk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
+        openness([&](int, int o) { return sp[o]; });
+      }
+#pragma omp simd
+      for (int s = 0; s < 8; ++s) sector[s] = open[s] < sector[s] ? open[s] : sector[s];
+      continue;
+    }
+    for (int s = 0; s < 8; ++s) {
+      const int nx = cx + kDx[s], ny = cy + kDy[s];
+      if (nx < 0 || ny < 0 || nx >= zk.width || ny >= zk.height) continue;
+      const size_t j = size_t(ny) * size_t(zk.width) + size_t(nx);
+      if (!(zk.data[j] < INFINITY)) continue;
+      const Vec3f q = pyr.position_of(k == 0 ? uint32_t(ny) << 16 | uint32_t(nx) : sk.data[j], zk.data[j]);
+      const float dx = q.x - p.x, dy = q.y - p.y, dz = q.z - p.z;
+      const float d2 = dx * dx + dy * dy + dz * dz;
+      if (!(d2 > 0)) continue;  // the same point: no direction
+      const float open = 1.0f - (dx * ex + dy * ey + dz * ez) / std::sqrt(d2);
+      sector[s] = std::min(sector[s], open);
+    }
+  }
+  float sum = 0;
+  for (float v : sector) sum += v;
+  return sum < t.thr8;
+}
+
+#if SSVIS_WIDE_OCCLUSION
+// Sixteen pixels of a row at a time, one per AVX-512 lane, one sector at a
+// time: the per-pixel test above does 8 sectors in a vector but then spends
+// as much on building each level's ring of cells as on the arithmetic, where
+// here the 16 pixels' rings come from three row loads and a permute per
+// sector. Every lane runs the per-pixel test's operations in the same order
+// (no contraction), so the results are the same bits. Compiled for AVX-512
+// here and called only when the CPU has it (wide_occlusion()).
+#pragma GCC push_options
+#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
+// GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
+// -Wmaybe-uninitialized reports inside every such intrinsic (GCC bug 105593).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
+void occlusion_row_wide(const Test& t, int y, Image<uint8_t>& code, size_t& removed, size_t& kept) {
+  const DepthPyramid& pyr = t.pyr;
+  const int W = t.z0.width;
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  const __m512 pcx = _mm512_set1_ps(t.pcx), pcy = _mm512_set1_ps(t.pcy);
+  const __m512 ifx = _mm512_set1_ps(t.ifx), ify = _mm512_set1_ps(t.ify);
+  const __m512 one = _mm512_set1_ps(1.0f), inf = _mm512_set1_ps(INFINITY);
+  for (int x0 = 0; x0 < W; x0 += 16) {
+    const int n = std::min(16, W - x0);
+    const __mmask16 in_row = __mmask16((1u << n) - 1);
+    const size_t i0 = size_t(y) * size_t(W) + size_t(x0);
+    const __m512 z = _mm512_maskz_loadu_ps(in_row, t.z0.data.data() + i0);
+    const __mmask16 tested = _mm512_mask_cmp_ps_mask(in_row, z, inf, _CMP_LT_OQ);  // not background
+    if (!tested) continue;
+    const __m512i l = _mm512_min_epi32(
+        _mm512_cvtepu8_epi32(_mm_maskz_loadu_epi8(in_row, t.levels.level.data.data() + i0)),
+        _mm512_set1_epi32(t.top));
+    const int lmax = _mm512_mask_reduce_max_epi32(tested, l);
+    // The group's cells must lie inside every level it reaches (as the
+    // per-pixel test's interior case); otherwise (the first and last group
+    // of a row, rows near the top and bottom) pixel by pixel.
+    bool interior = true;
+    for (int k = 0; k <= lmax && interior; ++k) {
+      const Image<float>& zk = pyr.z[size_t(k)];
+      const int cy = y >> k;
+      interior = cy >= 1 && cy + 1 < zk.height && (x0 >> k) >= 1 && ((x0 + n - 1) >> k) + 1 < zk.width;
+    }
+    if (!interior) {
+      for (int j = 0; j < n; ++j) {
+        if (!((tested >> j) & 1)) continue;
+        const bool occluded = occluded_at(t, x0 + j, y);
+        code.data[i0 + size_t(j)] = occluded ? kMaskRemoved : kMaskKept;
+        removed += size_t(occluded);
+        kept += size_t(!occluded);
+      }
+      continue;
+    }
+    // Each lane's point and direction toward the eye.
+    const __m512 xf = _mm512_cvtepi32_ps(_mm512_add_epi32(_mm512_set1_epi32(x0), lane));
+    const __m512 px = _mm512_mul_ps(_mm512_mul_ps(_mm512_sub_ps(xf, pcx), ifx), z);
+    const __m512 py = _mm512_mul_ps(_mm512_mul_ps(_mm512_sub_ps(_mm512_set1_ps(float(y)), pcy), ify), z);
+    const __m512 pz = z;
+    const __m512 il = _mm512_div_ps(
+        one, _mm512_sqrt_ps(_mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(px, px), _mm512_mul_ps(py, py)),
+                                          _mm512_mul_ps(pz, pz))));
+    const __m512 neg = _mm512_set1_ps(-0.0f);
+    const __m512 ex = _mm512_mul_ps(_mm512_xor_ps(px, neg), il);
+    const __m512 ey = _mm512_mul_ps(_mm512_xor_ps(py, neg), il);
+    const __m512 ez = _mm512_mul_ps(_mm512_xor_ps(pz, neg), il);
+    __m512 sector[8];
+    for (__m512& s : sector) s = one;
+    // One sector's cell (depth zq, source pixel sx, sy) for the lanes in
+    // `active`: an empty cell or the same point leaves the sector as it is.
+    auto close = [&](int s, __m512 zq, __m512 sx, __m512 sy, __mmask16 active) {
+      const __m512 dx = _mm512_sub_ps(_mm512_mul_ps(_mm512_mul_ps(_mm512_sub_ps(sx, pcx), ifx), zq), px);
+      const __m512 dy = _mm512_sub_ps(_mm512_mul_ps(_mm512_mul_ps(_mm512_sub_ps(sy, pcy), ify), zq), py);
+      const __m512 dz = _mm512_sub_ps(zq, pz);
+      const __m512 d2 =
+          _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)), _mm512_mul_ps(dz, dz));
+      const __m512 dot =
+          _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dx, ex), _mm512_mul_ps(dy, ey)), _mm512_mul_ps(dz, ez));
+      const __m512 open = _mm512_sub_ps(one, _mm512_div_ps(dot, _mm512_sqrt_ps(d2)));
+      const __mmask16 valid = _mm512_mask_cmp_ps_mask(_mm512_mask_cmp_ps_mask(active, zq, inf, _CMP_LT_OQ), d2,
+                                                      _mm512_setzero_ps(), _CMP_GT_OQ);
+      sector[s] = _mm512_mask_min_ps(sector[s], valid, open, sector[s]);  // open < sector ? open : sector
+    };
+    for (int k = 0; k <= lmax; ++k) {
+      const __mmask16 active = tested & _mm512_cmpge_epi32_mask(l, _mm512_set1_epi32(k));
+      const Image<float>& zk = pyr.z[size_t(k)];
+      const size_t w = size_t(zk.width);
+      if (k == 0) {  // the neighbours' pixels: 8 loads, sources from the coordinates
+        for (int s = 0; s < 8; ++s) {
+          const __m512 zq = _mm512_loadu_ps(zk.data.data() + size_t(y + kDy[s]) * w + size_t(x0 + kDx[s]));
+          close(s, zq, _mm512_add_ps(xf, _mm512_set1_ps(float(kDx[s]))), _mm512_set1_ps(float(y + kDy[s])),
+                active);
+        }
+        continue;
+      }
+      // Lane j's cell is column (x0 + j) >> k, at most 8 columns from the
+      // first lane's: one load of the columns from (x0 >> k) - 1 per row
+      // covers every lane's three, and a permute picks each lane's.
+      const int first = x0 >> k, cy = y >> k;
+      const __m512i col = _mm512_sub_epi32(
+          _mm512_srli_epi32(_mm512_add_epi32(_mm512_set1_epi32(x0), lane), unsigned(k)), _mm512_set1_epi32(first));
+      const __mmask16 span = __mmask16((1u << (((x0 + n - 1) >> k) - first + 3)) - 1);
+      const uint32_t* sk = pyr.src[size_t(k)].data.data();
+      __m512 zr[3];
+      __m512i sr[3];
+      for (int r = 0; r < 3; ++r) {
+        const size_t o = size_t(cy - 1 + r) * w + size_t(first - 1);
+        zr[r] = _mm512_maskz_loadu_ps(span, zk.data.data() + o);
+        sr[r] = _mm512_maskz_loadu_epi32(span, sk + o);
+      }
+      for (int s = 0; s < 8; ++s) {
+        const __m512i pick = _mm512_add_epi32(col, _mm512_set1_epi32(kDx[s] + 1));
+        const __m512 zq = _mm512_permutexvar_ps(pick, zr[kDy[s] + 1]);
+        const __m512i sq = _mm512_permutexvar_epi32(pick, sr[kDy[s] + 1]);
+        close(s, zq, _mm512_cvtepi32_ps(_mm512_and_si512(sq, _mm512_set1_epi32(0xffff))),
+              _mm512_cvtepi32_ps(_mm512_srli_epi32(sq, 16)), active);
+      }
+    }
+    __m512 sum = _mm512_setzero_ps();
+    for (const __m512& s : sector) sum = _mm512_add_ps(sum, s);
+    const __mmask16 occluded = _mm512_mask_cmp_ps_mask(tested, sum, _mm512_set1_ps(t.thr8), _CMP_LT_OQ);
+    const __m128i codes =
+        _mm_mask_blend_epi8(occluded, _mm_set1_epi8(char(kMaskKept)), _mm_set1_epi8(char(kMaskRemoved)));
+    _mm_mask_storeu_epi8(code.data.data() + i0, tested, codes);
+    removed += size_t(std::popcount(unsigned(occluded)));
+    kept += size_t(std::popcount(unsigned(tested & ~occluded)));
+  }
+}
+
+#pragma GCC diagnostic pop
+#pragma GCC pop_options
+#endif  // SSVIS_WIDE_OCCLUSION
+
+std::atomic<bool> g_wide_allowed{true};
+
 }  // namespace
+
+bool wide_occlusion_supported() {
+#if SSVIS_WIDE_OCCLUSION
+  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+                          __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq");
+  return has;
+#else
+  return false;
+#endif
+}
+void allow_wide_occlusion(bool allowed) { g_wide_allowed = allowed; }
+bool wide_occlusion() { return g_wide_allowed && wide_occlusion_supported(); }
 
 void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double threshold,
                         OcclusionMask& out) {
   const Image<float>& z0 = pyr.z[0];
   const int W = z0.width, H = z0.height;
   out.code.resize(W, H, kMaskEmpty);
-  const int top = pyr.levels() - 1;
-  const float thr8 = float(threshold * 8.0);
-  // Positions are rebuilt from a texel's source pixel and depth (see
-  // DepthPyramid::position_of), with the camera's constants held locally so
-  // the loops below keep them in registers.
-  const float pcx = pyr.cx - 0.5f, pcy = pyr.cy - 0.5f, ifx = pyr.inv_fx, ify = pyr.inv_fy;
+  const Test t{pyr, levels, z0, pyr.levels() - 1, float(threshold * 8.0),
+               pyr.cx - 0.5f, pyr.cy - 0.5f, pyr.inv_fx, pyr.inv_fy};
   size_t removed = 0, kept = 0;
-
+#if SSVIS_WIDE_OCCLUSION
+  const bool wide = wide_occlusion();
+#endif
 #pragma omp parallel for schedule(dynamic, 8) reduction(+ : removed, kept)
   for (int y = 0; y < H; ++y) {
+#if SSVIS_WIDE_OCCLUSION
+    if (wide) {
+      occlusion_row_wide(t, y, out.code, removed, kept);
+      continue;
+    }
+#endif
     for (int x = 0; x < W; ++x) {
       const size_t i = size_t(y) * size_t(W) + size_t(x);
       if (!(z0.data[i] < INFINITY)) continue;  // background: not tested
-      // Level 0's source is the pixel itself (y << 16 | x).
-      const Vec3f p = pyr.position_of(uint32_t(y) << 16 | uint32_t(x), z0.data[i]);
-      const float il = 1.0f / std::sqrt(p.x * p.x + p.y * p.y + p.z * p.z);
-      const float ex = -p.x * il, ey = -p.y * il, ez = -p.z * il;  // toward the eye
-      alignas(32) float sector[8] = {1, 1, 1, 1, 1, 1, 1, 1};  // a vector register
-      const int l = std::min(int(levels.level.data[i]), top);
-      for (int k = 0; k <= l; ++k) {
-        const Image<float>& zk = pyr.z[size_t(k)];
-        const Image<uint32_t>& sk = pyr.src[size_t(k)];
-        const int cx = x >> k, cy = y >> k, w = zk.width;
-        if (cx >= 1 && cy >= 1 && cx + 1 < w && cy + 1 < zk.height) {
-          // All 8 cells inside: a branch-free pass over the sectors, which
-          // the compiler vectorizes.
-          const float* zp = zk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
-#if defined(__AVX2__)
-          // The loop below in AVX2, with the same operations in the same
-          // order (no contraction: -ffp-contract=off), so the same bits.
-          {
-            const __m256 zq = ring_ps(zp, w);
-            __m256i sq;
-            if (k == 0) {  // (y + dy) << 16 | (x + dx), mod 2^32
-              const __m256i off = _mm256_setr_epi32(-65537, -65536, -65535, 1, 65537, 65536, 65535, -1);
-              sq = _mm256_add_epi32(_mm256_set1_epi32(int32_t(uint32_t(cy) << 16 | uint32_t(cx))), off);
-            } else {
-              sq = ring_epi32(reinterpret_cast<const int32_t*>(sk.data.data()) + size_t(cy) * size_t(w) + size_t(cx), w);
-            }
-            const __m256 sx = _mm256_cvtepi32_ps(_mm256_and_si256(sq, _mm256_set1_epi32(0xffff)));
-            const __m256 sy = _mm256_cvtepi32_ps(_mm256_srli_epi32(sq, 16));
-            const __m256 dx = _mm256_sub_ps(
-                _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(sx, _mm256_set1_ps(pcx)), _mm256_set1_ps(ifx)), zq),
-                _mm256_set1_ps(p.x));
-            const __m256 dy = _mm256_sub_ps(
-                _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(sy, _mm256_set1_ps(pcy)), _mm256_set1_ps(ify)), zq),
-                _mm256_set1_ps(p.y));
-            const __m256 dz = _mm256_sub_ps(zq, _mm256_set1_ps(p.z));
-            const __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
-                                            _mm256_mul_ps(dz, dz));
-            const __m256 dot = _mm256_add_ps(
-                _mm256_add_ps(_mm256_mul_ps(dx, _mm256_set1_ps(ex)), _mm256_mul_ps(dy, _mm256_set1_ps(ey))),
-                _mm256_mul_ps(dz, _mm256_set1_ps(ez)));
-            const __m256 one = _mm256_set1_ps(1.0f);
-            const __m256 op = _mm256_sub_ps(one, _mm256_div_ps(dot, _mm256_sqrt_ps(d2)));
-            const __m256 valid = _mm256_and_ps(_mm256_cmp_ps(zq, _mm256_set1_ps(INFINITY), _CMP_LT_OQ),
-                                               _mm256_cmp_ps(d2, _mm256_setzero_ps(), _CMP_GT_OQ));
-            const __m256 open = _mm256_blendv_ps(one, op, valid);
-            // min_ps(a, b) is a < b ? a : b, as the loop below.
-            _mm256_store_ps(sector, _mm256_min_ps(open, _mm256_load_ps(sector)));
-            continue;
-          }
-#endif
-          alignas(32) float open[8];
-          auto openness = [&](auto source) {
-#pragma omp simd
-            for (int s = 0; s < 8; ++s) {
-              const int o = kDy[s] * w + kDx[s];
-              const uint32_t sq = source(s, o);
-              const float zq = zp[o];
-              const float dx = (float(int32_t(sq & 0xffffu)) - pcx) * ifx * zq - p.x;
-              const float dy = (float(int32_t(sq >> 16)) - pcy) * ify * zq - p.y;
-              const float dz = zq - p.z;
-              const float d2 = dx * dx + dy * dy + dz * dz;
-              const float op = 1.0f - (dx * ex + dy * ey + dz * ez) / std::sqrt(d2);
-              // An empty cell (+inf) or the same point (d2 = 0) leaves it open.
-              open[s] = (zq < INFINITY) & (d2 > 0) ? op : 1.0f;
-            }
-          };
-          if (k == 0) {  // level 0 stores no sources: a texel's is itself
-            const uint32_t c0 = uint32_t(cy) << 16 | uint32_t(cx);
-            openness([&](int s, int) { return c0 + (uint32_t(kDy[s]) << 16) + uint32_t(kDx[s]); });
-          } else {
-            const uint32_t* sp = sk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
-            openness([&](int, int o) { return sp[o]; });
-          }
-#pragma omp simd
-          for (int s = 0; s < 8; ++s) sector[s] = open[s] < sector[s] ? open[s] : sector[s];
-          continue;
-        }
-        for (int s = 0; s < 8; ++s) {
-          const int nx = cx + kDx[s], ny = cy + kDy[s];
-          if (nx < 0 || ny < 0 || nx >= zk.width || ny >= zk.height) continue;
-          const size_t j = size_t(ny) * size_t(zk.width) + size_t(nx);
-          if (!(zk.data[j] < INFINITY)) continue;
-          const Vec3f q = pyr.position_of(k == 0 ? uint32_t(ny) << 16 | uint32_t(nx) : sk.data[j], zk.data[j]);
-          const float dx = q.x - p.x, dy = q.y - p.y, dz = q.z - p.z;
-          const float d2 = dx * dx + dy * dy + dz * dz;
-          if (!(d2 > 0)) continue;  // the same point: no direction
-          const float open = 1.0f - (dx * ex + dy * ey + dz * ez) / std::sqrt(d2);
-          sector[s] = std::min(sector[s], open);
-        }
-      }
-      float sum = 0;
-      for (float v : sector) sum += v;
       // Branch-free: whether a point is occluded is hard to predict.
-      const bool occluded = sum < thr8;
+      const bool occluded = occluded_at(t, x, y);
       out.code.data[i] = occluded ? kMaskRemoved : kMaskKept;
       removed += size_t(occluded);
       kept += size_t(!occluded);
