@@ -236,6 +236,12 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   const bool has_parent = levels > 1;
   const Image<float>* pw1 = has_parent ? &s.w[1] : nullptr;
   const Image<V4>* pv1 = has_parent ? &s.v[1] : nullptr;
+  // Raw pointers: the byte stores below may alias any memory, so through
+  // the images the compiler would reload each buffer's address per pixel.
+  float* const ow = out.weight.data.data();
+  float* const od = out.depth.data.data();
+  Vec3f* const oc = out.color.data.data();
+  uint8_t* const obg = s.background.data.data();
 #pragma omp parallel for schedule(static)
   for (int y = 0; y < H; ++y) {
     const int ty = y >> top;
@@ -244,15 +250,15 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     for (int x = 0; x < W; ++x) {
       const size_t i = size_t(y) * size_t(W) + size_t(x);
       if (code[i] == kMaskKept) {
-        out.weight.data[i] = 1.0f;
-        out.depth.data[i] = depth[i];
-        out.color.data[i] = albedo(i);
-        s.background.data[i] = 0;
+        ow[i] = 1.0f;
+        od[i] = depth[i];
+        oc[i] = albedo(i);
+        obg[i] = 0;
         continue;
       }
-      out.weight.data[i] = 0.0f;
-      out.depth.data[i] = 0.0f;
-      out.color.data[i] = Vec3f{};
+      ow[i] = 0.0f;
+      od[i] = 0.0f;
+      oc[i] = Vec3f{};
       // The background test, for a pixel with no point at all.
       uint8_t background = 0;
       if (test_background && code[i] == kMaskEmpty) {
@@ -261,7 +267,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
         const unsigned closed = nb0[i] | (n1 ? n1[x >> 1] : 0u);
         background = decide[f][closed];
       }
-      s.background.data[i] = background;
+      obg[i] = background;
       if (!has_parent || background) continue;
       const Image<float>& pw = *pw1;
       const Image<V4>& pv = *pv1;
@@ -298,9 +304,9 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
           r[ch] = a / swb;  // (a / sb) / total with sb = 1, total = swb
         }
 #endif
-        out.weight.data[i] = std::min(1.0f, swb);
-        out.depth.data[i] = r[3];
-        out.color.data[i] = Vec3f{r[0], r[1], r[2]};
+        ow[i] = std::min(1.0f, swb);
+        od[i] = r[3];
+        oc[i] = Vec3f{r[0], r[1], r[2]};
         continue;
       }
       const Up u = gather_parents(pw, pv, x, y);
@@ -308,9 +314,9 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       const V4& acc = u.acc;
       const float total = swb / sb;  // 0 + (1 - 0) x up(w)
       if (!(swb > 0) || !(total > 0)) continue;
-      out.weight.data[i] = std::min(1.0f, total);
-      out.depth.data[i] = acc[3] / sb / total;
-      out.color.data[i] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
+      ow[i] = std::min(1.0f, total);
+      od[i] = acc[3] / sb / total;
+      oc[i] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
     }
   }
 }
