@@ -52,6 +52,7 @@ add_library(ssvis STATIC
   src/cpu/occlusion.cpp
   src/cpu/fill.cpp
   src/cpu/shade.cpp
+  src/cpu/simd.cpp
   src/io/io_common.cpp
   src/io/ply.cpp
   src/io/pcd.cpp

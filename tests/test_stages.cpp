@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 
 #include "helpers.hpp"
 #include "ssvis/error.hpp"
@@ -649,9 +650,9 @@ void expect_plain_rule(int width, int height, int pyramid_levels, int max_level,
 }
 
 // Restores the wide path's default when a test ends.
-struct WideOcclusion {
-  explicit WideOcclusion(bool allowed) { allow_wide_occlusion(allowed); }
-  ~WideOcclusion() { allow_wide_occlusion(true); }
+struct WideSimd {
+  explicit WideSimd(bool allowed) { allow_wide_simd(allowed); }
+  ~WideSimd() { allow_wide_simd(true); }
 };
 
 }  // namespace
@@ -660,17 +661,17 @@ struct WideOcclusion {
 // whose top levels are narrower than 16 cells (their texels span whole
 // groups of 16 pixels) exercise the wide path's edges in the test below.
 TEST(Occlusion, MatchesThePlainRuleExactly) {
-  const WideOcclusion one_pixel(false);
-  ASSERT_FALSE(wide_occlusion());
+  const WideSimd one_pixel(false);
+  ASSERT_FALSE(wide_simd());
   expect_plain_rule(131, 97, 5, 6, 4);
   expect_plain_rule(250, 170, 8, 9, 5);
 }
 
 // The 16-pixel path (AVX-512), where the CPU has it.
 TEST(Occlusion, WidePathMatchesThePlainRuleExactly) {
-  if (!wide_occlusion_supported()) GTEST_SKIP() << "this CPU or build has no AVX-512 path";
-  const WideOcclusion wide(true);
-  ASSERT_TRUE(wide_occlusion());
+  if (!wide_simd_supported()) GTEST_SKIP() << "this CPU or build has no AVX-512 path";
+  const WideSimd wide(true);
+  ASSERT_TRUE(wide_simd());
   expect_plain_rule(131, 97, 5, 6, 4);
   expect_plain_rule(250, 170, 8, 9, 5);
 }
@@ -850,6 +851,69 @@ TEST(Fill, BackgroundTestMatchesABruteForceOne) {
   EXPECT_GT(background, 100u);
   EXPECT_LT(background, empty) << "holes occur too";
     }
+}
+
+// The level-0 pass 16 pixels at a time (AVX-512) against pixel by pixel:
+// every bit of depth, weight, color and the background flags, for each
+// albedo source, with and without the background test, at widths that are
+// and are not multiples of 16, with kept, removed and empty pixels, holes
+// and background.
+TEST(Fill, WidePassGivesThePixelByPixelBits) {
+  if (!wide_simd_supported()) GTEST_SKIP() << "this CPU or build has no AVX-512 path";
+  for (const auto& [w, h] : std::vector<std::pair<int, int>>{{131, 97}, {256, 160}, {203, 120}}) {
+    PointCloud c = random_cube(size_t(w) * size_t(h) / 2, -1, 1, 5, true);
+    std::mt19937 rng(7);
+    for (size_t i = 0; i < c.size(); ++i) {
+      c.colors.push_back(pack_rgb(uint8_t(rng()), uint8_t(rng()), uint8_t(rng())));
+      c.intensity.push_back(float(rng() % 1000) / 999.0f);
+    }
+    const Camera cam = look_at({0.2, -2.2, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, w, h);
+    PointImage img;
+    project(c, cam, img);
+    DepthPyramid pyr;
+    build_depth_pyramid(img, cam, 4, pyr);
+    LevelMap lm;
+    level_map_fixed(img, 1, lm);
+    OcclusionMask mask;
+    estimate_occlusion(pyr, lm, kDefaultThreshold, mask);
+    for (AlbedoSource source : {AlbedoSource::Color, AlbedoSource::Intensity, AlbedoSource::Gray})
+      for (int sectors : {7, 0}) {
+        SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h) + ", source " +
+                     std::to_string(int(source)) + ", sectors " + std::to_string(sectors));
+        PixelAlbedo albedo;
+        pixel_albedo(c, img, source, 0, 1, albedo);
+        FillOptions o;
+        o.background_sectors = sectors;
+        FillScratch sa, sb;
+        FilledImage a, b;
+        {
+          const WideSimd one_pixel(false);
+          fill(img, mask, albedo, o, sa, a);
+        }
+        {
+          const WideSimd wide(true);
+          fill(img, mask, albedo, o, sb, b);
+        }
+        auto same_bits = [](const auto& x, const auto& y) {
+          return x.size() == y.size() && std::memcmp(x.data(), y.data(), x.size() * sizeof(x[0])) == 0;
+        };
+        EXPECT_TRUE(same_bits(a.depth.data, b.depth.data));
+        EXPECT_TRUE(same_bits(a.weight.data, b.weight.data));
+        EXPECT_TRUE(same_bits(a.color.data, b.color.data));
+        EXPECT_TRUE(same_bits(sa.background.data, sb.background.data));
+        // Every case occurs: kept, removed, filled holes, background.
+        size_t removed = 0, filled = 0, background = 0;
+        for (size_t i = 0; i < mask.code.size(); ++i) {
+          removed += mask.code.data[i] == kMaskRemoved;
+          filled += mask.code.data[i] != kMaskKept && b.weight.data[i] > 0;
+          background += sb.background.data[i] != 0;
+        }
+        EXPECT_GT(mask.kept, size_t(w * h / 10));
+        EXPECT_GT(removed, size_t(w * h / 20));
+        EXPECT_GT(filled, size_t(w * h / 4));
+        if (sectors > 0) EXPECT_GT(background, size_t(w * h / 50));
+      }
+  }
 }
 
 // ---- shade

@@ -26,6 +26,18 @@
 
 namespace ssvis {
 
+// ---- SIMD width (src/cpu/simd.cpp) -----------------------------------------
+
+// The occlusion test and the fill's level-0 pass run 16 pixels of a row at a
+// time in AVX-512 lanes where the CPU has AVX-512 F, BW, VL and DQ (detected
+// at run time, in a build with AVX2), and one pixel at a time otherwise;
+// both give the same bits. wide_simd() says which runs now;
+// allow_wide_simd(false) forces the one-pixel paths (for tests and
+// benchmarks; process-wide).
+bool wide_simd_supported();
+bool wide_simd();
+void allow_wide_simd(bool allowed);
+
 // ---- 1. project (src/cpu/project.cpp) --------------------------------------
 
 constexpr uint32_t kNoPoint = 0xffffffffu;
@@ -225,15 +237,6 @@ struct OcclusionMask {
 // Background pixels are not tested.
 void estimate_occlusion(const DepthPyramid& pyramid, const LevelMap& levels,
                         double threshold, OcclusionMask& out);
-
-// estimate_occlusion tests 16 pixels of a row at a time in AVX-512 lanes
-// where the CPU has AVX-512 F, BW, VL and DQ (detected at run time, in a
-// build with AVX2), and one pixel at a time otherwise; both give the same
-// bits. wide_occlusion() says which runs now; allow_wide_occlusion(false)
-// forces the one-pixel path (for tests and benchmarks; process-wide).
-bool wide_occlusion_supported();
-bool wide_occlusion();
-void allow_wide_occlusion(bool allowed);
 
 // Marks every point kept (method `none`).
 void keep_all(const PointImage& points, OcclusionMask& out);

@@ -4,11 +4,13 @@
 #include <algorithm>
 #include <array>
 #include <bit>
+#include <cstdint>
 #if defined(__SSE2__)
 #include <immintrin.h>
 #endif
 
 #include "ssvis/stages.hpp"
+#include "wide.hpp"
 
 namespace ssvis {
 
@@ -68,12 +70,188 @@ void pull_level(int cw, int ch, Image<float>& pw, Image<V4>& pv, Child child) {
     }
 }
 
+// The albedo as the wide level-0 pass reads it: one word a pixel (see
+// PixelAlbedo), or None where the pass runs pixel by pixel.
+struct WideAlbedo {
+  enum Kind { None, Color, Intensity, Gray } kind = None;
+  const uint32_t* word = nullptr;
+};
+
+#if SSVIS_WIDE
+// The level-0 pass's inputs and outputs, for fill_group_wide.
+struct Level0 {
+  int W;
+  const uint8_t* code;
+  const float* depth;
+  WideAlbedo albedo;
+  bool test_background;
+  int top, top_w, sectors;       // the background test's top level, its width, the closed sectors it needs
+  const uint8_t* nb0;            // level 0's closed sectors, per pixel
+  const uint8_t* nb1;            // levels 1..top's, ORed, per level-1 cell (null when top = 0)
+  int nb1_width;
+  const float* pw;               // level 1's weights
+  const float* pv;               // level 1's values, r g b z per texel
+  int pw_width, pw_height;
+  float* weight;
+  float* depth_out;
+  float* color;                  // r g b per pixel
+  uint8_t* background;
+};
+
+// Permutes that write 16 lanes' r, g, b as 48 consecutive floats: element
+// e of the output is lane e / 3's channel e % 3. [0]: r or g from (r, g);
+// [1]: b from b, the rest from the first result.
+constexpr std::array<std::array<std::array<int32_t, 16>, 3>, 2> kInterleave = [] {
+  std::array<std::array<std::array<int32_t, 16>, 3>, 2> t{};
+  for (int k = 0; k < 3; ++k)
+    for (int p = 0; p < 16; ++p) {
+      const int e = 16 * k + p, l = e / 3, ch = e % 3;
+      t[0][size_t(k)][size_t(p)] = ch == 0 ? l : 16 + l;
+      t[1][size_t(k)][size_t(p)] = ch == 2 ? 16 + l : p;
+    }
+  return t;
+}();
+static_assert(sizeof(Vec3f) == 3 * sizeof(float), "colors are written as 3 floats a pixel");
+
+#pragma GCC push_options
+#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
+// GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
+// -Wmaybe-uninitialized reports inside every such intrinsic (GCC bug 105593).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
+// The level-0 pass for the 16 pixels of row y from x0 (a multiple of 16),
+// one per lane, with the per-pixel path's operations in the same order, so
+// the same bits. False, with nothing written, for a group whose pixels are
+// not all away from the borders (four parents inside level 1; the
+// background test's cells not on its top level's first or last row or
+// column): those go pixel by pixel.
+bool fill_group_wide(const Level0& c, int x0, int y, int fy) {
+  const int n = std::min(16, c.W - x0);
+  const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
+  if (x0 < 2 || qy < 0 || qy >= c.pw_height || ((x0 + n) >> 1) >= c.pw_width) return false;
+  if (c.test_background && (fy != 0 || (x0 >> c.top) < 1 || ((x0 + n - 1) >> c.top) >= c.top_w - 1))
+    return false;
+  const __mmask16 in_row = __mmask16((1u << n) - 1);
+  const size_t i0 = size_t(y) * size_t(c.W) + size_t(x0);
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  const __m512i code = _mm512_cvtepu8_epi32(_mm_maskz_loadu_epi8(in_row, c.code + i0));
+  const __mmask16 kept = _mm512_mask_cmpeq_epi32_mask(in_row, code, _mm512_set1_epi32(kMaskKept));
+  const __m512 one = _mm512_set1_ps(1.0f), zero = _mm512_setzero_ps();
+
+  // The background test (away from the borders: closed sectors fewer than
+  // `sectors` of 8), for pixels with no point.
+  __mmask16 background = 0;
+  if (c.test_background) {
+    const __mmask16 empty = _mm512_mask_cmpeq_epi32_mask(in_row, code, _mm512_setzero_si512());
+    __m512i closed = _mm512_cvtepu8_epi32(_mm_maskz_loadu_epi8(in_row, c.nb0 + i0));
+    if (c.nb1) {
+      // Lane j's level-1 cell is (x0 + j) >> 1 = (x0 >> 1) + (j >> 1).
+      const int first = x0 >> 1, cells = ((x0 + n - 1) >> 1) - first + 1;
+      const __m512i row = _mm512_cvtepu8_epi32(_mm_maskz_loadu_epi8(
+          __mmask16((1u << cells) - 1), c.nb1 + size_t(py) * size_t(c.nb1_width) + size_t(first)));
+      closed = _mm512_or_si512(closed, _mm512_permutexvar_epi32(_mm512_srli_epi32(lane, 1), row));
+    }
+    // The bits set in each byte.
+    __m512i b = _mm512_sub_epi32(closed, _mm512_and_si512(_mm512_srli_epi32(closed, 1), _mm512_set1_epi32(0x55)));
+    b = _mm512_add_epi32(_mm512_and_si512(b, _mm512_set1_epi32(0x33)),
+                         _mm512_and_si512(_mm512_srli_epi32(b, 2), _mm512_set1_epi32(0x33)));
+    b = _mm512_and_si512(_mm512_add_epi32(b, _mm512_srli_epi32(b, 4)), _mm512_set1_epi32(0x0f));
+    background = _mm512_mask_cmplt_epi32_mask(empty, b, _mm512_set1_epi32(c.sectors));
+  }
+
+  // The push from level 1's four parents (all inside): columns px = x >> 1
+  // and qx = px -+ 1 of rows py and qy, within the 10 texels from
+  // (x0 >> 1) - 1; weights to lanes by one permute, the r g b z texels
+  // (40 floats over three registers) by two and a blend per channel.
+  const int base = (x0 >> 1) - 1, span = ((x0 + n) >> 1) - base + 1;
+  const __mmask16 wmask = __mmask16((1u << span) - 1);
+  const __m512i cp = _mm512_add_epi32(_mm512_srli_epi32(lane, 1), _mm512_set1_epi32(1));
+  const __m512i odd = _mm512_and_si512(lane, _mm512_set1_epi32(1));
+  const __m512i cq = _mm512_add_epi32(cp, _mm512_sub_epi32(_mm512_add_epi32(odd, odd), _mm512_set1_epi32(1)));
+  const float* prow = c.pw + size_t(py) * size_t(c.pw_width) + size_t(base);
+  const float* qrow = c.pw + size_t(qy) * size_t(c.pw_width) + size_t(base);
+  const __m512 wp = _mm512_maskz_loadu_ps(wmask, prow), wq = _mm512_maskz_loadu_ps(wmask, qrow);
+  const __m512 t00 = _mm512_mul_ps(_mm512_set1_ps(0.5625f), _mm512_permutexvar_ps(cp, wp));
+  const __m512 t01 = _mm512_mul_ps(_mm512_set1_ps(0.1875f), _mm512_permutexvar_ps(cq, wp));
+  const __m512 t10 = _mm512_mul_ps(_mm512_set1_ps(0.1875f), _mm512_permutexvar_ps(cp, wq));
+  const __m512 t11 = _mm512_mul_ps(_mm512_set1_ps(0.0625f), _mm512_permutexvar_ps(cq, wq));
+  const __m512 swb = _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(t00, t01), t10), t11);
+  auto texels = [&](int row, __m512 v[3]) {
+    const float* p = c.pv + (size_t(row) * size_t(c.pw_width) + size_t(base)) * 4;
+    const int floats = 4 * span;
+    for (int k = 0; k < 3; ++k) {
+      const int left = std::clamp(floats - 16 * k, 0, 16);
+      v[k] = _mm512_maskz_loadu_ps(__mmask16((1u << left) - 1), p + 16 * k);
+    }
+  };
+  auto channel = [&](const __m512 v[3], __m512i col, int ch) {
+    const __m512i idx = _mm512_add_epi32(_mm512_slli_epi32(col, 2), _mm512_set1_epi32(ch));
+    const __m512 lo = _mm512_permutex2var_ps(v[0], idx, v[1]);
+    const __m512 hi = _mm512_permutexvar_ps(idx, v[2]);  // idx - 32 for idx in 32..47
+    return _mm512_mask_blend_ps(_mm512_cmpge_epi32_mask(idx, _mm512_set1_epi32(32)), lo, hi);
+  };
+  __m512 vp[3], vq[3];
+  texels(py, vp);
+  texels(qy, vq);
+  const __mmask16 pushed = _mm512_mask_cmp_ps_mask(in_row & ~kept & ~background, swb, zero, _CMP_GT_OQ);
+  __m512 r[4];
+  for (int ch = 0; ch < 4; ++ch) {
+    __m512 a = zero;
+    a = _mm512_add_ps(a, _mm512_mul_ps(t00, channel(vp, cp, ch)));
+    a = _mm512_add_ps(a, _mm512_mul_ps(t01, channel(vp, cq, ch)));
+    a = _mm512_add_ps(a, _mm512_mul_ps(t10, channel(vq, cp, ch)));
+    a = _mm512_add_ps(a, _mm512_mul_ps(t11, channel(vq, cq, ch)));
+    r[ch] = _mm512_maskz_div_ps(pushed, a, swb);  // (a / sb) / total with sb = 1, total = swb
+  }
+
+  // Kept pixels: their point's depth and albedo.
+  const __m512 z = _mm512_maskz_loadu_ps(kept, c.depth + i0);
+  __m512 albedo[3];
+  switch (c.albedo.kind) {
+    case WideAlbedo::Color: {
+      const __m512i w = _mm512_maskz_loadu_epi32(kept, c.albedo.word + i0);
+      const __m512 k255 = _mm512_set1_ps(255.0f);
+      for (int ch = 0; ch < 3; ++ch)
+        albedo[ch] = _mm512_div_ps(
+            _mm512_cvtepi32_ps(_mm512_and_si512(_mm512_srli_epi32(w, unsigned(8 * ch)), _mm512_set1_epi32(0xff))),
+            k255);
+      break;
+    }
+    case WideAlbedo::Intensity:
+      albedo[0] = albedo[1] = albedo[2] = _mm512_castsi512_ps(_mm512_maskz_loadu_epi32(kept, c.albedo.word + i0));
+      break;
+    default:
+      albedo[0] = albedo[1] = albedo[2] = _mm512_set1_ps(0.8f);
+      break;
+  }
+
+  _mm512_mask_storeu_ps(c.weight + i0, in_row,
+                        _mm512_mask_blend_ps(kept, _mm512_maskz_min_ps(pushed, swb, one), one));
+  _mm512_mask_storeu_ps(c.depth_out + i0, in_row, _mm512_mask_blend_ps(kept, r[3], z));
+  _mm_mask_storeu_epi8(c.background + i0, in_row, _mm_maskz_mov_epi8(background, _mm_set1_epi8(1)));
+  __m512 rgb[3];
+  for (int ch = 0; ch < 3; ++ch) rgb[ch] = _mm512_mask_blend_ps(kept, r[ch], albedo[ch]);
+  float* out = c.color + 3 * i0;
+  for (int k = 0; k < 3; ++k) {
+    const __m512 rg = _mm512_permutex2var_ps(rgb[0], _mm512_loadu_si512(kInterleave[0][k].data()), rgb[1]);
+    const __m512 v = _mm512_permutex2var_ps(rg, _mm512_loadu_si512(kInterleave[1][k].data()), rgb[2]);
+    const int left = std::clamp(3 * n - 16 * k, 0, 16);
+    _mm512_mask_storeu_ps(out + 16 * k, __mmask16((1u << left) - 1), v);
+  }
+  return true;
+}
+
+#pragma GCC diagnostic pop
+#pragma GCC pop_options
+#endif  // SSVIS_WIDE
+
 // Level 0 of the pull-push is never stored: a kept pixel has weight 1 and
 // (albedo, depth), any other weight 0, so the first pull reads the point
 // image directly and the last push writes the output. `albedo(i)` gives
 // pixel i's albedo.
 template <class Albedo>
-void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albedo,
+void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albedo, const WideAlbedo& wide,
                const FillOptions& options, FillScratch& s, FilledImage& out) {
   const int W = points.depth.width, H = points.depth.height;
   // Levels: 0 is the image; stop at 1x1 or at options.levels.
@@ -242,82 +420,120 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   float* const od = out.depth.data.data();
   Vec3f* const oc = out.color.data.data();
   uint8_t* const obg = s.background.data.data();
+  // One pixel, anywhere (fy: the row's border bits for the background
+  // test; n1: its row of level 1's closed sectors).
+  auto pixel = [&](int x, int y, int fy, const uint8_t* n1) {
+    const size_t i = size_t(y) * size_t(W) + size_t(x);
+    if (code[i] == kMaskKept) {
+      ow[i] = 1.0f;
+      od[i] = depth[i];
+      oc[i] = albedo(i);
+      obg[i] = 0;
+      return;
+    }
+    ow[i] = 0.0f;
+    od[i] = 0.0f;
+    oc[i] = Vec3f{};
+    // The background test, for a pixel with no point at all.
+    uint8_t background = 0;
+    if (test_background && code[i] == kMaskEmpty) {
+      const int tx = x >> top;
+      const int f = fy | (tx == 0 ? 1 : 0) | (tx == top_w - 1 ? 2 : 0);
+      const unsigned closed = nb0[i] | (n1 ? n1[x >> 1] : 0u);
+      background = decide[f][closed];
+    }
+    obg[i] = background;
+    if (!has_parent || background) return;
+    const Image<float>& pw = *pw1;
+    const Image<V4>& pv = *pv1;
+    const int px = x >> 1, py = y >> 1;
+    const int qx = (x & 1) ? px + 1 : px - 1, qy = (y & 1) ? py + 1 : py - 1;
+    if (qx >= 0 && qy >= 0 && qx < pw.width && qy < pw.height) {
+      // All four parents inside: sb = 1 exactly, and a parent of weight 0
+      // has value 0, so adding it changes nothing (the same bits as the
+      // general path below, without its branches).
+      const size_t pww = size_t(pw.width);
+      const size_t j00 = size_t(py) * pww + size_t(px), j01 = size_t(py) * pww + size_t(qx);
+      const size_t j10 = size_t(qy) * pww + size_t(px), j11 = size_t(qy) * pww + size_t(qx);
+      const float t00 = 0.5625f * pw.data[j00], t01 = 0.1875f * pw.data[j01];
+      const float t10 = 0.1875f * pw.data[j10], t11 = 0.0625f * pw.data[j11];
+      const V4 &c00 = pv.data[j00], &c01 = pv.data[j01], &c10 = pv.data[j10], &c11 = pv.data[j11];
+      const float swb = t00 + t01 + t10 + t11;
+      if (!(swb > 0)) return;
+      alignas(16) float r[4];
+#if defined(__SSE2__)
+      // The four channels at once: the same operations, so the same bits.
+      __m128 a = _mm_setzero_ps();
+      a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t00), _mm_loadu_ps(c00.data())));
+      a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t01), _mm_loadu_ps(c01.data())));
+      a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t10), _mm_loadu_ps(c10.data())));
+      a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t11), _mm_loadu_ps(c11.data())));
+      _mm_store_ps(r, _mm_div_ps(a, _mm_set1_ps(swb)));  // (a / sb) / total with sb = 1, total = swb
+#else
+      for (int ch = 0; ch < 4; ++ch) {
+        float a = 0;
+        a += t00 * c00[ch];
+        a += t01 * c01[ch];
+        a += t10 * c10[ch];
+        a += t11 * c11[ch];
+        r[ch] = a / swb;  // (a / sb) / total with sb = 1, total = swb
+      }
+#endif
+      ow[i] = std::min(1.0f, swb);
+      od[i] = r[3];
+      oc[i] = Vec3f{r[0], r[1], r[2]};
+      return;
+    }
+    const Up u = gather_parents(pw, pv, x, y);
+    const float sb = u.sb, swb = u.swb;
+    const V4& acc = u.acc;
+    const float total = swb / sb;  // 0 + (1 - 0) x up(w)
+    if (!(swb > 0) || !(total > 0)) return;
+    ow[i] = std::min(1.0f, total);
+    od[i] = acc[3] / sb / total;
+    oc[i] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
+  };
+#if SSVIS_WIDE
+  // Sixteen pixels at a time where the CPU has AVX-512 and the albedo is
+  // one word a pixel (fill_group_wide; the same bits).
+  const bool use_wide = has_parent && wide.kind != WideAlbedo::None && wide_simd();
+  Level0 l0{};
+  if (use_wide) {
+    l0.W = W;
+    l0.code = code;
+    l0.depth = depth;
+    l0.albedo = wide;
+    l0.test_background = test_background;
+    l0.top = top;
+    l0.top_w = top_w;
+    l0.sectors = options.background_sectors;
+    l0.nb0 = nb0;
+    l0.nb1 = nb1;
+    l0.nb1_width = nb1_width;
+    l0.pw = pw1->data.data();
+    l0.pv = pv1->data.data()->data();
+    l0.pw_width = pw1->width;
+    l0.pw_height = pw1->height;
+    l0.weight = ow;
+    l0.depth_out = od;
+    l0.color = &oc->x;
+    l0.background = obg;
+  }
+#endif
 #pragma omp parallel for schedule(static)
   for (int y = 0; y < H; ++y) {
     const int ty = y >> top;
     const int fy = (ty == 0 ? 4 : 0) | (ty == top_h - 1 ? 8 : 0);
     const uint8_t* n1 = nb1 ? nb1 + size_t(y >> 1) * size_t(nb1_width) : nullptr;
-    for (int x = 0; x < W; ++x) {
-      const size_t i = size_t(y) * size_t(W) + size_t(x);
-      if (code[i] == kMaskKept) {
-        ow[i] = 1.0f;
-        od[i] = depth[i];
-        oc[i] = albedo(i);
-        obg[i] = 0;
-        continue;
-      }
-      ow[i] = 0.0f;
-      od[i] = 0.0f;
-      oc[i] = Vec3f{};
-      // The background test, for a pixel with no point at all.
-      uint8_t background = 0;
-      if (test_background && code[i] == kMaskEmpty) {
-        const int tx = x >> top;
-        const int f = fy | (tx == 0 ? 1 : 0) | (tx == top_w - 1 ? 2 : 0);
-        const unsigned closed = nb0[i] | (n1 ? n1[x >> 1] : 0u);
-        background = decide[f][closed];
-      }
-      obg[i] = background;
-      if (!has_parent || background) continue;
-      const Image<float>& pw = *pw1;
-      const Image<V4>& pv = *pv1;
-      const int px = x >> 1, py = y >> 1;
-      const int qx = (x & 1) ? px + 1 : px - 1, qy = (y & 1) ? py + 1 : py - 1;
-      if (qx >= 0 && qy >= 0 && qx < pw.width && qy < pw.height) {
-        // All four parents inside: sb = 1 exactly, and a parent of weight 0
-        // has value 0, so adding it changes nothing (the same bits as the
-        // general path below, without its branches).
-        const size_t pww = size_t(pw.width);
-        const size_t j00 = size_t(py) * pww + size_t(px), j01 = size_t(py) * pww + size_t(qx);
-        const size_t j10 = size_t(qy) * pww + size_t(px), j11 = size_t(qy) * pww + size_t(qx);
-        const float t00 = 0.5625f * pw.data[j00], t01 = 0.1875f * pw.data[j01];
-        const float t10 = 0.1875f * pw.data[j10], t11 = 0.0625f * pw.data[j11];
-        const V4 &c00 = pv.data[j00], &c01 = pv.data[j01], &c10 = pv.data[j10], &c11 = pv.data[j11];
-        const float swb = t00 + t01 + t10 + t11;
-        if (!(swb > 0)) continue;
-        alignas(16) float r[4];
-#if defined(__SSE2__)
-        // The four channels at once: the same operations, so the same bits.
-        __m128 a = _mm_setzero_ps();
-        a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t00), _mm_loadu_ps(c00.data())));
-        a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t01), _mm_loadu_ps(c01.data())));
-        a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t10), _mm_loadu_ps(c10.data())));
-        a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t11), _mm_loadu_ps(c11.data())));
-        _mm_store_ps(r, _mm_div_ps(a, _mm_set1_ps(swb)));  // (a / sb) / total with sb = 1, total = swb
-#else
-        for (int ch = 0; ch < 4; ++ch) {
-          float a = 0;
-          a += t00 * c00[ch];
-          a += t01 * c01[ch];
-          a += t10 * c10[ch];
-          a += t11 * c11[ch];
-          r[ch] = a / swb;  // (a / sb) / total with sb = 1, total = swb
-        }
-#endif
-        ow[i] = std::min(1.0f, swb);
-        od[i] = r[3];
-        oc[i] = Vec3f{r[0], r[1], r[2]};
-        continue;
-      }
-      const Up u = gather_parents(pw, pv, x, y);
-      const float sb = u.sb, swb = u.swb;
-      const V4& acc = u.acc;
-      const float total = swb / sb;  // 0 + (1 - 0) x up(w)
-      if (!(swb > 0) || !(total > 0)) continue;
-      ow[i] = std::min(1.0f, total);
-      od[i] = acc[3] / sb / total;
-      oc[i] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
+#if SSVIS_WIDE
+    if (use_wide) {
+      for (int x0 = 0; x0 < W; x0 += 16)
+        if (!fill_group_wide(l0, x0, y, fy))
+          for (int x = x0; x < std::min(W, x0 + 16); ++x) pixel(x, y, fy, n1);
+      continue;
     }
+#endif
+    for (int x = 0; x < W; ++x) pixel(x, y, fy, n1);
   }
 }
 
@@ -325,7 +541,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
 
 void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f>& albedo,
           const FillOptions& options, FillScratch& scratch, FilledImage& out) {
-  fill_impl(points, mask, [&](size_t i) { return albedo.data[i]; }, options, scratch, out);
+  fill_impl(points, mask, [&](size_t i) { return albedo.data[i]; }, WideAlbedo{}, options, scratch, out);
 }
 
 void fill(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
@@ -345,15 +561,16 @@ void fill(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo
             const uint32_t c = word[i];
             return Vec3f{unit[red(c)], unit[green(c)], unit[blue(c)]};
           },
-          options, scratch, out);
+          WideAlbedo{WideAlbedo::Color, word}, options, scratch, out);
       break;
     }
-      break;
     case AlbedoSource::Intensity:
-      fill_impl(points, mask, [&](size_t i) { return decode_gray(word[i]); }, options, scratch, out);
+      fill_impl(points, mask, [&](size_t i) { return decode_gray(word[i]); },
+                WideAlbedo{WideAlbedo::Intensity, word}, options, scratch, out);
       break;
     case AlbedoSource::Gray:
-      fill_impl(points, mask, [](size_t) { return Vec3f{0.8f, 0.8f, 0.8f}; }, options, scratch, out);
+      fill_impl(points, mask, [](size_t) { return Vec3f{0.8f, 0.8f, 0.8f}; },
+                WideAlbedo{WideAlbedo::Gray, nullptr}, options, scratch, out);
       break;
   }
 }

@@ -2,21 +2,14 @@
 // Goulette 2018, after the horizon-based visibility of Pintus, Gobbetti,
 // Agus 2011). See stages.hpp for the exact rule.
 #include <algorithm>
-#include <atomic>
 #include <bit>
 #include <cmath>
 #if defined(__AVX2__)
 #include <immintrin.h>
 #endif
-// The 16-lane path needs GCC's target pragma; it is built with the AVX2
-// one, so a portable build (-DSSVIS_AVX2=OFF) keeps the generic code alone.
-#if defined(__AVX2__) && defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
-#define SSVIS_WIDE_OCCLUSION 1
-#else
-#define SSVIS_WIDE_OCCLUSION 0
-#endif
 
 #include "ssvis/stages.hpp"
+#include "wide.hpp"
 
 namespace ssvis {
 namespace {
@@ -158,14 +151,14 @@ struct Test {
   return sum < t.thr8;
 }
 
-#if SSVIS_WIDE_OCCLUSION
+#if SSVIS_WIDE
 // Sixteen pixels of a row at a time, one per AVX-512 lane, one sector at a
 // time: the per-pixel test above does 8 sectors in a vector but then spends
 // as much on building each level's ring of cells as on the arithmetic, where
 // here the 16 pixels' rings come from three row loads and a permute per
 // sector. Every lane runs the per-pixel test's operations in the same order
 // (no contraction), so the results are the same bits. Compiled for AVX-512
-// here and called only when the CPU has it (wide_occlusion()).
+// here and called only when the CPU has it (wide_simd()).
 #pragma GCC push_options
 #pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
 // GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
@@ -287,23 +280,9 @@ void occlusion_row_wide(const Test& t, int y, Image<uint8_t>& code, size_t& remo
 
 #pragma GCC diagnostic pop
 #pragma GCC pop_options
-#endif  // SSVIS_WIDE_OCCLUSION
-
-std::atomic<bool> g_wide_allowed{true};
+#endif  // SSVIS_WIDE
 
 }  // namespace
-
-bool wide_occlusion_supported() {
-#if SSVIS_WIDE_OCCLUSION
-  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
-                          __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq");
-  return has;
-#else
-  return false;
-#endif
-}
-void allow_wide_occlusion(bool allowed) { g_wide_allowed = allowed; }
-bool wide_occlusion() { return g_wide_allowed && wide_occlusion_supported(); }
 
 void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double threshold,
                         OcclusionMask& out) {
@@ -313,12 +292,12 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
   const Test t{pyr, levels, z0, pyr.levels() - 1, float(threshold * 8.0),
                pyr.cx - 0.5f, pyr.cy - 0.5f, pyr.inv_fx, pyr.inv_fy};
   size_t removed = 0, kept = 0;
-#if SSVIS_WIDE_OCCLUSION
-  const bool wide = wide_occlusion();
+#if SSVIS_WIDE
+  const bool wide = wide_simd();
 #endif
 #pragma omp parallel for schedule(dynamic, 8) reduction(+ : removed, kept)
   for (int y = 0; y < H; ++y) {
-#if SSVIS_WIDE_OCCLUSION
+#if SSVIS_WIDE
     if (wide) {
       occlusion_row_wide(t, y, out.code, removed, kept);
       continue;

@@ -1,0 +1,24 @@
+// Which SIMD width the image stages use (see stages.hpp).
+#include <atomic>
+
+#include "ssvis/stages.hpp"
+#include "wide.hpp"
+
+namespace ssvis {
+namespace {
+std::atomic<bool> g_wide_allowed{true};
+}  // namespace
+
+bool wide_simd_supported() {
+#if SSVIS_WIDE
+  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+                          __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq");
+  return has;
+#else
+  return false;
+#endif
+}
+void allow_wide_simd(bool allowed) { g_wide_allowed = allowed; }
+bool wide_simd() { return g_wide_allowed && wide_simd_supported(); }
+
+}  // namespace ssvis
