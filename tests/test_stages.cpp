@@ -911,7 +911,9 @@ TEST(Fill, WidePassGivesThePixelByPixelBits) {
         EXPECT_GT(mask.kept, size_t(w * h / 10));
         EXPECT_GT(removed, size_t(w * h / 20));
         EXPECT_GT(filled, size_t(w * h / 4));
-        if (sectors > 0) EXPECT_GT(background, size_t(w * h / 50));
+        if (sectors > 0) {
+          EXPECT_GT(background, size_t(w * h / 50));
+        }
       }
   }
 }

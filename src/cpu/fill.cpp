@@ -251,7 +251,7 @@ bool fill_group_wide(const Level0& c, int x0, int y, int fy) {
 // image directly and the last push writes the output. `albedo(i)` gives
 // pixel i's albedo.
 template <class Albedo>
-void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albedo, const WideAlbedo& wide,
+void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albedo, [[maybe_unused]] const WideAlbedo& wide,
                const FillOptions& options, FillScratch& s, FilledImage& out) {
   const int W = points.depth.width, H = points.depth.height;
   // Levels: 0 is the image; stop at 1x1 or at options.levels.
