@@ -853,8 +853,9 @@ TEST(Fill, BackgroundTestMatchesABruteForceOne) {
     }
 }
 
-// The level-0 pass 16 pixels at a time (AVX-512) against pixel by pixel:
-// every bit of depth, weight, color and the background flags, for each
+// Level 1 of the pull and the level-0 pass 16 pixels at a time (AVX-512)
+// against pixel by pixel: every bit of depth, weight, color, the
+// background flags and the pull-push pyramid, for each
 // albedo source, with and without the background test, at widths that are
 // and are not multiples of 16, with kept, removed and empty pixels, holes
 // and background.
@@ -901,6 +902,10 @@ TEST(Fill, WidePassGivesThePixelByPixelBits) {
         EXPECT_TRUE(same_bits(a.weight.data, b.weight.data));
         EXPECT_TRUE(same_bits(a.color.data, b.color.data));
         EXPECT_TRUE(same_bits(sa.background.data, sb.background.data));
+        for (size_t k = 1; k < sa.w.size(); ++k) {  // the pyramid too
+          EXPECT_TRUE(same_bits(sa.w[k].data, sb.w[k].data)) << "level " << k;
+          EXPECT_TRUE(same_bits(sa.v[k].data, sb.v[k].data)) << "level " << k;
+        }
         // Every case occurs: kept, removed, filled holes, background.
         size_t removed = 0, filled = 0, background = 0;
         for (size_t i = 0; i < mask.code.size(); ++i) {

@@ -120,6 +120,83 @@ static_assert(sizeof(Vec3f) == 3 * sizeof(float), "colors are written as 3 float
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 
+// Albedo words (kind Color or Intensity) or the gray, per lane, as the
+// per-pixel decoders give them: red(c) / 255.0f is int to float, then the
+// one rounded division.
+inline void decode_albedo_wide(WideAlbedo::Kind kind, __m512i word, __m512 out[3]) {
+  switch (kind) {
+    case WideAlbedo::Color:
+      for (int ch = 0; ch < 3; ++ch)
+        out[ch] = _mm512_div_ps(_mm512_cvtepi32_ps(_mm512_and_si512(_mm512_srli_epi32(word, unsigned(8 * ch)),
+                                                                    _mm512_set1_epi32(0xff))),
+                                _mm512_set1_ps(255.0f));
+      break;
+    case WideAlbedo::Intensity: out[0] = out[1] = out[2] = _mm512_castsi512_ps(word); break;
+    default: out[0] = out[1] = out[2] = _mm512_set1_ps(0.8f); break;
+  }
+}
+
+// Level 1 of the pull from the point image, for row y of level 1: 16
+// texels at a time, their 32 children in each of two rows split into the
+// even and odd columns. The per-texel path's sums in its order (child
+// (0,0), (0,1), (1,0), (1,1); a child not kept adds nothing), so the same
+// bits; children past the image's right or bottom edge read as not kept.
+void pull1_row_wide(const uint8_t* code, const float* depth, WideAlbedo albedo, int W, int H, int y,
+                    float* pw, float* pv) {
+  const int w = (W + 1) / 2;
+  const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+  const __m512i odd = _mm512_add_epi32(even, _mm512_set1_epi32(1));
+  const __m512 one = _mm512_set1_ps(1.0f);
+  for (int x0 = 0; x0 < w; x0 += 16) {
+    const int n = std::min(16, w - x0), children = std::min(32, W - 2 * x0);
+    const __mmask32 cm = children == 32 ? ~__mmask32(0) : __mmask32((1u << children) - 1);
+    __m512 sw = _mm512_setzero_ps();
+    __m512 acc[4] = {sw, sw, sw, sw};
+    for (int dy = 0; dy < 2 && 2 * y + dy < H; ++dy) {
+      const size_t i = size_t(2 * y + dy) * size_t(W) + size_t(2 * x0);
+      // Byte pairs (even | odd << 8); bytes past the edge load as 0 (empty).
+      const __m512i pair = _mm512_cvtepu16_epi32(_mm256_maskz_loadu_epi8(cm, code + i));
+      const __mmask16 lo = __mmask16(cm), hi = __mmask16(cm >> 16);
+      const __m512 za = _mm512_maskz_loadu_ps(lo, depth + i), zb = _mm512_maskz_loadu_ps(hi, depth + i + 16);
+      __m512i wa = _mm512_setzero_si512(), wb = wa;
+      if (albedo.kind == WideAlbedo::Color || albedo.kind == WideAlbedo::Intensity) {
+        wa = _mm512_maskz_loadu_epi32(lo, albedo.word + i);
+        wb = _mm512_maskz_loadu_epi32(hi, albedo.word + i + 16);
+      }
+      for (int dx = 0; dx < 2; ++dx) {
+        const __m512i cc = dx == 0 ? _mm512_and_si512(pair, _mm512_set1_epi32(0xff)) : _mm512_srli_epi32(pair, 8);
+        const __mmask16 kept = _mm512_cmpeq_epi32_mask(cc, _mm512_set1_epi32(kMaskKept));
+        const __m512i pick = dx == 0 ? even : odd;
+        __m512 a[3];
+        decode_albedo_wide(albedo.kind, _mm512_permutex2var_epi32(wa, pick, wb), a);
+        acc[0] = _mm512_mask_add_ps(acc[0], kept, acc[0], a[0]);
+        acc[1] = _mm512_mask_add_ps(acc[1], kept, acc[1], a[1]);
+        acc[2] = _mm512_mask_add_ps(acc[2], kept, acc[2], a[2]);
+        acc[3] = _mm512_mask_add_ps(acc[3], kept, acc[3], _mm512_permutex2var_ps(za, pick, zb));
+        sw = _mm512_mask_add_ps(sw, kept, sw, one);
+      }
+    }
+    const __mmask16 some = _mm512_cmp_ps_mask(sw, _mm512_setzero_ps(), _CMP_GT_OQ);
+    for (__m512& a : acc) a = _mm512_mask_div_ps(a, some, a, sw);
+    const size_t j = size_t(y) * size_t(w) + size_t(x0);
+    _mm512_mask_storeu_ps(pw + j, __mmask16((1u << n) - 1), _mm512_min_ps(sw, one));  // sw < 1 ? sw : 1
+    // r, g, b, z per texel: a 4x4 transpose in each 128-bit lane, then the
+    // lanes put in texel order.
+    const __m512 t0 = _mm512_unpacklo_ps(acc[0], acc[1]), t1 = _mm512_unpackhi_ps(acc[0], acc[1]);
+    const __m512 t2 = _mm512_unpacklo_ps(acc[2], acc[3]), t3 = _mm512_unpackhi_ps(acc[2], acc[3]);
+    const __m512 u0 = _mm512_shuffle_ps(t0, t2, 0x44), u1 = _mm512_shuffle_ps(t0, t2, 0xee);  // texels 4q, 4q+1
+    const __m512 u2 = _mm512_shuffle_ps(t1, t3, 0x44), u3 = _mm512_shuffle_ps(t1, t3, 0xee);  // 4q+2, 4q+3
+    const __m512 v0 = _mm512_shuffle_f32x4(u0, u1, 0x44), v1 = _mm512_shuffle_f32x4(u2, u3, 0x44);
+    const __m512 v2 = _mm512_shuffle_f32x4(u0, u1, 0xee), v3 = _mm512_shuffle_f32x4(u2, u3, 0xee);
+    const __m512 out[4] = {_mm512_shuffle_f32x4(v0, v1, 0x88), _mm512_shuffle_f32x4(v0, v1, 0xdd),
+                           _mm512_shuffle_f32x4(v2, v3, 0x88), _mm512_shuffle_f32x4(v2, v3, 0xdd)};
+    for (int k = 0; k < 4; ++k) {
+      const int left = std::clamp(4 * n - 16 * k, 0, 16);
+      _mm512_mask_storeu_ps(pv + 4 * j + size_t(16 * k), __mmask16((1u << left) - 1), out[k]);
+    }
+  }
+}
+
 // The level-0 pass for the 16 pixels of row y from x0 (a multiple of 16),
 // one per lane, with the per-pixel path's operations in the same order, so
 // the same bits. False, with nothing written, for a group whose pixels are
@@ -208,23 +285,9 @@ bool fill_group_wide(const Level0& c, int x0, int y, int fy) {
   // Kept pixels: their point's depth and albedo.
   const __m512 z = _mm512_maskz_loadu_ps(kept, c.depth + i0);
   __m512 albedo[3];
-  switch (c.albedo.kind) {
-    case WideAlbedo::Color: {
-      const __m512i w = _mm512_maskz_loadu_epi32(kept, c.albedo.word + i0);
-      const __m512 k255 = _mm512_set1_ps(255.0f);
-      for (int ch = 0; ch < 3; ++ch)
-        albedo[ch] = _mm512_div_ps(
-            _mm512_cvtepi32_ps(_mm512_and_si512(_mm512_srli_epi32(w, unsigned(8 * ch)), _mm512_set1_epi32(0xff))),
-            k255);
-      break;
-    }
-    case WideAlbedo::Intensity:
-      albedo[0] = albedo[1] = albedo[2] = _mm512_castsi512_ps(_mm512_maskz_loadu_epi32(kept, c.albedo.word + i0));
-      break;
-    default:
-      albedo[0] = albedo[1] = albedo[2] = _mm512_set1_ps(0.8f);
-      break;
-  }
+  decode_albedo_wide(c.albedo.kind,
+                     c.albedo.word ? _mm512_maskz_loadu_epi32(kept, c.albedo.word + i0) : _mm512_setzero_si512(),
+                     albedo);
 
   _mm512_mask_storeu_ps(c.weight + i0, in_row,
                         _mm512_mask_blend_ps(kept, _mm512_maskz_min_ps(pushed, swb, one), one));
@@ -265,6 +328,20 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
 
   // Pull: weighted mean of the 2x2 children, weight min(1, sum). Level 1
   // from the point image (children of weight 1 or 0: the same sums).
+#if SSVIS_WIDE
+  // Where the CPU has AVX-512 and the albedo is one word a pixel, level 1
+  // of the pull and the level-0 pass go 16 at a time (the same bits).
+  const bool use_wide = levels > 1 && wide.kind != WideAlbedo::None && wide_simd();
+  if (use_wide) {
+    Image<float>& pw = s.w[1];
+    Image<V4>& pv = s.v[1];
+    pw.reshape((W + 1) / 2, (H + 1) / 2);
+    pv.reshape(pw.width, pw.height);
+#pragma omp parallel for schedule(static)
+    for (int y = 0; y < pw.height; ++y)
+      pull1_row_wide(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+  } else
+#endif
   if (levels > 1)
     pull_level(W, H, s.w[1], s.v[1], [&](int xx, int yy, V4& acc, float& sw) {
       const size_t i = size_t(yy) * size_t(W) + size_t(xx);
@@ -494,10 +571,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     oc[i] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
   };
 #if SSVIS_WIDE
-  // Sixteen pixels at a time where the CPU has AVX-512 and the albedo is
-  // one word a pixel (fill_group_wide; the same bits).
-  const bool use_wide = has_parent && wide.kind != WideAlbedo::None && wide_simd();
-  Level0 l0{};
+  Level0 l0{};  // for fill_group_wide
   if (use_wide) {
     l0.W = W;
     l0.code = code;
