@@ -1005,6 +1005,44 @@ TEST(Shade, BlendsWithTheBackgroundByWeight) {
   EXPECT_EQ(out.at(1, 0), (Rgb8{128, 0, 100}));
 }
 
+// Shading without lighting, 16 pixels at a time (AVX-512) and pixel by
+// pixel, against the formula written out: random weights (a quarter of
+// them 0, so background) and colors, at widths that are and are not
+// multiples of 16.
+TEST(Shade, WithoutLightingEveryPathGivesTheFormulasBytes) {
+  for (int width : {16, 37, 203}) {
+    FilledImage f;
+    f.depth.resize(width, 5, 1.0f);
+    f.weight.resize(width, 5, 0.0f);
+    f.color.resize(width, 5, Vec3f{});
+    std::mt19937 rng{unsigned(width)};
+    std::uniform_real_distribution<float> u(0, 1);
+    for (size_t i = 0; i < f.weight.size(); ++i) {
+      f.weight.data[i] = rng() % 4 == 0 ? 0.0f : u(rng);
+      f.color.data[i] = Vec3f{u(rng), u(rng), u(rng)};
+    }
+    ShadeOptions o;
+    o.edl = false;
+    o.background = Rgb8{12, 140, 251};
+    auto to8 = [](float v) { return uint8_t(std::clamp(v * 255.0f + 0.5f, 0.0f, 255.0f)); };
+    for (bool wide : {false, true}) {
+      if (wide && !wide_simd_supported()) continue;
+      const WideSimd mode(wide);
+      Image<Rgb8> out;
+      shade(f, o, out);
+      const float bg[3] = {12 / 255.0f, 140 / 255.0f, 251 / 255.0f};
+      for (size_t i = 0; i < f.weight.size(); ++i) {
+        const float w = f.weight.data[i];
+        const Vec3f a = f.color.data[i];
+        const Rgb8 want = w > 0 ? Rgb8{to8(bg[0] * (1 - w) + a.x * w), to8(bg[1] * (1 - w) + a.y * w),
+                                       to8(bg[2] * (1 - w) + a.z * w)}
+                                : o.background;
+        ASSERT_EQ(out.data[i], want) << "pixel " << i << " of width " << width << (wide ? ", wide" : "");
+      }
+    }
+  }
+}
+
 // ---- the whole renderer
 
 TEST(Renderer, MethodNoneRemovesNothing) {

@@ -4,10 +4,16 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <cmath>
+#include <cstdint>
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
 
 #include "ssvis/stages.hpp"
+#include "wide.hpp"
 
 namespace ssvis {
 
@@ -60,6 +66,79 @@ namespace {
 
 uint8_t to8(float v) { return uint8_t(std::clamp(v * 255.0f + 0.5f, 0.0f, 255.0f)); }
 
+#if SSVIS_WIDE
+#pragma GCC push_options
+#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
+// GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
+// -Wmaybe-uninitialized reports inside every such intrinsic (GCC bug 105593).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
+// Byte shuffles that interleave 16 pixels' r, g, b bytes into 48: output
+// byte e (of register e / 16) is pixel e / 3's channel e % 3, taken from
+// that channel's register (0x80: zero from the others).
+constexpr std::array<std::array<std::array<uint8_t, 16>, 3>, 3> kRgbBytes = [] {
+  std::array<std::array<std::array<uint8_t, 16>, 3>, 3> t{};
+  for (int ch = 0; ch < 3; ++ch)
+    for (int k = 0; k < 3; ++k)
+      for (int p = 0; p < 16; ++p) {
+        const int e = 16 * k + p;
+        t[size_t(ch)][size_t(k)][size_t(p)] = e % 3 == ch ? uint8_t(e / 3) : uint8_t(0x80);
+      }
+  return t;
+}();
+
+// A row without lighting, 16 pixels at a time: to8(bg (1 - w) + a w) per
+// channel as the per-pixel loop computes it (the same operations, so the
+// same bytes), the background where w is not above 0.
+void shade_row_wide(const float* weight, const Vec3f* color, const float bg[3], Rgb8 background, int W,
+                    Rgb8* out) {
+  const float* c = &color->x;
+  const __m512i lane3 = _mm512_mullo_epi32(_mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+                                           _mm512_set1_epi32(3));
+  const uint8_t bgc[3] = {background.r, background.g, background.b};
+  for (int x0 = 0; x0 < W; x0 += 16) {
+    const int n = std::min(16, W - x0);
+    const __mmask16 in_row = __mmask16((1u << n) - 1);
+    const __m512 w = _mm512_maskz_loadu_ps(in_row, weight + x0);
+    const __mmask16 lit = _mm512_mask_cmp_ps_mask(in_row, w, _mm512_setzero_ps(), _CMP_GT_OQ);
+    // The 48 floats r g b r g b ... as three registers, then each channel's
+    // 16 values by two permutes.
+    __m512 v[3];
+    for (int k = 0; k < 3; ++k) {
+      const int left = std::clamp(3 * n - 16 * k, 0, 16);
+      v[k] = _mm512_maskz_loadu_ps(__mmask16((1u << left) - 1), c + 3 * size_t(x0) + size_t(16 * k));
+    }
+    const __m512 one_minus_w = _mm512_sub_ps(_mm512_set1_ps(1.0f), w);
+    __m128i bytes[3];
+    for (int ch = 0; ch < 3; ++ch) {
+      const __m512i idx = _mm512_add_epi32(lane3, _mm512_set1_epi32(ch));  // 0..47
+      const __m512 lo = _mm512_permutex2var_ps(v[0], idx, v[1]);
+      const __m512 hi = _mm512_permutexvar_ps(idx, v[2]);  // idx - 32 for idx in 32..47
+      const __m512 a = _mm512_mask_blend_ps(_mm512_cmpge_epi32_mask(idx, _mm512_set1_epi32(32)), lo, hi);
+      const __m512 mixed = _mm512_add_ps(_mm512_mul_ps(_mm512_set1_ps(bg[ch]), one_minus_w), _mm512_mul_ps(a, w));
+      // to8: clamp(v x 255 + 0.5, 0, 255), truncated.
+      const __m512 t = _mm512_add_ps(_mm512_mul_ps(mixed, _mm512_set1_ps(255.0f)), _mm512_set1_ps(0.5f));
+      const __m512 clamped = _mm512_min_ps(_mm512_max_ps(t, _mm512_setzero_ps()), _mm512_set1_ps(255.0f));
+      const __m512i q = _mm512_mask_blend_epi32(lit, _mm512_set1_epi32(bgc[ch]), _mm512_cvttps_epi32(clamped));
+      bytes[ch] = _mm512_cvtepi32_epi8(q);
+    }
+    uint8_t* dst = &out[x0].r;
+    for (int k = 0; k < 3; ++k) {
+      __m128i o = _mm_setzero_si128();
+      for (int ch = 0; ch < 3; ++ch)
+        o = _mm_or_si128(o, _mm_shuffle_epi8(bytes[ch], _mm_loadu_si128(reinterpret_cast<const __m128i*>(
+                                                            kRgbBytes[size_t(ch)][size_t(k)].data()))));
+      const int left = std::clamp(3 * n - 16 * k, 0, 16);
+      _mm_mask_storeu_epi8(dst + 16 * k, __mmask16((1u << left) - 1), o);
+    }
+  }
+}
+
+#pragma GCC diagnostic pop
+#pragma GCC pop_options
+#endif  // SSVIS_WIDE
+
 }  // namespace
 
 void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth, Image<Rgb8>& out) {
@@ -78,6 +157,9 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
   const int ring_rows = 2 * r + 1;
   const int T = std::max(1, std::min(omp_get_max_threads(), H));
   if (o.edl) log_depth.reshape(W, T * ring_rows);
+#if SSVIS_WIDE
+  const bool wide = !o.edl && wide_simd();  // the rows without lighting 16 pixels at a time
+#endif
 #pragma omp parallel num_threads(T)
   {
     const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
@@ -100,10 +182,22 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
         lrow[1] = log_row(y);
         lrow[2] = y + r < H ? log_row(y + r) : nullptr;
       }
+      // Raw pointers: the byte stores below may alias any memory, so through
+      // the images the compiler would reload each buffer's address per pixel.
+      const float* weight = &f.weight.at(0, y);
+      const Vec3f* color = &f.color.at(0, y);
+      Rgb8* shaded = &out.at(0, y);
+      const Rgb8 background = o.background;
+#if SSVIS_WIDE
+      if (wide) {
+        shade_row_wide(weight, color, bg, background, W, shaded);
+        continue;
+      }
+#endif
       for (int x = 0; x < W; ++x) {
-        const float w = f.weight.at(x, y);
+        const float w = weight[x];
         if (!(w > 0)) {
-          out.at(x, y) = o.background;
+          shaded[x] = background;
           continue;
         }
         float k = 1.0f;
@@ -119,8 +213,8 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
           }
           k = std::exp(-strength * sum / 8.0f);
         }
-        const Vec3f a = f.color.at(x, y);
-        out.at(x, y) = Rgb8{to8(bg[0] * (1 - w) + a.x * k * w), to8(bg[1] * (1 - w) + a.y * k * w),
+        const Vec3f a = color[x];
+        shaded[x] = Rgb8{to8(bg[0] * (1 - w) + a.x * k * w), to8(bg[1] * (1 - w) + a.y * k * w),
                             to8(bg[2] * (1 - w) + a.z * k * w)};
       }
     }
