@@ -179,7 +179,7 @@ size_t Renderer::memory_bytes() const {
 std::string Renderer::describe() const {
   const int t = thread_count();
   return "cpu, " + std::to_string(t) + (t == 1 ? " thread" : " threads") +
-         (wide_simd() ? ", AVX-512 occlusion and fill" : "");
+         ", " + simd_name();
 }
 
 const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {

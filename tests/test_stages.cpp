@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <set>
 
 #include "helpers.hpp"
 #include "ssvis/error.hpp"
@@ -127,6 +128,13 @@ TEST(Project, BandsAndBatchesChangeNothing) {
 }
 
 namespace {
+
+// Sets whether the 16-lane (AVX-512) paths run, and restores the default
+// when a test ends.
+struct WideSimd {
+  explicit WideSimd(bool allowed) { allow_wide_simd(allowed); }
+  ~WideSimd() { allow_wide_simd(true); }
+};
 
 // Random boxes (min x y z, max x y z) beside, around and in front of the
 // camera of BoxTests, with points in them: its 8 corners, then `n` within.
@@ -443,6 +451,47 @@ TEST(LevelMap, DensityEmptyCellsHaveNoLevel) {
   EXPECT_EQ(g.cell_level.at(2, 0), 3);  // its only neighbours: itself (cell 1 empty)
 }
 
+// Each cell's statistics 16 columns at a time (AVX-512) and row by row give
+// the same grid and levels, for cells narrower, as wide as and wider than 16
+// pixels, images that do not divide into cells, both front thresholds.
+TEST(LevelMap, DensityWidePathGivesTheSameGrid) {
+  if (!wide_simd_supported()) GTEST_SKIP() << "this CPU or build has no AVX-512 path";
+  const PointCloud c = random_cube(60000, -1, 1, 3, true);
+  const Camera cam = look_at({0.2, -2.4, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, 203, 150);
+  PointImage img;
+  project(c, cam, img);
+  for (int cell : {5, 16, 37})
+    for (double e_cells : {0.0, 0.5}) {
+      SCOPED_TRACE("cell " + std::to_string(cell) + ", e_cells " + std::to_string(e_cells));
+      DensityOptions o;
+      o.cell = cell;
+      o.e = 0.05;
+      o.e_cells = e_cells;
+      o.focal = cam.fx;
+      DensityGrid a, b;
+      LevelMap la, lb;
+      {
+        const WideSimd row_by_row(false);
+        level_map_density(img, o, a, la);
+      }
+      {
+        const WideSimd wide(true);
+        level_map_density(img, o, b, lb);
+      }
+      EXPECT_EQ(a.zmin.data, b.zmin.data);
+      EXPECT_EQ(a.front_count.data, b.front_count.data);
+      EXPECT_EQ(a.sigma.data, b.sigma.data);
+      EXPECT_EQ(a.raw_level.data, b.raw_level.data);
+      EXPECT_EQ(la.level.data, lb.level.data);
+      // Cells of several counts and levels, and empty ones.
+      const std::set<uint32_t> counts(b.front_count.data.begin(), b.front_count.data.end());
+      const std::set<int8_t> levels(b.raw_level.data.begin(), b.raw_level.data.end());
+      EXPECT_GT(counts.size(), 5u);
+      EXPECT_GE(levels.size(), 3u);
+      EXPECT_TRUE(levels.count(-1)) << "no empty cell";
+    }
+}
+
 TEST(LevelMap, MedianRemovesASpike) {
   Image<int8_t> in(5, 5, 2), out;
   in.at(2, 2) = 6;
@@ -648,12 +697,6 @@ void expect_plain_rule(int width, int height, int pyramid_levels, int max_level,
   EXPECT_GT(removed, size_t(width) * size_t(height) / 20);
   EXPECT_GT(m.kept, size_t(width) * size_t(height) / 10);
 }
-
-// Restores the wide path's default when a test ends.
-struct WideSimd {
-  explicit WideSimd(bool allowed) { allow_wide_simd(allowed); }
-  ~WideSimd() { allow_wide_simd(true); }
-};
 
 }  // namespace
 

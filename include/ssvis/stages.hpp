@@ -28,15 +28,19 @@ namespace ssvis {
 
 // ---- SIMD width (src/cpu/simd.cpp) -----------------------------------------
 
-// The occlusion test and the fill's level-0 pass run 16 pixels of a row at a
-// time in AVX-512 lanes where the CPU has AVX-512 F, BW, VL and DQ (detected
-// at run time, in a build with AVX2), and one pixel at a time otherwise;
-// both give the same bits. wide_simd() says which runs now;
-// allow_wide_simd(false) forces the one-pixel paths (for tests and
+// The density grid's cells, the occlusion test, the fill's first pull level
+// and level-0 pass, and shading without lighting run 16 pixels of a row at
+// a time in AVX-512 lanes where the CPU has AVX-512 F, BW, VL and DQ
+// (detected at run time, in a build with AVX2), and one pixel at a time (or
+// 8 in AVX2) otherwise; both give the same bits. wide_simd() says which
+// runs now; allow_wide_simd(false) forces the narrow paths (for tests and
 // benchmarks; process-wide).
 bool wide_simd_supported();
 bool wide_simd();
 void allow_wide_simd(bool allowed);
+// "AVX-512" (the wide paths run), "AVX2" (a build for x86-64-v3) or
+// "baseline" (a portable build): what `ssvis bench` reports.
+const char* simd_name();
 
 // ---- 1. project (src/cpu/project.cpp) --------------------------------------
 

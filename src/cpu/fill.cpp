@@ -116,9 +116,10 @@ static_assert(sizeof(Vec3f) == 3 * sizeof(float), "colors are written as 3 float
 #pragma GCC push_options
 #pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
 // GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
-// -Wmaybe-uninitialized reports inside every such intrinsic (GCC bug 105593).
+// -W(maybe-)uninitialized reports inside such intrinsics (GCC bug 105593).
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 
 // Albedo words (kind Color or Intensity) or the gray, per lane, as the
 // per-pixel decoders give them: red(c) / 255.0f is int to float, then the

@@ -9,8 +9,12 @@
 #include <bit>
 #include <cmath>
 #include <limits>
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
 
 #include "ssvis/stages.hpp"
+#include "wide.hpp"
 
 namespace ssvis {
 
@@ -34,6 +38,55 @@ float largest_float(Pred pred) {
   }
   return std::bit_cast<float>(lo);
 }
+
+#if SSVIS_WIDE
+#pragma GCC push_options
+#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
+// GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
+// -W(maybe-)uninitialized reports inside such intrinsics (GCC bug 105593).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+
+// The nearest depth of a cell (columns x0..x1-1 of rows y0..y1-1; +inf when
+// it has no point) and its count of front points (depth - zmin < e), 16
+// columns at a time: lane j keeps the minimum of its columns over the rows,
+// reduced once at the end (a minimum of the same values: the same float),
+// where the per-row loops reduce once a row.
+void cell_stats_wide(const PointImage& points, int x0, int x1, int y0, int y1, bool relative, float e_scale,
+                     float e_fixed, float& zmin_out, float& e_out, uint32_t& count_out) {
+  const int W = points.depth.width;
+  const __m512 inf = _mm512_set1_ps(INFINITY);
+  const __m512i none = _mm512_set1_epi32(int32_t(kNoPoint));
+  __m512 zmin = inf;
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; x += 16) {
+      const __mmask16 m = __mmask16((1u << std::min(16, x1 - x)) - 1);
+      const size_t i = size_t(y) * size_t(W) + size_t(x);
+      const __mmask16 has = _mm512_mask_cmpneq_epi32_mask(m, _mm512_maskz_loadu_epi32(m, points.index.data.data() + i), none);
+      zmin = _mm512_mask_min_ps(zmin, has, _mm512_maskz_loadu_ps(has, points.depth.data.data() + i), zmin);
+    }
+  const float z = _mm512_reduce_min_ps(zmin);
+  zmin_out = z;
+  if (z == INFINITY) return;
+  const float e = relative ? e_scale * z : e_fixed;
+  e_out = e;
+  const __m512 vz = _mm512_set1_ps(z), ve = _mm512_set1_ps(e);
+  uint32_t count = 0;
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; x += 16) {
+      const __mmask16 m = __mmask16((1u << std::min(16, x1 - x)) - 1);
+      const size_t i = size_t(y) * size_t(W) + size_t(x);
+      const __mmask16 has = _mm512_mask_cmpneq_epi32_mask(m, _mm512_maskz_loadu_epi32(m, points.index.data.data() + i), none);
+      const __m512 d = _mm512_sub_ps(_mm512_maskz_loadu_ps(has, points.depth.data.data() + i), vz);
+      count += uint32_t(std::popcount(unsigned(_mm512_mask_cmp_ps_mask(has, d, ve, _CMP_LT_OQ))));
+    }
+  count_out = count;
+}
+
+#pragma GCC diagnostic pop
+#pragma GCC pop_options
+#endif  // SSVIS_WIDE
 
 }  // namespace
 
@@ -126,14 +179,25 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
   const float e_fixed = float(o.e);
   const bool relative = o.e_cells > 0 && o.focal > 0;
   const float e_scale = relative ? float(o.e_cells * c / o.focal) : 0.0f;
+#if SSVIS_WIDE
+  const bool wide = wide_simd();  // each cell's statistics 16 columns at a time
+#endif
 
 #pragma omp parallel for schedule(static)
   for (int cy = 0; cy < gh; ++cy) {
     const int y0 = cy * c, y1 = std::min(H, y0 + c);
     for (int cx = 0; cx < gw; ++cx) {
       const int x0 = cx * c, x1 = std::min(W, x0 + c);
+      float zmin = inf, e = e_fixed;
+      uint32_t count = 0;
+#if SSVIS_WIDE
+      if (wide) {
+        cell_stats_wide(points, x0, x1, y0, y1, relative, e_scale, e_fixed, zmin, e, count);
+        if (zmin == inf) continue;  // empty cell: no level
+      } else
+#endif
+      {
       // Branch-free rows (empty pixels count as +inf), so they vectorize.
-      float zmin = inf;
       for (int y = y0; y < y1; ++y) {
         const uint32_t* index = &points.index.at(0, y);
         const float* depth = &points.depth.at(0, y);
@@ -143,12 +207,12 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
         }
       }
       if (zmin == inf) continue;  // empty cell: no level
-      const float e = relative ? e_scale * zmin : e_fixed;
-      uint32_t count = 0;
+      e = relative ? e_scale * zmin : e_fixed;
       for (int y = y0; y < y1; ++y) {
         const uint32_t* index = &points.index.at(0, y);
         const float* depth = &points.depth.at(0, y);
         for (int x = x0; x < x1; ++x) count += (index[x] != kNoPoint) & (depth[x] - zmin < e);
+      }
       }
       const float sigma = float(count) / float((x1 - x0) * (y1 - y0));
       g.zmin.at(cx, cy) = zmin;

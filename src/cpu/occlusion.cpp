@@ -162,9 +162,10 @@ struct Test {
 #pragma GCC push_options
 #pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
 // GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
-// -Wmaybe-uninitialized reports inside every such intrinsic (GCC bug 105593).
+// -W(maybe-)uninitialized reports inside such intrinsics (GCC bug 105593).
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 
 void occlusion_row_wide(const Test& t, int y, Image<uint8_t>& code, size_t& removed, size_t& kept) {
   const DepthPyramid& pyr = t.pyr;

@@ -70,9 +70,10 @@ uint8_t to8(float v) { return uint8_t(std::clamp(v * 255.0f + 0.5f, 0.0f, 255.0f
 #pragma GCC push_options
 #pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
 // GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
-// -Wmaybe-uninitialized reports inside every such intrinsic (GCC bug 105593).
+// -W(maybe-)uninitialized reports inside such intrinsics (GCC bug 105593).
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 
 // Byte shuffles that interleave 16 pixels' r, g, b bytes into 48: output
 // byte e (of register e / 16) is pixel e / 3's channel e % 3, taken from

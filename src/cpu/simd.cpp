@@ -21,4 +21,13 @@ bool wide_simd_supported() {
 void allow_wide_simd(bool allowed) { g_wide_allowed = allowed; }
 bool wide_simd() { return g_wide_allowed && wide_simd_supported(); }
 
+const char* simd_name() {
+  if (wide_simd()) return "AVX-512";
+#if defined(__AVX2__)
+  return "AVX2";
+#else
+  return "baseline";
+#endif
+}
+
 }  // namespace ssvis
