@@ -236,6 +236,46 @@ TEST(Project, UntestedUnitsGiveTheTestedKeys) {
   EXPECT_GE(rs.culled, 2u);
 }
 
+// The chunks' first pass 16 points at a time (AVX-512) against 8 or 1 at a
+// time: the same keys and counts, with culled, non-finite, behind-the-eye
+// and border points, chunks that do not divide by 16 (60001 points, batches
+// of 250), with and without batches, on one and two threads.
+TEST(Project, WidePathGivesTheSameKeys) {
+  if (!wide_simd_supported()) GTEST_SKIP() << "this CPU or build has no AVX-512 path";
+  std::mt19937 rng(12);
+  std::uniform_real_distribution<float> u(-1.3f, 1.3f), z(-0.5f, 4);
+  PointCloud c;
+  for (int i = 0; i < 60001; ++i) c.positions.push_back({u(rng), u(rng), z(rng)});
+  sort_morton(c);
+  c.positions[5] = {NAN, 0.1f, 3.0f};
+  c.positions[40000] = {0.2f, -INFINITY, 3.0f};
+  const PointBatches batches = make_batches(c, 250);
+  const Camera cam = axis_camera(97, 70, 60);
+  for (int threads : {1, 2})
+    for (const PointBatches* b : {static_cast<const PointBatches*>(nullptr), &batches}) {
+      SCOPED_TRACE(std::to_string(threads) + " threads" + (b ? ", batches" : ""));
+      set_thread_count(threads);
+      PointImage narrow, wide;
+      ProjectStats ns, ws;
+      {
+        const WideSimd mode(false);
+        project(c, cam, narrow, &ns, b);
+      }
+      {
+        const WideSimd mode(true);
+        project(c, cam, wide, &ws, b);
+      }
+      EXPECT_EQ(wide.key.data, narrow.key.data);
+      EXPECT_EQ(wide.depth.data, narrow.depth.data);
+      EXPECT_EQ(wide.index.data, narrow.index.data);
+      EXPECT_EQ(ws.projected, ns.projected);
+      EXPECT_EQ(ws.culled, ns.culled);
+      EXPECT_GT(ns.culled, 10000u);
+      EXPECT_GT(ns.pixels, 4000u);
+    }
+  set_thread_count(0);
+}
+
 // One PointImage through frames of changing size, view and thread count
 // (its per-thread buffers are cleared by the merge and reused): every frame
 // equals a fresh projection.

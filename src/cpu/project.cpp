@@ -9,7 +9,11 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
 #include "ssvis/stages.hpp"
+#include "wide.hpp"
 
 namespace ssvis {
 namespace {
@@ -26,6 +30,109 @@ Vec3f corner_in_camera(const std::array<float, 6>& b, int c, const ViewTransform
   return Vec3f{R[0] * px + R[1] * py + R[2] * pz + t[0], R[3] * px + R[4] * py + R[5] * pz + t[1],
                R[6] * px + R[7] * py + R[8] * pz + t[2]};
 }
+#if SSVIS_WIDE
+#pragma GCC push_options
+#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
+// GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
+// -W(maybe-)uninitialized reports inside such intrinsics (GCC bug 105593).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+
+// The constants of one thread's chunk pass (see project()).
+struct ChunkPass {
+  float R[9], t[3];
+  float fx, fy, cx, cy, near, fW, fH, band_lo, band_hi;
+  int W, H;
+  uint32_t dummy;  // this thread's first slot for culled points
+};
+
+// project()'s first pass over a chunk of cn points from c0, 16 at a time:
+// the same operations in the same order as its loops (no contraction), so
+// the same pixels and keys. `checked` as there. Returns the points that
+// land in the band.
+int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPass& c, uint32_t* pix,
+               uint64_t* kk) {
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  const __m512i three = _mm512_mullo_epi32(lane, _mm512_set1_epi32(3));
+  const __m512i at32 = _mm512_set1_epi32(32);
+  __m512 R[9], t[3];
+  for (int k = 0; k < 9; ++k) R[k] = _mm512_set1_ps(c.R[k]);
+  for (int k = 0; k < 3; ++k) t[k] = _mm512_set1_ps(c.t[k]);
+  int valid = 0;
+  for (int j0 = 0; j0 < cn; j0 += 16) {
+    const int n = std::min(16, cn - j0);
+    const __mmask16 live = __mmask16((1u << n) - 1);
+    // 16 positions (48 floats) as three registers, then x, y, z by two
+    // permutes and a blend each.
+    const float* p = &pts[c0 + j0].x;
+    __m512 v[3];
+    for (int k = 0; k < 3; ++k) {
+      const int left = std::clamp(3 * n - 16 * k, 0, 16);
+      v[k] = n == 16 ? _mm512_loadu_ps(p + 16 * k) : _mm512_maskz_loadu_ps(__mmask16((1u << left) - 1), p + 16 * k);
+    }
+    __m512 q[3];
+    for (int a = 0; a < 3; ++a) {
+      const __m512i idx = _mm512_add_epi32(three, _mm512_set1_epi32(a));
+      q[a] = _mm512_mask_blend_ps(_mm512_cmpge_epi32_mask(idx, at32), _mm512_permutex2var_ps(v[0], idx, v[1]),
+                                  _mm512_permutexvar_ps(idx, v[2]));
+    }
+    // Camera space: row r is R[3r] x + R[3r+1] y + R[3r+2] z + t[r].
+    __m512 e[3];
+    for (int r = 0; r < 3; ++r)
+      e[r] = _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(R[3 * r], q[0]), _mm512_mul_ps(R[3 * r + 1], q[1])),
+                                         _mm512_mul_ps(R[3 * r + 2], q[2])),
+                           t[r]);
+    const __m512 x = e[0], y = e[1], z = e[2];
+    const __m512 inv = _mm512_div_ps(_mm512_set1_ps(1.0f), z);
+    const __m512 u = _mm512_add_ps(_mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(c.fx), x), inv), _mm512_set1_ps(c.cx));
+    const __m512 w = _mm512_add_ps(_mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(c.fy), y), inv), _mm512_set1_ps(c.cy));
+    __m512i out;
+    if (checked) {
+      // Comparisons are false for NaN, so non-finite points are culled.
+      __mmask16 ok = _mm512_cmp_ps_mask(z, _mm512_set1_ps(c.near), _CMP_GT_OQ);
+      ok = _mm512_mask_cmp_ps_mask(ok, u, _mm512_setzero_ps(), _CMP_GE_OQ);
+      ok = _mm512_mask_cmp_ps_mask(ok, u, _mm512_set1_ps(c.fW), _CMP_LT_OQ);
+      ok = _mm512_mask_cmp_ps_mask(ok, w, _mm512_setzero_ps(), _CMP_GE_OQ);
+      ok = _mm512_mask_cmp_ps_mask(ok, w, _mm512_set1_ps(c.fH), _CMP_LT_OQ);
+      // u < fW in float can still round to W when cast; clamp.
+      const __m512i px = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_maskz_mov_ps(ok, u)), _mm512_set1_epi32(c.W - 1));
+      const __m512i py = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_maskz_mov_ps(ok, w)), _mm512_set1_epi32(c.H - 1));
+      const __m512 fpy = _mm512_cvtepi32_ps(py);
+      __mmask16 mine = _mm512_mask_cmp_ps_mask(ok & live, fpy, _mm512_set1_ps(c.band_lo), _CMP_GE_OQ);
+      mine = _mm512_mask_cmp_ps_mask(mine, fpy, _mm512_set1_ps(c.band_hi), _CMP_LT_OQ);
+      out = _mm512_mask_blend_epi32(mine, _mm512_add_epi32(_mm512_set1_epi32(int32_t(c.dummy)), lane),
+                                    _mm512_add_epi32(_mm512_mullo_epi32(py, _mm512_set1_epi32(c.W)), px));
+      valid += std::popcount(unsigned(mine));
+    } else {
+      out = _mm512_add_epi32(_mm512_mullo_epi32(_mm512_cvttps_epi32(w), _mm512_set1_epi32(c.W)),
+                             _mm512_cvttps_epi32(u));
+      valid += n;
+    }
+    if (n == 16)
+      _mm512_storeu_si512(pix + j0, out);
+    else
+      _mm512_mask_storeu_epi32(pix + j0, live, out);
+    // Keys: depth bits << 32 | point index, 8 to a register.
+    const __m512i index = _mm512_add_epi32(_mm512_set1_epi32(int32_t(uint32_t(c0 + j0))), lane);
+    const __m512i zb = _mm512_castps_si512(z);
+    for (int h = 0; h < 2; ++h) {
+      const __m256i ih = h == 0 ? _mm512_castsi512_si256(index) : _mm512_extracti64x4_epi64(index, 1);
+      const __m256i zh = h == 0 ? _mm512_castsi512_si256(zb) : _mm512_extracti64x4_epi64(zb, 1);
+      const __m512i key = _mm512_or_si512(_mm512_slli_epi64(_mm512_cvtepu32_epi64(zh), 32), _mm512_cvtepu32_epi64(ih));
+      if (n == 16)
+        _mm512_storeu_si512(kk + j0 + 8 * h, key);
+      else
+        _mm512_mask_storeu_epi64(kk + j0 + 8 * h, __mmask8(live >> (8 * h)), key);
+    }
+  }
+  return valid;
+}
+
+#pragma GCC diagnostic pop
+#pragma GCC pop_options
+#endif  // SSVIS_WIDE
+
 }  // namespace
 
 ViewTransform view_transform(const PointCloud& cloud, const Camera& camera) {
@@ -184,6 +291,9 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   out.depth.reshape(W, H);
   out.index.reshape(W, H);
   size_t landed = 0, pixels = 0;
+#if SSVIS_WIDE
+  const bool wide = wide_simd();  // the chunks' first pass 16 points at a time
+#endif
 #pragma omp parallel num_threads(T) reduction(+ : landed, pixels)
   {
     const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
@@ -196,6 +306,14 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
       std::fill(keys + size_t(W) * size_t(H), keys + out.key.data.size(), UINT64_MAX);
 #pragma omp barrier
     const float band_lo = float(r0), band_hi = float(r1);
+#if SSVIS_WIDE
+    ChunkPass pass{};
+    std::copy(R, R + 9, pass.R);
+    std::copy(t, t + 3, pass.t);
+    pass.fx = fx, pass.fy = fy, pass.cx = cx, pass.cy = cy, pass.near = near;
+    pass.fW = fW, pass.fH = fH, pass.band_lo = band_lo, pass.band_hi = band_hi;
+    pass.W = W, pass.H = H, pass.dummy = dummy;
+#endif
     for (const auto& unit : units) {
       if (unit[3] < r0 || unit[2] >= r1) continue;
       // Chunks of points: a branch-free pass (vectorized) computes each
@@ -226,6 +344,11 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
           const float inv = 1.0f / z;
           return Zuv{z, fx * x * inv + cx, fy * y * inv + cy};
         };
+#if SSVIS_WIDE
+        if (wide) {
+          valid = chunk_wide(pts, c0, cn, checked, pass, pix, kk);
+        } else
+#endif
         if (checked) {
 #pragma omp simd reduction(+ : valid)
           for (int j = 0; j < cn; ++j) {
