@@ -113,13 +113,7 @@ constexpr std::array<std::array<std::array<int32_t, 16>, 3>, 2> kInterleave = []
 }();
 static_assert(sizeof(Vec3f) == 3 * sizeof(float), "colors are written as 3 floats a pixel");
 
-#pragma GCC push_options
-#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
-// GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
-// -W(maybe-)uninitialized reports inside such intrinsics (GCC bug 105593).
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
+SSVIS_WIDE_BEGIN
 
 // Albedo words (kind Color or Intensity) or the gray, per lane, as the
 // per-pixel decoders give them: red(c) / 255.0f is int to float, then the
@@ -156,13 +150,13 @@ void pull1_row_wide(const uint8_t* code, const float* depth, WideAlbedo albedo, 
     for (int dy = 0; dy < 2 && 2 * y + dy < H; ++dy) {
       const size_t i = size_t(2 * y + dy) * size_t(W) + size_t(2 * x0);
       // Byte pairs (even | odd << 8); bytes past the edge load as 0 (empty).
-      const __m512i pair = _mm512_cvtepu16_epi32(_mm256_maskz_loadu_epi8(cm, code + i));
-      const __mmask16 lo = __mmask16(cm), hi = __mmask16(cm >> 16);
-      const __m512 za = _mm512_maskz_loadu_ps(lo, depth + i), zb = _mm512_maskz_loadu_ps(hi, depth + i + 16);
+      const __m512i pair = _mm512_cvtepu16_epi32(children == 32 ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(code + i))
+                                                                 : _mm256_maskz_loadu_epi8(cm, code + i));
+      const __m512 za = wide::load_ps(depth + i, children), zb = wide::load_ps(depth + i + 16, children - 16);
       __m512i wa = _mm512_setzero_si512(), wb = wa;
       if (albedo.kind == WideAlbedo::Color || albedo.kind == WideAlbedo::Intensity) {
-        wa = _mm512_maskz_loadu_epi32(lo, albedo.word + i);
-        wb = _mm512_maskz_loadu_epi32(hi, albedo.word + i + 16);
+        wa = wide::load_epi32(albedo.word + i, children);
+        wb = wide::load_epi32(albedo.word + i + 16, children - 16);
       }
       for (int dx = 0; dx < 2; ++dx) {
         const __m512i cc = dx == 0 ? _mm512_and_si512(pair, _mm512_set1_epi32(0xff)) : _mm512_srli_epi32(pair, 8);
@@ -180,7 +174,7 @@ void pull1_row_wide(const uint8_t* code, const float* depth, WideAlbedo albedo, 
     const __mmask16 some = _mm512_cmp_ps_mask(sw, _mm512_setzero_ps(), _CMP_GT_OQ);
     for (__m512& a : acc) a = _mm512_mask_div_ps(a, some, a, sw);
     const size_t j = size_t(y) * size_t(w) + size_t(x0);
-    _mm512_mask_storeu_ps(pw + j, __mmask16((1u << n) - 1), _mm512_min_ps(sw, one));  // sw < 1 ? sw : 1
+    wide::store_ps(pw + j, n, _mm512_min_ps(sw, one));  // sw < 1 ? sw : 1
     // r, g, b, z per texel: a 4x4 transpose in each 128-bit lane, then the
     // lanes put in texel order.
     const __m512 t0 = _mm512_unpacklo_ps(acc[0], acc[1]), t1 = _mm512_unpackhi_ps(acc[0], acc[1]);
@@ -191,10 +185,7 @@ void pull1_row_wide(const uint8_t* code, const float* depth, WideAlbedo albedo, 
     const __m512 v2 = _mm512_shuffle_f32x4(u0, u1, 0xee), v3 = _mm512_shuffle_f32x4(u2, u3, 0xee);
     const __m512 out[4] = {_mm512_shuffle_f32x4(v0, v1, 0x88), _mm512_shuffle_f32x4(v0, v1, 0xdd),
                            _mm512_shuffle_f32x4(v2, v3, 0x88), _mm512_shuffle_f32x4(v2, v3, 0xdd)};
-    for (int k = 0; k < 4; ++k) {
-      const int left = std::clamp(4 * n - 16 * k, 0, 16);
-      _mm512_mask_storeu_ps(pv + 4 * j + size_t(16 * k), __mmask16((1u << left) - 1), out[k]);
-    }
+    for (int k = 0; k < 4; ++k) wide::store_ps(pv + 4 * j + size_t(16 * k), 4 * n - 16 * k, out[k]);
   }
 }
 
@@ -210,10 +201,10 @@ bool fill_group_wide(const Level0& c, int x0, int y, int fy) {
   if (x0 < 2 || qy < 0 || qy >= c.pw_height || ((x0 + n) >> 1) >= c.pw_width) return false;
   if (c.test_background && (fy != 0 || (x0 >> c.top) < 1 || ((x0 + n - 1) >> c.top) >= c.top_w - 1))
     return false;
-  const __mmask16 in_row = __mmask16((1u << n) - 1);
+  const __mmask16 in_row = wide::first(n);
   const size_t i0 = size_t(y) * size_t(c.W) + size_t(x0);
   const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  const __m512i code = _mm512_cvtepu8_epi32(_mm_maskz_loadu_epi8(in_row, c.code + i0));
+  const __m512i code = _mm512_cvtepu8_epi32(wide::load_epi8(c.code + i0, n));
   const __mmask16 kept = _mm512_mask_cmpeq_epi32_mask(in_row, code, _mm512_set1_epi32(kMaskKept));
   const __m512 one = _mm512_set1_ps(1.0f), zero = _mm512_setzero_ps();
 
@@ -222,12 +213,12 @@ bool fill_group_wide(const Level0& c, int x0, int y, int fy) {
   __mmask16 background = 0;
   if (c.test_background) {
     const __mmask16 empty = _mm512_mask_cmpeq_epi32_mask(in_row, code, _mm512_setzero_si512());
-    __m512i closed = _mm512_cvtepu8_epi32(_mm_maskz_loadu_epi8(in_row, c.nb0 + i0));
+    __m512i closed = _mm512_cvtepu8_epi32(wide::load_epi8(c.nb0 + i0, n));
     if (c.nb1) {
       // Lane j's level-1 cell is (x0 + j) >> 1 = (x0 >> 1) + (j >> 1).
       const int first = x0 >> 1, cells = ((x0 + n - 1) >> 1) - first + 1;
       const __m512i row = _mm512_cvtepu8_epi32(_mm_maskz_loadu_epi8(
-          __mmask16((1u << cells) - 1), c.nb1 + size_t(py) * size_t(c.nb1_width) + size_t(first)));
+          wide::first(cells), c.nb1 + size_t(py) * size_t(c.nb1_width) + size_t(first)));
       closed = _mm512_or_si512(closed, _mm512_permutexvar_epi32(_mm512_srli_epi32(lane, 1), row));
     }
     // The bits set in each byte.
@@ -243,7 +234,7 @@ bool fill_group_wide(const Level0& c, int x0, int y, int fy) {
   // (x0 >> 1) - 1; weights to lanes by one permute, the r g b z texels
   // (40 floats over three registers) by two and a blend per channel.
   const int base = (x0 >> 1) - 1, span = ((x0 + n) >> 1) - base + 1;
-  const __mmask16 wmask = __mmask16((1u << span) - 1);
+  const __mmask16 wmask = wide::first(span);
   const __m512i cp = _mm512_add_epi32(_mm512_srli_epi32(lane, 1), _mm512_set1_epi32(1));
   const __m512i odd = _mm512_and_si512(lane, _mm512_set1_epi32(1));
   const __m512i cq = _mm512_add_epi32(cp, _mm512_sub_epi32(_mm512_add_epi32(odd, odd), _mm512_set1_epi32(1)));
@@ -258,10 +249,7 @@ bool fill_group_wide(const Level0& c, int x0, int y, int fy) {
   auto texels = [&](int row, __m512 v[3]) {
     const float* p = c.pv + (size_t(row) * size_t(c.pw_width) + size_t(base)) * 4;
     const int floats = 4 * span;
-    for (int k = 0; k < 3; ++k) {
-      const int left = std::clamp(floats - 16 * k, 0, 16);
-      v[k] = _mm512_maskz_loadu_ps(__mmask16((1u << left) - 1), p + 16 * k);
-    }
+    for (int k = 0; k < 3; ++k) v[k] = wide::load_ps(p + 16 * k, floats - 16 * k);
   };
   auto channel = [&](const __m512 v[3], __m512i col, int ch) {
     const __m512i idx = _mm512_add_epi32(_mm512_slli_epi32(col, 2), _mm512_set1_epi32(ch));
@@ -284,30 +272,27 @@ bool fill_group_wide(const Level0& c, int x0, int y, int fy) {
   }
 
   // Kept pixels: their point's depth and albedo.
-  const __m512 z = _mm512_maskz_loadu_ps(kept, c.depth + i0);
+  const __m512 z = wide::load_ps(c.depth + i0, n);
   __m512 albedo[3];
   decode_albedo_wide(c.albedo.kind,
-                     c.albedo.word ? _mm512_maskz_loadu_epi32(kept, c.albedo.word + i0) : _mm512_setzero_si512(),
+                     c.albedo.word ? wide::load_epi32(c.albedo.word + i0, n) : _mm512_setzero_si512(),
                      albedo);
 
-  _mm512_mask_storeu_ps(c.weight + i0, in_row,
-                        _mm512_mask_blend_ps(kept, _mm512_maskz_min_ps(pushed, swb, one), one));
-  _mm512_mask_storeu_ps(c.depth_out + i0, in_row, _mm512_mask_blend_ps(kept, r[3], z));
-  _mm_mask_storeu_epi8(c.background + i0, in_row, _mm_maskz_mov_epi8(background, _mm_set1_epi8(1)));
+  wide::store_ps(c.weight + i0, n, _mm512_mask_blend_ps(kept, _mm512_maskz_min_ps(pushed, swb, one), one));
+  wide::store_ps(c.depth_out + i0, n, _mm512_mask_blend_ps(kept, r[3], z));
+  wide::store_epi8(c.background + i0, n, _mm_maskz_mov_epi8(background, _mm_set1_epi8(1)));
   __m512 rgb[3];
   for (int ch = 0; ch < 3; ++ch) rgb[ch] = _mm512_mask_blend_ps(kept, r[ch], albedo[ch]);
   float* out = c.color + 3 * i0;
   for (int k = 0; k < 3; ++k) {
     const __m512 rg = _mm512_permutex2var_ps(rgb[0], _mm512_loadu_si512(kInterleave[0][k].data()), rgb[1]);
     const __m512 v = _mm512_permutex2var_ps(rg, _mm512_loadu_si512(kInterleave[1][k].data()), rgb[2]);
-    const int left = std::clamp(3 * n - 16 * k, 0, 16);
-    _mm512_mask_storeu_ps(out + 16 * k, __mmask16((1u << left) - 1), v);
+    wide::store_ps(out + 16 * k, 3 * n - 16 * k, v);
   }
   return true;
 }
 
-#pragma GCC diagnostic pop
-#pragma GCC pop_options
+SSVIS_WIDE_END
 #endif  // SSVIS_WIDE
 
 // Level 0 of the pull-push is never stored: a kept pixel has weight 1 and

@@ -40,13 +40,7 @@ float largest_float(Pred pred) {
 }
 
 #if SSVIS_WIDE
-#pragma GCC push_options
-#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
-// GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
-// -W(maybe-)uninitialized reports inside such intrinsics (GCC bug 105593).
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
+SSVIS_WIDE_BEGIN
 
 // The nearest depth of a cell (columns x0..x1-1 of rows y0..y1-1; +inf when
 // it has no point) and its count of front points (depth - zmin < e), 16
@@ -61,7 +55,9 @@ void cell_stats_wide(const PointImage& points, int x0, int x1, int y0, int y1, b
   __m512 zmin = inf;
   for (int y = y0; y < y1; ++y)
     for (int x = x0; x < x1; x += 16) {
-      const __mmask16 m = __mmask16((1u << std::min(16, x1 - x)) - 1);
+      // Masked loads (nothing here reads back a masked store): measured
+      // faster than plain ones for whole vectors.
+      const __mmask16 m = wide::first(x1 - x);
       const size_t i = size_t(y) * size_t(W) + size_t(x);
       const __mmask16 has = _mm512_mask_cmpneq_epi32_mask(m, _mm512_maskz_loadu_epi32(m, points.index.data.data() + i), none);
       zmin = _mm512_mask_min_ps(zmin, has, _mm512_maskz_loadu_ps(has, points.depth.data.data() + i), zmin);
@@ -75,7 +71,7 @@ void cell_stats_wide(const PointImage& points, int x0, int x1, int y0, int y1, b
   uint32_t count = 0;
   for (int y = y0; y < y1; ++y)
     for (int x = x0; x < x1; x += 16) {
-      const __mmask16 m = __mmask16((1u << std::min(16, x1 - x)) - 1);
+      const __mmask16 m = wide::first(x1 - x);
       const size_t i = size_t(y) * size_t(W) + size_t(x);
       const __mmask16 has = _mm512_mask_cmpneq_epi32_mask(m, _mm512_maskz_loadu_epi32(m, points.index.data.data() + i), none);
       const __m512 d = _mm512_sub_ps(_mm512_maskz_loadu_ps(has, points.depth.data.data() + i), vz);
@@ -84,8 +80,7 @@ void cell_stats_wide(const PointImage& points, int x0, int x1, int y0, int y1, b
   count_out = count;
 }
 
-#pragma GCC diagnostic pop
-#pragma GCC pop_options
+SSVIS_WIDE_END
 #endif  // SSVIS_WIDE
 
 }  // namespace

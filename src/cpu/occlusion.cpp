@@ -159,13 +159,7 @@ struct Test {
 // sector. Every lane runs the per-pixel test's operations in the same order
 // (no contraction), so the results are the same bits. Compiled for AVX-512
 // here and called only when the CPU has it (wide_simd()).
-#pragma GCC push_options
-#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
-// GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
-// -W(maybe-)uninitialized reports inside such intrinsics (GCC bug 105593).
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
+SSVIS_WIDE_BEGIN
 
 void occlusion_row_wide(const Test& t, int y, Image<uint8_t>& code, size_t& removed, size_t& kept) {
   const DepthPyramid& pyr = t.pyr;
@@ -176,13 +170,13 @@ void occlusion_row_wide(const Test& t, int y, Image<uint8_t>& code, size_t& remo
   const __m512 one = _mm512_set1_ps(1.0f), inf = _mm512_set1_ps(INFINITY);
   for (int x0 = 0; x0 < W; x0 += 16) {
     const int n = std::min(16, W - x0);
-    const __mmask16 in_row = __mmask16((1u << n) - 1);
+    const __mmask16 in_row = wide::first(n);
     const size_t i0 = size_t(y) * size_t(W) + size_t(x0);
-    const __m512 z = _mm512_maskz_loadu_ps(in_row, t.z0.data.data() + i0);
+    const __m512 z = wide::load_ps(t.z0.data.data() + i0, n);
     const __mmask16 tested = _mm512_mask_cmp_ps_mask(in_row, z, inf, _CMP_LT_OQ);  // not background
     if (!tested) continue;
     const __m512i l = _mm512_min_epi32(
-        _mm512_cvtepu8_epi32(_mm_maskz_loadu_epi8(in_row, t.levels.level.data.data() + i0)),
+        _mm512_cvtepu8_epi32(wide::load_epi8(t.levels.level.data.data() + i0, n)),
         _mm512_set1_epi32(t.top));
     const int lmax = _mm512_mask_reduce_max_epi32(tested, l);
     // The group's cells must lie inside every level it reaches (as the
@@ -251,7 +245,7 @@ void occlusion_row_wide(const Test& t, int y, Image<uint8_t>& code, size_t& remo
       const int first = x0 >> k, cy = y >> k;
       const __m512i col = _mm512_sub_epi32(
           _mm512_srli_epi32(_mm512_add_epi32(_mm512_set1_epi32(x0), lane), unsigned(k)), _mm512_set1_epi32(first));
-      const __mmask16 span = __mmask16((1u << (((x0 + n - 1) >> k) - first + 3)) - 1);
+      const __mmask16 span = wide::first(((x0 + n - 1) >> k) - first + 3);
       const uint32_t* sk = pyr.src[size_t(k)].data.data();
       __m512 zr[3];
       __m512i sr[3];
@@ -273,14 +267,13 @@ void occlusion_row_wide(const Test& t, int y, Image<uint8_t>& code, size_t& remo
     const __mmask16 occluded = _mm512_mask_cmp_ps_mask(tested, sum, _mm512_set1_ps(t.thr8), _CMP_LT_OQ);
     const __m128i codes =
         _mm_mask_blend_epi8(occluded, _mm_set1_epi8(char(kMaskKept)), _mm_set1_epi8(char(kMaskRemoved)));
-    _mm_mask_storeu_epi8(code.data.data() + i0, tested, codes);
+    wide::store_epi8(code.data.data() + i0, n, _mm_maskz_mov_epi8(tested, codes));  // 0: kMaskEmpty
     removed += size_t(std::popcount(unsigned(occluded)));
     kept += size_t(std::popcount(unsigned(tested & ~occluded)));
   }
 }
 
-#pragma GCC diagnostic pop
-#pragma GCC pop_options
+SSVIS_WIDE_END
 #endif  // SSVIS_WIDE
 
 }  // namespace

@@ -31,13 +31,7 @@ Vec3f corner_in_camera(const std::array<float, 6>& b, int c, const ViewTransform
                R[6] * px + R[7] * py + R[8] * pz + t[2]};
 }
 #if SSVIS_WIDE
-#pragma GCC push_options
-#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
-// GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
-// -W(maybe-)uninitialized reports inside such intrinsics (GCC bug 105593).
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
+SSVIS_WIDE_BEGIN
 
 // The constants of one thread's chunk pass (see project()).
 struct ChunkPass {
@@ -62,15 +56,12 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
   int valid = 0;
   for (int j0 = 0; j0 < cn; j0 += 16) {
     const int n = std::min(16, cn - j0);
-    const __mmask16 live = __mmask16((1u << n) - 1);
+    const __mmask16 live = wide::first(n);
     // 16 positions (48 floats) as three registers, then x, y, z by two
     // permutes and a blend each.
     const float* p = &pts[c0 + j0].x;
     __m512 v[3];
-    for (int k = 0; k < 3; ++k) {
-      const int left = std::clamp(3 * n - 16 * k, 0, 16);
-      v[k] = n == 16 ? _mm512_loadu_ps(p + 16 * k) : _mm512_maskz_loadu_ps(__mmask16((1u << left) - 1), p + 16 * k);
-    }
+    for (int k = 0; k < 3; ++k) v[k] = wide::load_ps(p + 16 * k, 3 * n - 16 * k);
     __m512 q[3];
     for (int a = 0; a < 3; ++a) {
       const __m512i idx = _mm512_add_epi32(three, _mm512_set1_epi32(a));
@@ -109,10 +100,7 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
                              _mm512_cvttps_epi32(u));
       valid += n;
     }
-    if (n == 16)
-      _mm512_storeu_si512(pix + j0, out);
-    else
-      _mm512_mask_storeu_epi32(pix + j0, live, out);
+    wide::store_epi32(pix + j0, n, out);
     // Keys: depth bits << 32 | point index, 8 to a register.
     const __m512i index = _mm512_add_epi32(_mm512_set1_epi32(int32_t(uint32_t(c0 + j0))), lane);
     const __m512i zb = _mm512_castps_si512(z);
@@ -129,8 +117,7 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
   return valid;
 }
 
-#pragma GCC diagnostic pop
-#pragma GCC pop_options
+SSVIS_WIDE_END
 #endif  // SSVIS_WIDE
 
 }  // namespace

@@ -67,13 +67,7 @@ namespace {
 uint8_t to8(float v) { return uint8_t(std::clamp(v * 255.0f + 0.5f, 0.0f, 255.0f)); }
 
 #if SSVIS_WIDE
-#pragma GCC push_options
-#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq")
-// GCC 12's AVX-512 headers seed results with _mm512_undefined_*(), which
-// -W(maybe-)uninitialized reports inside such intrinsics (GCC bug 105593).
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
+SSVIS_WIDE_BEGIN
 
 // Byte shuffles that interleave 16 pixels' r, g, b bytes into 48: output
 // byte e (of register e / 16) is pixel e / 3's channel e % 3, taken from
@@ -100,16 +94,13 @@ void shade_row_wide(const float* weight, const Vec3f* color, const float bg[3], 
   const uint8_t bgc[3] = {background.r, background.g, background.b};
   for (int x0 = 0; x0 < W; x0 += 16) {
     const int n = std::min(16, W - x0);
-    const __mmask16 in_row = __mmask16((1u << n) - 1);
-    const __m512 w = _mm512_maskz_loadu_ps(in_row, weight + x0);
+    const __mmask16 in_row = wide::first(n);
+    const __m512 w = wide::load_ps(weight + x0, n);
     const __mmask16 lit = _mm512_mask_cmp_ps_mask(in_row, w, _mm512_setzero_ps(), _CMP_GT_OQ);
     // The 48 floats r g b r g b ... as three registers, then each channel's
     // 16 values by two permutes.
     __m512 v[3];
-    for (int k = 0; k < 3; ++k) {
-      const int left = std::clamp(3 * n - 16 * k, 0, 16);
-      v[k] = _mm512_maskz_loadu_ps(__mmask16((1u << left) - 1), c + 3 * size_t(x0) + size_t(16 * k));
-    }
+    for (int k = 0; k < 3; ++k) v[k] = wide::load_ps(c + 3 * size_t(x0) + size_t(16 * k), 3 * n - 16 * k);
     const __m512 one_minus_w = _mm512_sub_ps(_mm512_set1_ps(1.0f), w);
     __m128i bytes[3];
     for (int ch = 0; ch < 3; ++ch) {
@@ -130,14 +121,12 @@ void shade_row_wide(const float* weight, const Vec3f* color, const float bg[3], 
       for (int ch = 0; ch < 3; ++ch)
         o = _mm_or_si128(o, _mm_shuffle_epi8(bytes[ch], _mm_loadu_si128(reinterpret_cast<const __m128i*>(
                                                             kRgbBytes[size_t(ch)][size_t(k)].data()))));
-      const int left = std::clamp(3 * n - 16 * k, 0, 16);
-      _mm_mask_storeu_epi8(dst + 16 * k, __mmask16((1u << left) - 1), o);
+      wide::store_epi8(dst + 16 * k, 3 * n - 16 * k, o);
     }
   }
 }
 
-#pragma GCC diagnostic pop
-#pragma GCC pop_options
+SSVIS_WIDE_END
 #endif  // SSVIS_WIDE
 
 }  // namespace

@@ -1,7 +1,7 @@
-// Internal to src/cpu: whether this build has the 16-lane AVX-512 paths
-// (see wide_simd() in stages.hpp). They are compiled with GCC's target
-// pragma, next to the AVX2 code, so a portable build (-DSSVIS_AVX2=OFF)
-// keeps the generic code alone.
+// Internal to src/cpu: the 16-lane AVX-512 paths (see wide_simd() in
+// stages.hpp). They are compiled with GCC's target pragma, next to the AVX2
+// code, and run only where the CPU has AVX-512; a portable build
+// (-DSSVIS_AVX2=OFF) keeps the generic code alone.
 #pragma once
 
 #if defined(__AVX2__) && defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
@@ -9,3 +9,60 @@
 #else
 #define SSVIS_WIDE 0
 #endif
+
+#if SSVIS_WIDE
+#include <immintrin.h>
+
+#include <algorithm>
+
+// Code between these is built for AVX-512 F, BW, VL and DQ. GCC 12's
+// AVX-512 headers seed results with _mm512_undefined_*(), which
+// -W(maybe-)uninitialized reports inside such intrinsics (GCC bug 105593).
+#define SSVIS_WIDE_BEGIN                                                   \
+  _Pragma("GCC push_options")                                              \
+  _Pragma("GCC target(\"avx512f,avx512bw,avx512vl,avx512dq\")")            \
+  _Pragma("GCC diagnostic push")                                           \
+  _Pragma("GCC diagnostic ignored \"-Wmaybe-uninitialized\"")              \
+  _Pragma("GCC diagnostic ignored \"-Wuninitialized\"")
+#define SSVIS_WIDE_END _Pragma("GCC diagnostic pop") _Pragma("GCC pop_options")
+
+SSVIS_WIDE_BEGIN
+namespace ssvis::wide {
+
+// The first n (1..16) lanes of a register from or to memory: plain loads
+// and stores when n is 16, masked ones (which touch nothing past n) for a
+// row's or run's last partial vector. A masked store does not forward to
+// the loads that read it back soon after, so a masked store of every
+// vector slows its readers (the projection's scatter: 4.5 -> 6.0 ms).
+inline __mmask16 first(int n) { return __mmask16((1u << std::clamp(n, 0, 16)) - 1); }
+inline __m512 load_ps(const float* p, int n) {
+  return n >= 16 ? _mm512_loadu_ps(p) : _mm512_maskz_loadu_ps(first(n), p);
+}
+inline void store_ps(float* p, int n, __m512 v) {
+  if (n >= 16)
+    _mm512_storeu_ps(p, v);
+  else
+    _mm512_mask_storeu_ps(p, first(n), v);
+}
+inline __m512i load_epi32(const void* p, int n) {
+  return n >= 16 ? _mm512_loadu_si512(p) : _mm512_maskz_loadu_epi32(first(n), p);
+}
+inline void store_epi32(void* p, int n, __m512i v) {
+  if (n >= 16)
+    _mm512_storeu_si512(p, v);
+  else
+    _mm512_mask_storeu_epi32(p, first(n), v);
+}
+inline __m128i load_epi8(const void* p, int n) {
+  return n >= 16 ? _mm_loadu_si128(static_cast<const __m128i*>(p)) : _mm_maskz_loadu_epi8(first(n), p);
+}
+inline void store_epi8(void* p, int n, __m128i v) {
+  if (n >= 16)
+    _mm_storeu_si128(static_cast<__m128i*>(p), v);
+  else
+    _mm_mask_storeu_epi8(p, first(n), v);
+}
+
+}  // namespace ssvis::wide
+SSVIS_WIDE_END
+#endif  // SSVIS_WIDE
