@@ -936,6 +936,45 @@ TEST(Fill, BackgroundTestMatchesABruteForceOne) {
     }
 }
 
+// The albedo words gathered 16 at a time (AVX-512) against one at a time,
+// for colors and for intensities below, inside and above the mapped range
+// (and NaN), at an image size that does not divide by 16.
+TEST(Fill, WideAlbedoWordsAreTheSame) {
+  if (!wide_simd_supported()) GTEST_SKIP() << "this CPU or build has no AVX-512 path";
+  PointCloud c = random_cube(30000, -1, 1, 6, true);
+  std::mt19937 rng(2);
+  for (size_t i = 0; i < c.size(); ++i) {
+    c.colors.push_back(uint32_t(rng()) & 0xffffffu);
+    c.intensity.push_back(i % 97 == 0 ? NAN : float(rng() % 3000) - 1000.0f);
+  }
+  const Camera cam = look_at({0.2, -2.2, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, 131, 97);
+  PointImage img;
+  project(c, cam, img);
+  for (AlbedoSource source : {AlbedoSource::Color, AlbedoSource::Intensity}) {
+    PixelAlbedo narrow, wide;
+    {
+      const WideSimd mode(false);
+      pixel_albedo(c, img, source, 0.0f, 1000.0f, narrow);
+    }
+    {
+      const WideSimd mode(true);
+      pixel_albedo(c, img, source, 0.0f, 1000.0f, wide);
+    }
+    size_t points = 0, clamped = 0;
+    for (size_t i = 0; i < img.index.size(); ++i) {
+      if (img.index.data[i] == kNoPoint) continue;
+      ++points;
+      ASSERT_EQ(wide.word.data[i], narrow.word.data[i]) << "pixel " << i << ", source " << int(source);
+      const float g = std::bit_cast<float>(wide.word.data[i]);
+      clamped += source == AlbedoSource::Intensity && (g == 0.0f || g == 1.0f);
+    }
+    EXPECT_GT(points, 5000u);
+    if (source == AlbedoSource::Intensity) {
+      EXPECT_GT(clamped, points / 3);
+    }
+  }
+}
+
 // Level 1 of the pull and the level-0 pass 16 pixels at a time (AVX-512)
 // against pixel by pixel: every bit of depth, weight, color, the
 // background flags and the pull-push pyramid, for each

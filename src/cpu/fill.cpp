@@ -195,7 +195,7 @@ void pull1_row_wide(const uint8_t* code, const float* depth, WideAlbedo albedo, 
 // not all away from the borders (four parents inside level 1; the
 // background test's cells not on its top level's first or last row or
 // column): those go pixel by pixel.
-bool fill_group_wide(const Level0& c, int x0, int y, int fy) {
+[[gnu::always_inline]] inline bool fill_group_wide(const Level0& c, int x0, int y, int fy) {
   const int n = std::min(16, c.W - x0);
   const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
   if (x0 < 2 || qy < 0 || qy >= c.pw_height || ((x0 + n) >> 1) >= c.pw_width) return false;
@@ -290,6 +290,16 @@ bool fill_group_wide(const Level0& c, int x0, int y, int fy) {
     wide::store_ps(out + 16 * k, 3 * n - 16 * k, v);
   }
   return true;
+}
+
+// Row y of the level-0 pass: the groups of 16 that fill_group_wide takes,
+// `pixel(x, y)` for the others. A row a call: called once per group from
+// the AVX2 code, the wide code ran slower (see albedo_words_wide).
+template <class Pixel>
+void fill_row_wide(const Level0& c, int y, int fy, Pixel& pixel) {
+  for (int x0 = 0; x0 < c.W; x0 += 16)
+    if (!fill_group_wide(c, x0, y, fy))
+      for (int x = x0; x < std::min(c.W, x0 + 16); ++x) pixel(x, y);
 }
 
 SSVIS_WIDE_END
@@ -557,7 +567,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     oc[i] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
   };
 #if SSVIS_WIDE
-  Level0 l0{};  // for fill_group_wide
+  Level0 l0{};  // for fill_row_wide
   if (use_wide) {
     l0.W = W;
     l0.code = code;
@@ -587,9 +597,8 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     const uint8_t* n1 = nb1 ? nb1 + size_t(y >> 1) * size_t(nb1_width) : nullptr;
 #if SSVIS_WIDE
     if (use_wide) {
-      for (int x0 = 0; x0 < W; x0 += 16)
-        if (!fill_group_wide(l0, x0, y, fy))
-          for (int x = x0; x < std::min(W, x0 + 16); ++x) pixel(x, y, fy, n1);
+      auto one = [&](int x, int yy) { pixel(x, yy, fy, n1); };
+      fill_row_wide(l0, y, fy, one);
       continue;
     }
 #endif

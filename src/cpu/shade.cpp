@@ -17,6 +17,41 @@
 
 namespace ssvis {
 
+namespace {
+
+#if SSVIS_WIDE
+SSVIS_WIDE_BEGIN
+// pixel_albedo's words for the n pixels from `index`: the colors, or the
+// intensities mapped as there (std::clamp's comparisons, so the same bits),
+// gathered 16 at a time; 0 for pixels with no point (never read). The whole
+// loop in here: called once per 16 pixels from the AVX2 code, it ran at
+// half the speed.
+void albedo_words_wide(const uint32_t* index, int64_t n, const void* base, bool color, float imin, float iscale,
+                       uint32_t* word) {
+#pragma omp parallel for schedule(static)
+  for (int64_t i0 = 0; i0 < n; i0 += 16) {
+    const int m = int(std::min<int64_t>(16, n - i0));
+    const __m512i idx = wide::load_epi32(index + i0, m);
+    const __mmask16 has = _mm512_mask_cmpneq_epi32_mask(wide::first(m), idx, _mm512_set1_epi32(int32_t(kNoPoint)));
+    const __m512i v = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), has, idx, base, 4);
+    if (color) {
+      wide::store_epi32(word + i0, m, v);
+      continue;
+    }
+    const __m512 g =
+        _mm512_mul_ps(_mm512_sub_ps(_mm512_castsi512_ps(v), _mm512_set1_ps(imin)), _mm512_set1_ps(iscale));
+    const __m512 one = _mm512_set1_ps(1.0f);
+    __m512 c = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(one, g, _CMP_LT_OQ), g, one);  // 1 < g ? 1 : g
+    c = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(g, _mm512_setzero_ps(), _CMP_LT_OQ), c,
+                             _mm512_setzero_ps());  // g < 0 ? 0 : that
+    wide::store_epi32(word + i0, m, _mm512_maskz_mov_epi32(has, _mm512_castps_si512(c)));
+  }
+}
+SSVIS_WIDE_END
+#endif  // SSVIS_WIDE
+
+}  // namespace
+
 void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSource source,
                   float imin, float imax, Image<Vec3f>& out) {
   const int W = points.index.width, H = points.index.height;
@@ -49,6 +84,16 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
   const float iscale = imax > imin ? 1.0f / (imax - imin) : 0.0f;
   const uint32_t* index = points.index.data.data();
   uint32_t* word = out.word.data.data();
+#if SSVIS_WIDE
+  if (wide_simd()) {
+    // 16 pixels a gather instruction: twice as fast as one load a pixel
+    // (the fetches are cache misses; more of them in flight).
+    const void* base = source == AlbedoSource::Color ? static_cast<const void*>(cloud.colors.data())
+                                                     : static_cast<const void*>(cloud.intensity.data());
+    albedo_words_wide(index, n, base, source == AlbedoSource::Color, imin, iscale, word);
+    return;
+  }
+#endif
 #pragma omp parallel for schedule(static)
   for (int64_t i = 0; i < n; ++i) {
     const uint32_t idx = index[i];
