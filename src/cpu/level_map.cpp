@@ -47,8 +47,9 @@ SSVIS_WIDE_BEGIN
 // columns at a time: lane j keeps the minimum of its columns over the rows,
 // reduced once at the end (a minimum of the same values: the same float),
 // where the per-row loops reduce once a row.
-void cell_stats_wide(const PointImage& points, int x0, int x1, int y0, int y1, bool relative, float e_scale,
-                     float e_fixed, float& zmin_out, float& e_out, uint32_t& count_out) {
+[[gnu::always_inline]] inline void cell_stats_wide(const PointImage& points, int x0, int x1, int y0, int y1,
+                                                   bool relative, float e_scale, float e_fixed, float& zmin_out,
+                                                   uint32_t& count_out) {
   const int W = points.depth.width;
   const __m512 inf = _mm512_set1_ps(INFINITY);
   const __m512i none = _mm512_set1_epi32(int32_t(kNoPoint));
@@ -66,7 +67,6 @@ void cell_stats_wide(const PointImage& points, int x0, int x1, int y0, int y1, b
   zmin_out = z;
   if (z == INFINITY) return;
   const float e = relative ? e_scale * z : e_fixed;
-  e_out = e;
   const __m512 vz = _mm512_set1_ps(z), ve = _mm512_set1_ps(e);
   uint32_t count = 0;
   for (int y = y0; y < y1; ++y)
@@ -78,6 +78,22 @@ void cell_stats_wide(const PointImage& points, int x0, int x1, int y0, int y1, b
       count += uint32_t(std::popcount(unsigned(_mm512_mask_cmp_ps_mask(has, d, ve, _CMP_LT_OQ))));
     }
   count_out = count;
+}
+
+// The cells of grid row cy (c x c pixels): done(cx, zmin, count) for each
+// cell with a point. A row of cells a call: called once per cell from the
+// AVX2 code, the wide code ran slower.
+template <class Done>
+void cell_row_wide(const PointImage& points, int c, int cy, bool relative, float e_scale, float e_fixed,
+                   Done& done) {
+  const int W = points.depth.width, H = points.depth.height;
+  const int y0 = cy * c, y1 = std::min(H, y0 + c);
+  for (int cx = 0, x0 = 0; x0 < W; ++cx, x0 += c) {
+    float zmin = INFINITY;
+    uint32_t count = 0;
+    cell_stats_wide(points, x0, std::min(W, x0 + c), y0, y1, relative, e_scale, e_fixed, zmin, count);
+    if (zmin < INFINITY) done(cx, zmin, count);
+  }
 }
 
 SSVIS_WIDE_END
@@ -181,18 +197,26 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
 #pragma omp parallel for schedule(static)
   for (int cy = 0; cy < gh; ++cy) {
     const int y0 = cy * c, y1 = std::min(H, y0 + c);
+    // A cell with a point: its nearest depth and count of front points.
+    auto done = [&](int cx, float zmin, uint32_t count) {
+      const int x0 = cx * c, x1 = std::min(W, x0 + c);
+      const float sigma = float(count) / float((x1 - x0) * (y1 - y0));
+      g.zmin.at(cx, cy) = zmin;
+      g.front_count.at(cx, cy) = count;
+      g.sigma.at(cx, cy) = sigma;
+      // count >= 1 (the nearest point itself), so sigma > 0.
+      g.raw_level.at(cx, cy) = int8_t(level_from_side(o.p / std::sqrt(double(sigma)), o.max_level));
+    };
+#if SSVIS_WIDE
+    if (wide) {
+      cell_row_wide(points, c, cy, relative, e_scale, e_fixed, done);
+      continue;
+    }
+#endif
     for (int cx = 0; cx < gw; ++cx) {
       const int x0 = cx * c, x1 = std::min(W, x0 + c);
-      float zmin = inf, e = e_fixed;
-      uint32_t count = 0;
-#if SSVIS_WIDE
-      if (wide) {
-        cell_stats_wide(points, x0, x1, y0, y1, relative, e_scale, e_fixed, zmin, e, count);
-        if (zmin == inf) continue;  // empty cell: no level
-      } else
-#endif
-      {
       // Branch-free rows (empty pixels count as +inf), so they vectorize.
+      float zmin = inf;
       for (int y = y0; y < y1; ++y) {
         const uint32_t* index = &points.index.at(0, y);
         const float* depth = &points.depth.at(0, y);
@@ -202,19 +226,14 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
         }
       }
       if (zmin == inf) continue;  // empty cell: no level
-      e = relative ? e_scale * zmin : e_fixed;
+      const float e = relative ? e_scale * zmin : e_fixed;
+      uint32_t count = 0;
       for (int y = y0; y < y1; ++y) {
         const uint32_t* index = &points.index.at(0, y);
         const float* depth = &points.depth.at(0, y);
         for (int x = x0; x < x1; ++x) count += (index[x] != kNoPoint) & (depth[x] - zmin < e);
       }
-      }
-      const float sigma = float(count) / float((x1 - x0) * (y1 - y0));
-      g.zmin.at(cx, cy) = zmin;
-      g.front_count.at(cx, cy) = count;
-      g.sigma.at(cx, cy) = sigma;
-      // count >= 1 (the nearest point itself), so sigma > 0.
-      g.raw_level.at(cx, cy) = int8_t(level_from_side(o.p / std::sqrt(double(sigma)), o.max_level));
+      done(cx, zmin, count);
     }
   }
   if (o.median)
