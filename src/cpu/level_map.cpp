@@ -124,16 +124,21 @@ std::array<float, kMaxLevels> density_level_bounds(double p, int max_level) {
 
 void level_map_fixed(const PointImage& points, int level, LevelMap& out) {
   const int W = points.depth.width, H = points.depth.height;
-  out.level.resize(W, H, 0);
+  out.level.reshape(W, H);  // every pixel written below
   const uint8_t l = uint8_t(std::clamp(level, 0, 255));
-  for (size_t i = 0; i < out.level.size(); ++i)
-    if (points.index.data[i] != kNoPoint) out.level.data[i] = l;
+  // Raw pointers: through the images, the byte stores (which may alias any
+  // memory) would reload the buffers' addresses every pixel.
+  const uint32_t* index = points.index.data.data();
+  uint8_t* levels = out.level.data.data();
+  const size_t n = out.level.size();
+#pragma omp parallel for simd schedule(static)
+  for (size_t i = 0; i < n; ++i) levels[i] = index[i] != kNoPoint ? l : uint8_t(0);
 }
 
 void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, double p,
                      int max_level, LevelMap& out) {
   const int W = points.depth.width, H = points.depth.height;
-  out.level.resize(W, H, 0);
+  out.level.reshape(W, H);  // every pixel written below
   const int k = std::min(3, pyramid.levels() - 1);
   const Image<float>& zs = pyramid.z[size_t(k)];
   // level_from_side(p / z) as comparisons with the bounds (no log per pixel).
@@ -141,13 +146,15 @@ void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, doub
   const int nl = std::min(max_level, kMaxLevels);
 #pragma omp parallel for schedule(static)
   for (int y = 0; y < H; ++y) {
-    for (int x = 0; x < W; ++x) {
-      const size_t i = size_t(y) * size_t(W) + size_t(x);
-      if (points.index.data[i] == kNoPoint) continue;
-      const float z = zs.at(x >> k, y >> k);  // finite: this pixel is in the block
-      int l = 0;
-      for (int j = 0; j < nl; ++j) l += z <= bound[size_t(j)];
-      out.level.data[i] = uint8_t(l);
+    // Raw row pointers (see level_map_fixed); the level of each block of
+    // 2^k pixels once.
+    const uint32_t* index = &points.index.at(0, y);
+    const float* z = &zs.at(0, y >> k);
+    uint8_t* level = &out.level.at(0, y);
+    for (int bx = 0, x0 = 0; x0 < W; ++bx, x0 += 1 << k) {
+      int l = 0;  // z finite for a block with a point; only those are read
+      for (int j = 0; j < nl; ++j) l += z[bx] <= bound[size_t(j)];
+      for (int x = x0; x < std::min(W, x0 + (1 << k)); ++x) level[x] = index[x] != kNoPoint ? uint8_t(l) : uint8_t(0);
     }
   }
 }
