@@ -384,11 +384,18 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       Image<uint8_t>& p = s.occupied[size_t(k)];
       p.reshape((c.width + 1) / 2, (c.height + 1) / 2);
 #pragma omp parallel for schedule(static)
-      for (int y = 0; y < p.height; ++y)
-        for (int x = 0; x < p.width; ++x) {
-          const int x1 = std::min(2 * x + 1, c.width - 1), y1 = std::min(2 * y + 1, c.height - 1);
-          p.at(x, y) = (c.at(2 * x, 2 * y) | c.at(x1, 2 * y) | c.at(2 * x, y1) | c.at(x1, y1)) != 0;
+      for (int y = 0; y < p.height; ++y) {
+        // Row pointers: through the images, each byte store (which may
+        // alias any memory) would reload their addresses.
+        const uint8_t* r0 = &c.at(0, 2 * y);
+        const uint8_t* r1 = &c.at(0, std::min(2 * y + 1, c.height - 1));
+        uint8_t* out_row = &p.at(0, y);
+        const int pw = p.width, last = c.width - 1;
+        for (int x = 0; x < pw; ++x) {
+          const int x1 = std::min(2 * x + 1, last);
+          out_row[x] = (r0[2 * x] | r0[x1] | r1[2 * x] | r1[x1]) != 0;
         }
+      }
     }
     for (int k = 0; k <= top; ++k) {
       const Image<uint8_t>& o = k == 0 ? mask.code : s.occupied[size_t(k)];
@@ -432,8 +439,12 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       Image<uint8_t>& nb = s.neighbours[size_t(k)];
       const Image<uint8_t>& up = s.neighbours[size_t(k + 1)];
 #pragma omp parallel for schedule(static)
-      for (int y = 0; y < nb.height; ++y)
-        for (int x = 0; x < nb.width; ++x) nb.at(x, y) |= up.at(x >> 1, y >> 1);
+      for (int y = 0; y < nb.height; ++y) {
+        uint8_t* row = &nb.at(0, y);  // row pointers, as above
+        const uint8_t* above = &up.at(0, y >> 1);
+        const int w = nb.width;
+        for (int x = 0; x < w; ++x) row[x] |= above[x >> 1];
+      }
     }
     // The decision for each closed byte, per border case (bit 0 left, 1
     // right, 2 top, 3 bottom cell on the top level): sectors whose cell on
