@@ -1197,6 +1197,44 @@ TEST(Renderer, SameFrameForOneAndTwoThreads) {
   }
 }
 
+// Whole frames with the 16-lane paths and without, at sizes smaller than,
+// equal to and just past one vector, for every method and albedo source
+// (gray clouds take eye-dome lighting): the same color, depth and mask.
+TEST(Renderer, WidePathsGiveTheSameFrames) {
+  if (!wide_simd_supported()) GTEST_SKIP() << "this CPU or build has no AVX-512 path";
+  PointCloud c = random_cube(20000, -1, 1, 4, true);
+  std::mt19937 rng(1);
+  PointCloud colored = c, gray = c;
+  for (size_t i = 0; i < c.size(); ++i) {
+    colored.colors.push_back(uint32_t(rng()) & 0xffffffu);
+    c.intensity.push_back(float(rng() % 500));
+  }
+  for (const PointCloud* cloud : {&c, &colored, &gray}) {
+    Renderer r(*cloud);
+    for (const auto& [w, h] : std::vector<std::pair<int, int>>{{1, 1}, {3, 2}, {15, 7}, {16, 16}, {17, 9}, {33, 40}, {100, 61}}) {
+      const Camera cam = look_at({0.3, -2.5, 0.4}, {0, 0, 0}, {0, 0, 1}, 60, w, h);
+      for (Method m : {Method::None, Method::Fixed, Method::Depth, Method::Density}) {
+        SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h) + " " + method_name(m) +
+                     (cloud->has_color() ? ", color" : cloud->has_intensity() ? ", intensity" : ", gray"));
+        RenderOptions o;
+        o.method = m;
+        Frame a, b;
+        {
+          const WideSimd narrow(false);
+          a = r.render(cam, o);
+        }
+        {
+          const WideSimd wide(true);
+          b = r.render(cam, o);
+        }
+        EXPECT_EQ(a.color.data, b.color.data);
+        EXPECT_EQ(a.depth.data, b.depth.data);
+        EXPECT_EQ(a.mask.data, b.mask.data);
+      }
+    }
+  }
+}
+
 TEST(Renderer, RejectsBadOptions) {
   PointCloud c;
   c.positions = {{0, 0, 1}};
