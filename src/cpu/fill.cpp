@@ -189,6 +189,99 @@ void pull1_row_wide(const uint8_t* code, const float* depth, WideAlbedo albedo, 
   }
 }
 
+// Levels above 1 of the pull, and the push, 4 texels a register: a texel's
+// r g b z in each 128-bit lane, its weight broadcast there. The per-texel
+// loops' operations in their order, so the same bits.
+
+// Pull: row y of the level above the cw x ch level (weights cwt, values
+// cvt); children past the right or bottom edge load as weight 0.
+void pull_row_wide(const float* cwt, const float* cvt, int cw, int ch, int y, float* pw, float* pv) {
+  const int w = (cw + 1) / 2;
+  const __m512i even = _mm512_setr_epi32(0, 0, 0, 0, 2, 2, 2, 2, 4, 4, 4, 4, 6, 6, 6, 6);
+  const __m512i odd = _mm512_add_epi32(even, _mm512_set1_epi32(1));
+  const __m512i lane0 = _mm512_setr_epi32(0, 4, 8, 12, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0);
+  const __m512 zero = _mm512_setzero_ps(), one = _mm512_set1_ps(1.0f);
+  for (int x0 = 0; x0 < w; x0 += 4) {
+    const int n = std::min(4, w - x0), children = std::min(8, cw - 2 * x0);
+    __m512 acc = zero, sw = zero;
+    for (int dy = 0; dy < 2 && 2 * y + dy < ch; ++dy) {
+      const size_t i = size_t(2 * y + dy) * size_t(cw) + size_t(2 * x0);
+      const __m512 wt = wide::load_ps(cwt + i, children);
+      const __m512 a = wide::load_ps(cvt + 4 * i, 4 * children), b = wide::load_ps(cvt + 4 * i + 16, 4 * children - 16);
+      for (int dx = 0; dx < 2; ++dx) {
+        const __m512 wc = _mm512_permutexvar_ps(dx == 0 ? even : odd, wt);
+        const __m512 v = dx == 0 ? _mm512_shuffle_f32x4(a, b, 0x88) : _mm512_shuffle_f32x4(a, b, 0xdd);
+        const __mmask16 pos = _mm512_cmp_ps_mask(wc, zero, _CMP_GT_OQ);  // wc <= 0 adds nothing
+        acc = _mm512_mask_add_ps(acc, pos, acc, _mm512_mul_ps(wc, v));
+        sw = _mm512_mask_add_ps(sw, pos, sw, wc);
+      }
+    }
+    acc = _mm512_mask_div_ps(acc, _mm512_cmp_ps_mask(sw, zero, _CMP_GT_OQ), acc, sw);
+    const size_t j = size_t(y) * size_t(w) + size_t(x0);
+    wide::store_ps(pv + 4 * j, 4 * n, acc);
+    const __m128 weights = _mm512_castps512_ps128(_mm512_permutexvar_ps(lane0, _mm512_min_ps(sw, one)));
+    if (n == 4)
+      _mm_storeu_ps(pw + j, weights);
+    else
+      _mm_mask_storeu_ps(pw + j, __mmask8((1u << n) - 1), weights);
+  }
+}
+
+// Push: row y of level k (weights cwt, values cvt, w texels wide) from its
+// parents on level k + 1 (pww x pwh). Groups of 4 texels whose four parents
+// all lie inside (sb = 1) go 4 at a time, the others through texel(x, y).
+template <class Texel>
+void push_row_wide(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, float* cvt, int w, int y,
+                   Texel& texel) {
+  const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
+  const bool rows_inside = qy >= 0 && qy < pwh;
+  // Texel t of 4 (x0 even): parents px = x0 / 2 + (t >> 1), qx = px -+ 1;
+  // relative to x0 / 2 - 1, columns 1 1 2 2 and 0 2 1 3.
+  const __m512i wpx = _mm512_setr_epi32(1, 1, 1, 1, 1, 1, 1, 1, 2, 2, 2, 2, 2, 2, 2, 2);
+  const __m512i wqx = _mm512_setr_epi32(0, 0, 0, 0, 2, 2, 2, 2, 1, 1, 1, 1, 3, 3, 3, 3);
+  const __m512i own = _mm512_setr_epi32(0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3);
+  const __m512i lane0 = _mm512_setr_epi32(0, 4, 8, 12, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0);
+  const __m512 zero = _mm512_setzero_ps(), one = _mm512_set1_ps(1.0f);
+  for (int x0 = 0; x0 < w; x0 += 4) {
+    const int n = std::min(4, w - x0), base = (x0 >> 1) - 1, last = (x0 + n) >> 1;  // parent columns
+    if (!rows_inside || base < 0 || last >= pww) {
+      for (int x = x0; x < x0 + n; ++x) texel(x, y);
+      continue;
+    }
+    const int cols = last - base + 1;
+    __m512 swb = zero, acc = zero;
+    const float bw[2][2] = {{0.5625f, 0.1875f}, {0.1875f, 0.0625f}};  // 0.75 and 0.25, multiplied
+    for (int j = 0; j < 2; ++j) {
+      const size_t r = size_t(j == 0 ? py : qy) * size_t(pww) + size_t(base);
+      const __m512 wrow = wide::load_ps(pwt + r, cols), vrow = wide::load_ps(pvt + 4 * r, 4 * cols);
+      for (int i = 0; i < 2; ++i) {
+        const __m512 wp = _mm512_permutexvar_ps(i == 0 ? wpx : wqx, wrow);
+        const __m512 v = i == 0 ? _mm512_shuffle_f32x4(vrow, vrow, 0xa5) : _mm512_shuffle_f32x4(vrow, vrow, 0xd8);
+        const __m512 bwp = _mm512_mul_ps(_mm512_set1_ps(bw[j][i]), wp);
+        const __mmask16 pos = _mm512_cmp_ps_mask(wp, zero, _CMP_GT_OQ);  // wp <= 0 adds nothing
+        acc = _mm512_mask_add_ps(acc, pos, acc, _mm512_mul_ps(bwp, v));
+        swb = _mm512_mask_add_ps(swb, pos, swb, bwp);
+      }
+    }
+    const size_t k = size_t(y) * size_t(w) + size_t(x0);
+    const __m512 w0 = _mm512_permutexvar_ps(own, wide::load_ps(cwt + k, n));
+    const __m512 v = wide::load_ps(cvt + 4 * k, 4 * n);
+    const __mmask16 update = _mm512_cmp_ps_mask(w0, one, _CMP_LT_OQ) & _mm512_cmp_ps_mask(swb, zero, _CMP_GT_OQ);
+    const __m512 sb = one;  // all four parents inside
+    const __m512 rest = _mm512_sub_ps(one, w0);
+    const __m512 total = _mm512_add_ps(w0, _mm512_mul_ps(rest, _mm512_div_ps(swb, sb)));
+    const __m512 pushed = _mm512_div_ps(
+        _mm512_add_ps(_mm512_mul_ps(w0, v), _mm512_div_ps(_mm512_mul_ps(rest, acc), sb)), total);
+    wide::store_ps(cvt + 4 * k, 4 * n, _mm512_mask_blend_ps(update, v, pushed));
+    const __m128 weights =
+        _mm512_castps512_ps128(_mm512_permutexvar_ps(lane0, _mm512_mask_blend_ps(update, w0, total)));
+    if (n == 4)
+      _mm_storeu_ps(cwt + k, weights);
+    else
+      _mm_mask_storeu_ps(cwt + k, __mmask8((1u << n) - 1), weights);
+  }
+}
+
 // The level-0 pass for the 16 pixels of row y from x0 (a multiple of 16),
 // one per lane, with the per-pixel path's operations in the same order, so
 // the same bits. False, with nothing written, for a group whose pixels are
@@ -346,9 +439,25 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       acc[0] += c.x, acc[1] += c.y, acc[2] += c.z, acc[3] += depth[i];
       sw += 1.0f;
     });
+#if SSVIS_WIDE
+  const bool wide_levels = wide_simd();  // the levels above 1, 4 texels a register
+#endif
   for (int k = 2; k < levels; ++k) {
     const Image<float>& cw = s.w[size_t(k - 1)];
     const Image<V4>& cv = s.v[size_t(k - 1)];
+#if SSVIS_WIDE
+    if (wide_levels) {
+      Image<float>& pw = s.w[size_t(k)];
+      Image<V4>& pv = s.v[size_t(k)];
+      pw.reshape((cw.width + 1) / 2, (cw.height + 1) / 2);
+      pv.reshape(pw.width, pw.height);
+#pragma omp parallel for schedule(static)
+      for (int y = 0; y < pw.height; ++y)
+        pull_row_wide(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+                      pv.data.data()->data());
+      continue;
+    }
+#endif
     pull_level(cw.width, cw.height, s.w[size_t(k)], s.v[size_t(k)],
                [&](int xx, int yy, V4& acc, float& sw) {
                  const float wc = cw.at(xx, yy);
@@ -471,22 +580,31 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     const Image<V4>& pv = s.v[size_t(k + 1)];
     Image<float>& cw = s.w[size_t(k)];
     Image<V4>& cv = s.v[size_t(k)];
+    auto texel = [&](int x, int y) {
+      const float w0 = cw.at(x, y);
+      if (w0 >= 1.0f) return;
+      const Up u = gather_parents(pw, pv, x, y);
+      const float sb = u.sb, swb = u.swb;
+      const V4& acc = u.acc;
+      if (!(swb > 0)) return;
+      const float wup = swb / sb;  // parents' weight, 0..1
+      const float a = (1.0f - w0) * wup;
+      const float total = w0 + a;
+      V4& v = cv.at(x, y);
+      for (int ch = 0; ch < 4; ++ch) v[ch] = (w0 * v[ch] + (1.0f - w0) * acc[ch] / sb) / total;
+      cw.at(x, y) = total;
+    };
 #pragma omp parallel for schedule(static)
-    for (int y = 0; y < cw.height; ++y)
-      for (int x = 0; x < cw.width; ++x) {
-        const float w0 = cw.at(x, y);
-        if (w0 >= 1.0f) continue;
-        const Up u = gather_parents(pw, pv, x, y);
-        const float sb = u.sb, swb = u.swb;
-        const V4& acc = u.acc;
-        if (!(swb > 0)) continue;
-        const float wup = swb / sb;  // parents' weight, 0..1
-        const float a = (1.0f - w0) * wup;
-        const float total = w0 + a;
-        V4& v = cv.at(x, y);
-        for (int ch = 0; ch < 4; ++ch) v[ch] = (w0 * v[ch] + (1.0f - w0) * acc[ch] / sb) / total;
-        cw.at(x, y) = total;
+    for (int y = 0; y < cw.height; ++y) {
+#if SSVIS_WIDE
+      if (wide_levels) {
+        push_row_wide(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+                      cv.data.data()->data(), cw.width, y, texel);
+        continue;
       }
+#endif
+      for (int x = 0; x < cw.width; ++x) texel(x, y);
+    }
   }
 
   // Level 0: kept pixels keep their point (weight 1); the others take the
