@@ -653,6 +653,26 @@ OcclusionMask occlude_at_level(const PointCloud& c, const Camera& cam, int level
 
 }  // namespace
 
+TEST(Occlusion, KeepAllKeepsExactlyThePixelsWithAPoint) {
+  const PointCloud c = random_cube(3000, -1, 1, 8, false);
+  const Camera cam = look_at({0.2, -3.0, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, 67, 45);
+  PointImage img;
+  project(c, cam, img);
+  OcclusionMask m;
+  m.code.resize(67, 45, kMaskRemoved);  // stale codes from an earlier frame
+  keep_all(img, m);
+  size_t points = 0;
+  for (size_t i = 0; i < img.index.size(); ++i) {
+    const bool has = img.index.data[i] != kNoPoint;
+    points += has;
+    ASSERT_EQ(m.code.data[i], has ? kMaskKept : kMaskEmpty) << "pixel " << i;
+  }
+  EXPECT_EQ(m.kept, points);
+  EXPECT_EQ(m.removed, 0u);
+  EXPECT_GT(points, 500u);
+  EXPECT_LT(points, img.index.size() / 2);
+}
+
 TEST(Occlusion, BackgroundIsNotTested) {
   PointCloud c;
   const Camera cam = axis_camera(32, 32, 32);

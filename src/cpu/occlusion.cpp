@@ -312,10 +312,19 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
 }
 
 void keep_all(const PointImage& points, OcclusionMask& out) {
-  out.code.resize(points.index.width, points.index.height, kMaskEmpty);
+  out.code.reshape(points.index.width, points.index.height);  // every pixel written below
+  // Raw pointers: through the images, the byte stores (which may alias any
+  // memory) would reload the buffers' addresses every pixel.
+  const uint32_t* index = points.index.data.data();
+  uint8_t* code = out.code.data.data();
+  const int64_t n = int64_t(out.code.size());
   size_t kept = 0;
-  for (size_t i = 0; i < out.code.size(); ++i)
-    if (points.index.data[i] != kNoPoint) out.code.data[i] = kMaskKept, ++kept;
+#pragma omp parallel for simd schedule(static) reduction(+ : kept)
+  for (int64_t i = 0; i < n; ++i) {
+    const bool has = index[i] != kNoPoint;
+    code[i] = has ? kMaskKept : kMaskEmpty;
+    kept += has;
+  }
   out.removed = 0;
   out.kept = kept;
 }
