@@ -297,12 +297,13 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
       continue;
     }
 #endif
+    const float* z = &z0.at(0, y);
+    uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address
     for (int x = 0; x < W; ++x) {
-      const size_t i = size_t(y) * size_t(W) + size_t(x);
-      if (!(z0.data[i] < INFINITY)) continue;  // background: not tested
+      if (!(z[x] < INFINITY)) continue;  // background: not tested
       // Branch-free: whether a point is occluded is hard to predict.
       const bool occluded = occluded_at(t, x, y);
-      out.code.data[i] = occluded ? kMaskRemoved : kMaskKept;
+      code[x] = occluded ? kMaskRemoved : kMaskKept;
       removed += size_t(occluded);
       kept += size_t(!occluded);
     }
