@@ -580,19 +580,26 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     const Image<V4>& pv = s.v[size_t(k + 1)];
     Image<float>& cw = s.w[size_t(k)];
     Image<V4>& cv = s.v[size_t(k)];
-    auto texel = [&](int x, int y) {
-      const float w0 = cw.at(x, y);
+    // By value, and a copy for the texel-by-texel loop (see pixel below).
+    const Image<float>* const parent_w = &pw;
+    const Image<V4>* const parent_v = &pv;
+    float* const wd = cw.data.data();
+    V4* const vd = cv.data.data();
+    const int cww = cw.width;
+    auto texel = [=](int x, int y) {
+      const size_t i = size_t(y) * size_t(cww) + size_t(x);
+      const float w0 = wd[i];
       if (w0 >= 1.0f) return;
-      const Up u = gather_parents(pw, pv, x, y);
+      const Up u = gather_parents(*parent_w, *parent_v, x, y);
       const float sb = u.sb, swb = u.swb;
       const V4& acc = u.acc;
       if (!(swb > 0)) return;
       const float wup = swb / sb;  // parents' weight, 0..1
       const float a = (1.0f - w0) * wup;
       const float total = w0 + a;
-      V4& v = cv.at(x, y);
+      V4& v = vd[i];
       for (int ch = 0; ch < 4; ++ch) v[ch] = (w0 * v[ch] + (1.0f - w0) * acc[ch] / sb) / total;
-      cw.at(x, y) = total;
+      wd[i] = total;
     };
 #pragma omp parallel for schedule(static)
     for (int y = 0; y < cw.height; ++y) {
@@ -603,7 +610,8 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
         continue;
       }
 #endif
-      for (int x = 0; x < cw.width; ++x) texel(x, y);
+      auto one_texel = texel;
+      for (int x = 0; x < cww; ++x) one_texel(x, y);
     }
   }
 
@@ -624,7 +632,11 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   uint8_t* const obg = s.background.data.data();
   // One pixel, anywhere (fy: the row's border bits for the background
   // test; n1: its row of level 1's closed sectors).
-  auto pixel = [&](int x, int y, int fy, const uint8_t* n1) {
+  // Captured by value (decide by a pointer), and the pixel-by-pixel loop
+  // below calls a copy that nothing else sees: by reference, every byte
+  // store made the compiler reload the captured values (4.5 against 3.8 ms).
+  const uint8_t(*const decided)[256] = decide;
+  auto pixel = [=](int x, int y, int fy, const uint8_t* n1) {
     const size_t i = size_t(y) * size_t(W) + size_t(x);
     if (code[i] == kMaskKept) {
       ow[i] = 1.0f;
@@ -642,7 +654,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       const int tx = x >> top;
       const int f = fy | (tx == 0 ? 1 : 0) | (tx == top_w - 1 ? 2 : 0);
       const unsigned closed = nb0[i] | (n1 ? n1[x >> 1] : 0u);
-      background = decide[f][closed];
+      background = decided[f][closed];
     }
     obg[i] = background;
     if (!has_parent || background) return;
@@ -731,7 +743,8 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       continue;
     }
 #endif
-    for (int x = 0; x < W; ++x) pixel(x, y, fy, n1);
+    auto one_pixel = pixel;
+    for (int x = 0; x < W; ++x) one_pixel(x, y, fy, n1);
   }
 }
 

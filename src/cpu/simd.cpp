@@ -1,5 +1,7 @@
 // Which SIMD width the image stages use (see stages.hpp).
 #include <atomic>
+#include <cstdlib>
+#include <cstring>
 
 #include "ssvis/stages.hpp"
 #include "wide.hpp"
@@ -19,7 +21,15 @@ bool wide_simd_supported() {
 #endif
 }
 void allow_wide_simd(bool allowed) { g_wide_allowed = allowed; }
-bool wide_simd() { return g_wide_allowed && wide_simd_supported(); }
+bool wide_simd() {
+  // SSVIS_SIMD=avx2 in the environment turns the wide paths off for the
+  // whole run (to compare, or to rule them out).
+  static const bool env_off = [] {
+    const char* e = std::getenv("SSVIS_SIMD");
+    return e && std::strcmp(e, "avx2") == 0;
+  }();
+  return g_wide_allowed && !env_off && wide_simd_supported();
+}
 
 const char* simd_name() {
   if (wide_simd()) return "AVX-512";
