@@ -32,9 +32,10 @@ namespace ssvis {
 // and level-0 pass, and shading without lighting run 16 pixels of a row at
 // a time in AVX-512 lanes where the CPU has AVX-512 F, BW, VL and DQ
 // (detected at run time, in a build with AVX2), and one pixel at a time (or
-// 8 in AVX2) otherwise; both give the same bits. wide_simd() says which
-// runs now; allow_wide_simd(false), or SSVIS_SIMD=avx2 in the environment,
-// forces the narrow paths (for tests and benchmarks; process-wide).
+// 8 in AVX2) otherwise; both give the same bits. wide_simd_supported() is
+// false without such a CPU or with SSVIS_SIMD=avx2 in the environment;
+// wide_simd() says which paths run now; allow_wide_simd(false) forces the
+// narrow ones (for tests and benchmarks; process-wide).
 bool wide_simd_supported();
 bool wide_simd();
 void allow_wide_simd(bool allowed);

@@ -13,23 +13,21 @@ std::atomic<bool> g_wide_allowed{true};
 
 bool wide_simd_supported() {
 #if SSVIS_WIDE
-  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
-                          __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq");
+  // SSVIS_SIMD=avx2 in the environment rules the wide paths out for the
+  // whole run (to compare, or to rule them out).
+  static const bool has = [] {
+    const char* e = std::getenv("SSVIS_SIMD");
+    if (e && std::strcmp(e, "avx2") == 0) return false;
+    return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+           __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq");
+  }();
   return has;
 #else
   return false;
 #endif
 }
 void allow_wide_simd(bool allowed) { g_wide_allowed = allowed; }
-bool wide_simd() {
-  // SSVIS_SIMD=avx2 in the environment turns the wide paths off for the
-  // whole run (to compare, or to rule them out).
-  static const bool env_off = [] {
-    const char* e = std::getenv("SSVIS_SIMD");
-    return e && std::strcmp(e, "avx2") == 0;
-  }();
-  return g_wide_allowed && !env_off && wide_simd_supported();
-}
+bool wide_simd() { return g_wide_allowed && wide_simd_supported(); }
 
 const char* simd_name() {
   if (wide_simd()) return "AVX-512";
