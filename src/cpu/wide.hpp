@@ -35,15 +35,6 @@ namespace ssvis::wide {
 // the loads that read it back soon after, so a masked store of every
 // vector slows its readers (the projection's scatter: 4.5 -> 6.0 ms).
 inline __mmask16 first(int n) { return __mmask16((1u << std::clamp(n, 0, 16)) - 1); }
-inline __m512 load_ps(const float* p, int n) {
-  return n >= 16 ? _mm512_loadu_ps(p) : _mm512_maskz_loadu_ps(first(n), p);
-}
-inline void store_ps(float* p, int n, __m512 v) {
-  if (n >= 16)
-    _mm512_storeu_ps(p, v);
-  else
-    _mm512_mask_storeu_ps(p, first(n), v);
-}
 inline __m512i load_epi32(const void* p, int n) {
   return n >= 16 ? _mm512_loadu_si512(p) : _mm512_maskz_loadu_epi32(first(n), p);
 }
@@ -53,6 +44,8 @@ inline void store_epi32(void* p, int n, __m512i v) {
   else
     _mm512_mask_storeu_epi32(p, first(n), v);
 }
+inline __m512 load_ps(const float* p, int n) { return _mm512_castsi512_ps(load_epi32(p, n)); }
+inline void store_ps(float* p, int n, __m512 v) { store_epi32(p, n, _mm512_castps_si512(v)); }
 inline __m128i load_epi8(const void* p, int n) {
   return n >= 16 ? _mm_loadu_si128(static_cast<const __m128i*>(p)) : _mm_maskz_loadu_epi8(first(n), p);
 }
