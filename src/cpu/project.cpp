@@ -33,6 +33,10 @@ Vec3f corner_in_camera(const std::array<float, 6>& b, int c, const ViewTransform
 #if SSVIS_WIDE
 SSVIS_WIDE_BEGIN
 
+// Lane j of a vector sends a culled point to dummy slot j, as the narrow
+// loop's j % kDummySlots (vectors start at multiples of 16).
+static_assert(kDummySlots == 16);
+
 // The constants of one thread's chunk pass (see project()).
 struct ChunkPass {
   float R[9], t[3];
