@@ -30,8 +30,8 @@ namespace ssvis {
 
 // The projection's first pass, the density grid, the occlusion test, the
 // fill (albedo gather, pull, push, level-0 pass) and shading without
-// lighting run 16 points or pixels at a time in AVX-512 lanes (the pull's
-// and push's upper levels 4 texels a register) where the CPU has AVX-512 F,
+// lighting run 16 points or pixels at a time in AVX-512 lanes (the push and
+// the pull above level 1: 4 texels a register) where the CPU has AVX-512 F,
 // BW, VL and DQ (detected at run time, in a build with AVX2), and one or 8
 // (AVX2) at a time otherwise; both give the same bits. wide_simd_supported() is
 // false without such a CPU or with SSVIS_SIMD=avx2 in the environment;
