@@ -151,6 +151,16 @@ struct Test {
   return sum < t.thr8;
 }
 
+// Tests pixel (x, y) (not background) and writes its code (branch-free:
+// whether a point is occluded is hard to predict) and counts.
+[[gnu::always_inline]] inline void test_pixel(const Test& t, int x, int y, uint8_t& code, size_t& removed,
+                                              size_t& kept) {
+  const bool occluded = occluded_at(t, x, y);
+  code = occluded ? kMaskRemoved : kMaskKept;
+  removed += size_t(occluded);
+  kept += size_t(!occluded);
+}
+
 #if SSVIS_WIDE
 // Sixteen pixels of a row at a time, one per AVX-512 lane, one sector at a
 // time: the per-pixel test above does 8 sectors in a vector but then spends
@@ -189,13 +199,8 @@ void occlusion_row_wide(const Test& t, int y, Image<uint8_t>& code, size_t& remo
       interior = cy >= 1 && cy + 1 < zk.height && (x0 >> k) >= 1 && ((x0 + n - 1) >> k) + 1 < zk.width;
     }
     if (!interior) {
-      for (int j = 0; j < n; ++j) {
-        if (!((tested >> j) & 1)) continue;
-        const bool occluded = occluded_at(t, x0 + j, y);
-        code.data[i0 + size_t(j)] = occluded ? kMaskRemoved : kMaskKept;
-        removed += size_t(occluded);
-        kept += size_t(!occluded);
-      }
+      for (int j = 0; j < n; ++j)
+        if ((tested >> j) & 1) test_pixel(t, x0 + j, y, code.data[i0 + size_t(j)], removed, kept);
       continue;
     }
     // Each lane's point and direction toward the eye.
@@ -299,14 +304,8 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
 #endif
     const float* z = &z0.at(0, y);
     uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address
-    for (int x = 0; x < W; ++x) {
-      if (!(z[x] < INFINITY)) continue;  // background: not tested
-      // Branch-free: whether a point is occluded is hard to predict.
-      const bool occluded = occluded_at(t, x, y);
-      code[x] = occluded ? kMaskRemoved : kMaskKept;
-      removed += size_t(occluded);
-      kept += size_t(!occluded);
-    }
+    for (int x = 0; x < W; ++x)
+      if (z[x] < INFINITY) test_pixel(t, x, y, code[x], removed, kept);  // background: not tested
   }
   out.removed = removed;
   out.kept = kept;
