@@ -219,11 +219,7 @@ void pull_row_wide(const float* cwt, const float* cvt, int cw, int ch, int y, fl
     acc = _mm512_mask_div_ps(acc, _mm512_cmp_ps_mask(sw, zero, _CMP_GT_OQ), acc, sw);
     const size_t j = size_t(y) * size_t(w) + size_t(x0);
     wide::store_ps(pv + 4 * j, 4 * n, acc);
-    const __m128 weights = _mm512_castps512_ps128(_mm512_permutexvar_ps(lane0, _mm512_min_ps(sw, one)));
-    if (n == 4)
-      _mm_storeu_ps(pw + j, weights);
-    else
-      _mm_mask_storeu_ps(pw + j, __mmask8((1u << n) - 1), weights);
+    wide::store4_ps(pw + j, n, _mm512_castps512_ps128(_mm512_permutexvar_ps(lane0, _mm512_min_ps(sw, one))));
   }
 }
 
@@ -267,18 +263,14 @@ void push_row_wide(const float* pwt, const float* pvt, int pww, int pwh, float* 
     const __m512 w0 = _mm512_permutexvar_ps(own, wide::load_ps(cwt + k, n));
     const __m512 v = wide::load_ps(cvt + 4 * k, 4 * n);
     const __mmask16 update = _mm512_cmp_ps_mask(w0, one, _CMP_LT_OQ) & _mm512_cmp_ps_mask(swb, zero, _CMP_GT_OQ);
-    const __m512 sb = one;  // all four parents inside
+    // All four parents inside: sb = 1, and x / 1 is x exactly, so the
+    // texel path's divisions by sb drop out.
     const __m512 rest = _mm512_sub_ps(one, w0);
-    const __m512 total = _mm512_add_ps(w0, _mm512_mul_ps(rest, _mm512_div_ps(swb, sb)));
-    const __m512 pushed = _mm512_div_ps(
-        _mm512_add_ps(_mm512_mul_ps(w0, v), _mm512_div_ps(_mm512_mul_ps(rest, acc), sb)), total);
+    const __m512 total = _mm512_add_ps(w0, _mm512_mul_ps(rest, swb));
+    const __m512 pushed = _mm512_div_ps(_mm512_add_ps(_mm512_mul_ps(w0, v), _mm512_mul_ps(rest, acc)), total);
     wide::store_ps(cvt + 4 * k, 4 * n, _mm512_mask_blend_ps(update, v, pushed));
-    const __m128 weights =
-        _mm512_castps512_ps128(_mm512_permutexvar_ps(lane0, _mm512_mask_blend_ps(update, w0, total)));
-    if (n == 4)
-      _mm_storeu_ps(cwt + k, weights);
-    else
-      _mm_mask_storeu_ps(cwt + k, __mmask8((1u << n) - 1), weights);
+    wide::store4_ps(cwt + k, n,
+                    _mm512_castps512_ps128(_mm512_permutexvar_ps(lane0, _mm512_mask_blend_ps(update, w0, total))));
   }
 }
 
@@ -339,20 +331,12 @@ void push_row_wide(const float* pwt, const float* pvt, int pww, int pwh, float* 
   const __m512 t10 = _mm512_mul_ps(_mm512_set1_ps(0.1875f), _mm512_permutexvar_ps(cp, wq));
   const __m512 t11 = _mm512_mul_ps(_mm512_set1_ps(0.0625f), _mm512_permutexvar_ps(cq, wq));
   const __m512 swb = _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(t00, t01), t10), t11);
-  auto texels = [&](int row, __m512 v[3]) {
-    const float* p = c.pv + (size_t(row) * size_t(c.pw_width) + size_t(base)) * 4;
-    const int floats = 4 * span;
-    for (int k = 0; k < 3; ++k) v[k] = wide::load_ps(p + 16 * k, floats - 16 * k);
-  };
   auto channel = [&](const __m512 v[3], __m512i col, int ch) {
-    const __m512i idx = _mm512_add_epi32(_mm512_slli_epi32(col, 2), _mm512_set1_epi32(ch));
-    const __m512 lo = _mm512_permutex2var_ps(v[0], idx, v[1]);
-    const __m512 hi = _mm512_permutexvar_ps(idx, v[2]);  // idx - 32 for idx in 32..47
-    return _mm512_mask_blend_ps(_mm512_cmpge_epi32_mask(idx, _mm512_set1_epi32(32)), lo, hi);
+    return wide::pick48(v, _mm512_add_epi32(_mm512_slli_epi32(col, 2), _mm512_set1_epi32(ch)));
   };
   __m512 vp[3], vq[3];
-  texels(py, vp);
-  texels(qy, vq);
+  wide::load48(c.pv + (size_t(py) * size_t(c.pw_width) + size_t(base)) * 4, 4 * span, vp);
+  wide::load48(c.pv + (size_t(qy) * size_t(c.pw_width) + size_t(base)) * 4, 4 * span, vq);
   const __mmask16 pushed = _mm512_mask_cmp_ps_mask(in_row & ~kept & ~background, swb, zero, _CMP_GT_OQ);
   __m512 r[4];
   for (int ch = 0; ch < 4; ++ch) {
@@ -634,7 +618,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   // test; n1: its row of level 1's closed sectors).
   // Captured by value (decide by a pointer), and the pixel-by-pixel loop
   // below calls a copy that nothing else sees: by reference, every byte
-  // store made the compiler reload the captured values (4.5 against 3.8 ms).
+  // store made the compiler reload the captured values (4.5 against 3.1 ms).
   const uint8_t(*const decided)[256] = decide;
   auto pixel = [=](int x, int y, int fy, const uint8_t* n1) {
     const size_t i = size_t(y) * size_t(W) + size_t(x);

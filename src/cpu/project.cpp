@@ -52,8 +52,6 @@ struct ChunkPass {
 int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPass& c, uint32_t* pix,
                uint64_t* kk) {
   const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  const __m512i three = _mm512_mullo_epi32(lane, _mm512_set1_epi32(3));
-  const __m512i at32 = _mm512_set1_epi32(32);
   __m512 R[9], t[3];
   for (int k = 0; k < 9; ++k) R[k] = _mm512_set1_ps(c.R[k]);
   for (int k = 0; k < 3; ++k) t[k] = _mm512_set1_ps(c.t[k]);
@@ -61,17 +59,10 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
   for (int j0 = 0; j0 < cn; j0 += 16) {
     const int n = std::min(16, cn - j0);
     const __mmask16 live = wide::first(n);
-    // 16 positions (48 floats) as three registers, then x, y, z by two
-    // permutes and a blend each.
-    const float* p = &pts[c0 + j0].x;
+    // 16 positions (48 floats), then x, y, z a register each.
     __m512 v[3];
-    for (int k = 0; k < 3; ++k) v[k] = wide::load_ps(p + 16 * k, 3 * n - 16 * k);
-    __m512 q[3];
-    for (int a = 0; a < 3; ++a) {
-      const __m512i idx = _mm512_add_epi32(three, _mm512_set1_epi32(a));
-      q[a] = _mm512_mask_blend_ps(_mm512_cmpge_epi32_mask(idx, at32), _mm512_permutex2var_ps(v[0], idx, v[1]),
-                                  _mm512_permutexvar_ps(idx, v[2]));
-    }
+    wide::load48(&pts[c0 + j0].x, 3 * n, v);
+    const __m512 q[3] = {wide::channel3(v, 0), wide::channel3(v, 1), wide::channel3(v, 2)};
     // Camera space: row r is R[3r] x + R[3r+1] y + R[3r+2] z + t[r].
     __m512 e[3];
     for (int r = 0; r < 3; ++r)

@@ -134,25 +134,18 @@ constexpr std::array<std::array<std::array<uint8_t, 16>, 3>, 3> kRgbBytes = [] {
 void shade_row_wide(const float* weight, const Vec3f* color, const float bg[3], Rgb8 background, int W,
                     Rgb8* out) {
   const float* c = &color->x;
-  const __m512i lane3 = _mm512_mullo_epi32(_mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
-                                           _mm512_set1_epi32(3));
   const uint8_t bgc[3] = {background.r, background.g, background.b};
   for (int x0 = 0; x0 < W; x0 += 16) {
     const int n = std::min(16, W - x0);
     const __mmask16 in_row = wide::first(n);
     const __m512 w = wide::load_ps(weight + x0, n);
     const __mmask16 lit = _mm512_mask_cmp_ps_mask(in_row, w, _mm512_setzero_ps(), _CMP_GT_OQ);
-    // The 48 floats r g b r g b ... as three registers, then each channel's
-    // 16 values by two permutes.
-    __m512 v[3];
-    for (int k = 0; k < 3; ++k) v[k] = wide::load_ps(c + 3 * size_t(x0) + size_t(16 * k), 3 * n - 16 * k);
+    __m512 v[3];  // r g b r g b ...
+    wide::load48(c + 3 * size_t(x0), 3 * n, v);
     const __m512 one_minus_w = _mm512_sub_ps(_mm512_set1_ps(1.0f), w);
     __m128i bytes[3];
     for (int ch = 0; ch < 3; ++ch) {
-      const __m512i idx = _mm512_add_epi32(lane3, _mm512_set1_epi32(ch));  // 0..47
-      const __m512 lo = _mm512_permutex2var_ps(v[0], idx, v[1]);
-      const __m512 hi = _mm512_permutexvar_ps(idx, v[2]);  // idx - 32 for idx in 32..47
-      const __m512 a = _mm512_mask_blend_ps(_mm512_cmpge_epi32_mask(idx, _mm512_set1_epi32(32)), lo, hi);
+      const __m512 a = wide::channel3(v, ch);
       const __m512 mixed = _mm512_add_ps(_mm512_mul_ps(_mm512_set1_ps(bg[ch]), one_minus_w), _mm512_mul_ps(a, w));
       // to8: clamp(v x 255 + 0.5, 0, 255), truncated.
       const __m512 t = _mm512_add_ps(_mm512_mul_ps(mixed, _mm512_set1_ps(255.0f)), _mm512_set1_ps(0.5f));

@@ -55,6 +55,30 @@ inline void store_epi8(void* p, int n, __m128i v) {
   else
     _mm_mask_storeu_epi8(p, first(n), v);
 }
+// The first n (1..4) floats of v.
+inline void store4_ps(float* p, int n, __m128 v) {
+  if (n >= 4)
+    _mm_storeu_ps(p, v);
+  else
+    _mm_mask_storeu_ps(p, __mmask8((1u << std::max(n, 0)) - 1), v);
+}
+
+// 48 consecutive floats as three registers, of which the first n are read
+// (the rest are 0), and lane j's element idx[j] (0..47) of them: two
+// permutes and a blend.
+inline void load48(const float* p, int n, __m512 v[3]) {
+  for (int k = 0; k < 3; ++k) v[k] = load_ps(p + 16 * k, n - 16 * k);
+}
+inline __m512 pick48(const __m512 v[3], __m512i idx) {
+  const __m512 lo = _mm512_permutex2var_ps(v[0], idx, v[1]);
+  const __m512 hi = _mm512_permutexvar_ps(idx, v[2]);  // idx - 32 for idx in 32..47
+  return _mm512_mask_blend_ps(_mm512_cmpge_epi32_mask(idx, _mm512_set1_epi32(32)), lo, hi);
+}
+// Channel ch (0..2) of 16 consecutive triples (x y z, r g b) in v, a lane each.
+inline __m512 channel3(const __m512 v[3], int ch) {
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  return pick48(v, _mm512_add_epi32(_mm512_mullo_epi32(lane, _mm512_set1_epi32(3)), _mm512_set1_epi32(ch)));
+}
 
 }  // namespace ssvis::wide
 SSVIS_WIDE_END
