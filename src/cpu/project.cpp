@@ -39,8 +39,8 @@ static_assert(kDummySlots == 16);
 
 // The constants of one thread's chunk pass (see project()).
 struct ChunkPass {
-  float R[9], t[3];
-  float fx, fy, cx, cy, near, fW, fH, band_lo, band_hi;
+  ViewTransform view;
+  float band_lo, band_hi;  // the thread's rows, as floats
   int W, H;
   uint32_t dummy;  // this thread's first slot for culled points
 };
@@ -53,8 +53,8 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
                uint64_t* kk) {
   const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   __m512 R[9], t[3];
-  for (int k = 0; k < 9; ++k) R[k] = _mm512_set1_ps(c.R[k]);
-  for (int k = 0; k < 3; ++k) t[k] = _mm512_set1_ps(c.t[k]);
+  for (int k = 0; k < 9; ++k) R[k] = _mm512_set1_ps(c.view.R[k]);
+  for (int k = 0; k < 3; ++k) t[k] = _mm512_set1_ps(c.view.t[k]);
   int valid = 0;
   for (int j0 = 0; j0 < cn; j0 += 16) {
     const int n = std::min(16, cn - j0);
@@ -71,16 +71,18 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
                            t[r]);
     const __m512 x = e[0], y = e[1], z = e[2];
     const __m512 inv = _mm512_div_ps(_mm512_set1_ps(1.0f), z);
-    const __m512 u = _mm512_add_ps(_mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(c.fx), x), inv), _mm512_set1_ps(c.cx));
-    const __m512 w = _mm512_add_ps(_mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(c.fy), y), inv), _mm512_set1_ps(c.cy));
+    const __m512 u =
+        _mm512_add_ps(_mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(c.view.fx), x), inv), _mm512_set1_ps(c.view.cx));
+    const __m512 w =
+        _mm512_add_ps(_mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(c.view.fy), y), inv), _mm512_set1_ps(c.view.cy));
     __m512i out;
     if (checked) {
       // Comparisons are false for NaN, so non-finite points are culled.
-      __mmask16 ok = _mm512_cmp_ps_mask(z, _mm512_set1_ps(c.near), _CMP_GT_OQ);
+      __mmask16 ok = _mm512_cmp_ps_mask(z, _mm512_set1_ps(c.view.near), _CMP_GT_OQ);
       ok = _mm512_mask_cmp_ps_mask(ok, u, _mm512_setzero_ps(), _CMP_GE_OQ);
-      ok = _mm512_mask_cmp_ps_mask(ok, u, _mm512_set1_ps(c.fW), _CMP_LT_OQ);
+      ok = _mm512_mask_cmp_ps_mask(ok, u, _mm512_set1_ps(c.view.width), _CMP_LT_OQ);
       ok = _mm512_mask_cmp_ps_mask(ok, w, _mm512_setzero_ps(), _CMP_GE_OQ);
-      ok = _mm512_mask_cmp_ps_mask(ok, w, _mm512_set1_ps(c.fH), _CMP_LT_OQ);
+      ok = _mm512_mask_cmp_ps_mask(ok, w, _mm512_set1_ps(c.view.height), _CMP_LT_OQ);
       // u < fW in float can still round to W when cast; clamp.
       const __m512i px = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_maskz_mov_ps(ok, u)), _mm512_set1_epi32(c.W - 1));
       const __m512i py = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_maskz_mov_ps(ok, w)), _mm512_set1_epi32(c.H - 1));
@@ -289,12 +291,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
 #pragma omp barrier
     const float band_lo = float(r0), band_hi = float(r1);
 #if SSVIS_WIDE
-    ChunkPass pass{};
-    std::copy(R, R + 9, pass.R);
-    std::copy(t, t + 3, pass.t);
-    pass.fx = fx, pass.fy = fy, pass.cx = cx, pass.cy = cy, pass.near = near;
-    pass.fW = fW, pass.fH = fH, pass.band_lo = band_lo, pass.band_hi = band_hi;
-    pass.W = W, pass.H = H, pass.dummy = dummy;
+    const ChunkPass pass{view, band_lo, band_hi, W, H, dummy};
 #endif
     for (const auto& unit : units) {
       if (unit[3] < r0 || unit[2] >= r1) continue;
