@@ -760,11 +760,13 @@ void expect_plain_rule(int width, int height, int pyramid_levels, int max_level,
 
 }  // namespace
 
-// The one-pixel path. Widths that are not a multiple of 16 and pyramids
-// whose top levels are narrower than 16 cells (their texels span whole
-// groups of 16 pixels) exercise the wide path's edges in the test below.
+// The narrow paths: 8 pixels at a time in an AVX2 build (pixel by pixel at
+// the rows' ends and near the top and bottom), pixel by pixel in a portable
+// one. Widths that are not a multiple of 8 or 16 and pyramids whose top
+// levels are narrower than a group (their texels span whole groups) exercise
+// the groups' edges, here and in the test below.
 TEST(Occlusion, MatchesThePlainRuleExactly) {
-  const WideSimd one_pixel(false);
+  const WideSimd narrow(false);
   ASSERT_FALSE(wide_simd());
   expect_plain_rule(131, 97, 5, 6, 4);
   expect_plain_rule(250, 170, 8, 9, 5);

@@ -9,7 +9,7 @@
 #endif
 
 #include "ssvis/stages.hpp"
-#include "wide.hpp"
+#include "lanes.hpp"
 
 namespace ssvis {
 namespace {
@@ -161,123 +161,20 @@ struct Test {
   kept += size_t(!occluded);
 }
 
+// The row kernel at 8 lanes (AVX2) and, compiled for AVX-512 and run only
+// where the CPU has it (wide_simd()), at 16.
+#if defined(__AVX2__)
+namespace row8 {
+using S = lanes::Lanes8;
+#include "occlusion_row.inl"
+}  // namespace row8
+#endif
 #if SSVIS_WIDE
-// Sixteen pixels of a row at a time, one per AVX-512 lane, one sector at a
-// time: the per-pixel test above does 8 sectors in a vector but then spends
-// as much on building each level's ring of cells as on the arithmetic, where
-// here the 16 pixels' rings come from three row loads and a permute per
-// sector. Every lane runs the per-pixel test's operations in the same order
-// (no contraction), so the results are the same bits. Compiled for AVX-512
-// here and called only when the CPU has it (wide_simd()).
 SSVIS_WIDE_BEGIN
-
-void occlusion_row_wide(const Test& t, int y, Image<uint8_t>& code, size_t& removed, size_t& kept) {
-  const DepthPyramid& pyr = t.pyr;
-  const int W = t.z0.width;
-  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  const __m512 pcx = _mm512_set1_ps(t.pcx), pcy = _mm512_set1_ps(t.pcy);
-  const __m512 ifx = _mm512_set1_ps(t.ifx), ify = _mm512_set1_ps(t.ify);
-  const __m512 one = _mm512_set1_ps(1.0f), inf = _mm512_set1_ps(INFINITY);
-  for (int x0 = 0; x0 < W; x0 += 16) {
-    const int n = std::min(16, W - x0);
-    const __mmask16 in_row = wide::first(n);
-    const size_t i0 = size_t(y) * size_t(W) + size_t(x0);
-    const __m512 z = wide::load_ps(t.z0.data.data() + i0, n);
-    const __mmask16 tested = _mm512_mask_cmp_ps_mask(in_row, z, inf, _CMP_LT_OQ);  // not background
-    if (!tested) continue;
-    const __m512i l = _mm512_min_epi32(
-        _mm512_cvtepu8_epi32(wide::load_epi8(t.levels.level.data.data() + i0, n)),
-        _mm512_set1_epi32(t.top));
-    const int lmax = _mm512_mask_reduce_max_epi32(tested, l);
-    // The group's cells must lie inside every level it reaches (as the
-    // per-pixel test's interior case); otherwise (the first and last group
-    // of a row, rows near the top and bottom) pixel by pixel.
-    bool interior = true;
-    for (int k = 0; k <= lmax && interior; ++k) {
-      const Image<float>& zk = pyr.z[size_t(k)];
-      const int cy = y >> k;
-      interior = cy >= 1 && cy + 1 < zk.height && (x0 >> k) >= 1 && ((x0 + n - 1) >> k) + 1 < zk.width;
-    }
-    if (!interior) {
-      for (int j = 0; j < n; ++j)
-        if ((tested >> j) & 1) test_pixel(t, x0 + j, y, code.data[i0 + size_t(j)], removed, kept);
-      continue;
-    }
-    // Each lane's point and direction toward the eye.
-    const __m512 xf = _mm512_cvtepi32_ps(_mm512_add_epi32(_mm512_set1_epi32(x0), lane));
-    const __m512 px = _mm512_mul_ps(_mm512_mul_ps(_mm512_sub_ps(xf, pcx), ifx), z);
-    const __m512 py = _mm512_mul_ps(_mm512_mul_ps(_mm512_sub_ps(_mm512_set1_ps(float(y)), pcy), ify), z);
-    const __m512 pz = z;
-    const __m512 il = _mm512_div_ps(
-        one, _mm512_sqrt_ps(_mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(px, px), _mm512_mul_ps(py, py)),
-                                          _mm512_mul_ps(pz, pz))));
-    const __m512 neg = _mm512_set1_ps(-0.0f);
-    const __m512 ex = _mm512_mul_ps(_mm512_xor_ps(px, neg), il);
-    const __m512 ey = _mm512_mul_ps(_mm512_xor_ps(py, neg), il);
-    const __m512 ez = _mm512_mul_ps(_mm512_xor_ps(pz, neg), il);
-    __m512 sector[8];
-    for (__m512& s : sector) s = one;
-    // One sector's cell (depth zq, source pixel sx, sy) for the lanes in
-    // `active`: an empty cell or the same point leaves the sector as it is.
-    auto close = [&](int s, __m512 zq, __m512 sx, __m512 sy, __mmask16 active) {
-      const __m512 dx = _mm512_sub_ps(_mm512_mul_ps(_mm512_mul_ps(_mm512_sub_ps(sx, pcx), ifx), zq), px);
-      const __m512 dy = _mm512_sub_ps(_mm512_mul_ps(_mm512_mul_ps(_mm512_sub_ps(sy, pcy), ify), zq), py);
-      const __m512 dz = _mm512_sub_ps(zq, pz);
-      const __m512 d2 =
-          _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)), _mm512_mul_ps(dz, dz));
-      const __m512 dot =
-          _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dx, ex), _mm512_mul_ps(dy, ey)), _mm512_mul_ps(dz, ez));
-      const __m512 open = _mm512_sub_ps(one, _mm512_div_ps(dot, _mm512_sqrt_ps(d2)));
-      const __mmask16 valid = _mm512_mask_cmp_ps_mask(_mm512_mask_cmp_ps_mask(active, zq, inf, _CMP_LT_OQ), d2,
-                                                      _mm512_setzero_ps(), _CMP_GT_OQ);
-      sector[s] = _mm512_mask_min_ps(sector[s], valid, open, sector[s]);  // open < sector ? open : sector
-    };
-    for (int k = 0; k <= lmax; ++k) {
-      const __mmask16 active = tested & _mm512_cmpge_epi32_mask(l, _mm512_set1_epi32(k));
-      const Image<float>& zk = pyr.z[size_t(k)];
-      const size_t w = size_t(zk.width);
-      if (k == 0) {  // the neighbours' pixels: 8 loads, sources from the coordinates
-        for (int s = 0; s < 8; ++s) {
-          const __m512 zq = _mm512_loadu_ps(zk.data.data() + size_t(y + kDy[s]) * w + size_t(x0 + kDx[s]));
-          close(s, zq, _mm512_add_ps(xf, _mm512_set1_ps(float(kDx[s]))), _mm512_set1_ps(float(y + kDy[s])),
-                active);
-        }
-        continue;
-      }
-      // Lane j's cell is column (x0 + j) >> k, at most 8 columns from the
-      // first lane's: one load of the columns from (x0 >> k) - 1 per row
-      // covers every lane's three, and a permute picks each lane's.
-      const int first = x0 >> k, cy = y >> k;
-      const __m512i col = _mm512_sub_epi32(
-          _mm512_srli_epi32(_mm512_add_epi32(_mm512_set1_epi32(x0), lane), unsigned(k)), _mm512_set1_epi32(first));
-      const __mmask16 span = wide::first(((x0 + n - 1) >> k) - first + 3);
-      const uint32_t* sk = pyr.src[size_t(k)].data.data();
-      __m512 zr[3];
-      __m512i sr[3];
-      for (int r = 0; r < 3; ++r) {
-        const size_t o = size_t(cy - 1 + r) * w + size_t(first - 1);
-        zr[r] = _mm512_maskz_loadu_ps(span, zk.data.data() + o);
-        sr[r] = _mm512_maskz_loadu_epi32(span, sk + o);
-      }
-      for (int s = 0; s < 8; ++s) {
-        const __m512i pick = _mm512_add_epi32(col, _mm512_set1_epi32(kDx[s] + 1));
-        const __m512 zq = _mm512_permutexvar_ps(pick, zr[kDy[s] + 1]);
-        const __m512i sq = _mm512_permutexvar_epi32(pick, sr[kDy[s] + 1]);
-        close(s, zq, _mm512_cvtepi32_ps(_mm512_and_si512(sq, _mm512_set1_epi32(0xffff))),
-              _mm512_cvtepi32_ps(_mm512_srli_epi32(sq, 16)), active);
-      }
-    }
-    __m512 sum = _mm512_setzero_ps();
-    for (const __m512& s : sector) sum = _mm512_add_ps(sum, s);
-    const __mmask16 occluded = _mm512_mask_cmp_ps_mask(tested, sum, _mm512_set1_ps(t.thr8), _CMP_LT_OQ);
-    const __m128i codes =
-        _mm_mask_blend_epi8(occluded, _mm_set1_epi8(char(kMaskKept)), _mm_set1_epi8(char(kMaskRemoved)));
-    wide::store_epi8(code.data.data() + i0, n, _mm_maskz_mov_epi8(tested, codes));  // 0: kMaskEmpty
-    removed += size_t(std::popcount(unsigned(occluded)));
-    kept += size_t(std::popcount(unsigned(tested & ~occluded)));
-  }
-}
-
+namespace row16 {
+using S = lanes::Lanes16;
+#include "occlusion_row.inl"
+}  // namespace row16
 SSVIS_WIDE_END
 #endif  // SSVIS_WIDE
 
@@ -298,14 +195,18 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
   for (int y = 0; y < H; ++y) {
 #if SSVIS_WIDE
     if (wide) {
-      occlusion_row_wide(t, y, out.code, removed, kept);
+      row16::occlusion_row(t, y, out.code, removed, kept);
       continue;
     }
 #endif
+#if defined(__AVX2__)
+    row8::occlusion_row(t, y, out.code, removed, kept);
+#else
     const float* z = &z0.at(0, y);
     uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address
     for (int x = 0; x < W; ++x)
       if (z[x] < INFINITY) test_pixel(t, x, y, code[x], removed, kept);  // background: not tested
+#endif
   }
   out.removed = removed;
   out.kept = kept;

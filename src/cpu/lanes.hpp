@@ -1,0 +1,168 @@
+// Internal to src/cpu: the vector layer that a row kernel written once runs
+// in at two widths (see occlusion_row.inl): Lanes8 (AVX2, the build's own
+// target) and Lanes16 (AVX-512, compiled between SSVIS_WIDE_BEGIN and
+// SSVIS_WIDE_END). A kernel file is included once per width, inside a
+// namespace that names its `S`, so each copy is compiled for its own target.
+//
+// F: n floats; I: n 32-bit ints; M: a mask of n lanes. Each operation is the
+// one IEEE operation its name says, lane by lane (no contraction), so both
+// widths give the same bits as the scalar code they mirror. min(a, b) is
+// a < b ? a : b, as x86's min.
+#pragma once
+
+#include "wide.hpp"
+
+#if defined(__AVX2__)
+#include <immintrin.h>
+
+#include <algorithm>
+#include <climits>
+#include <cstdint>
+#include <cstring>
+
+namespace ssvis::lanes {
+
+struct Lanes8 {
+  static constexpr int n = 8;
+  using F = __m256;
+  using I = __m256i;
+  using M = __m256;  // all-ones lanes
+
+  static F set1(float v) { return _mm256_set1_ps(v); }
+  static I set1i(int32_t v) { return _mm256_set1_epi32(v); }
+  static I iota() { return _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7); }
+  static F add(F a, F b) { return _mm256_add_ps(a, b); }
+  static F sub(F a, F b) { return _mm256_sub_ps(a, b); }
+  static F mul(F a, F b) { return _mm256_mul_ps(a, b); }
+  static F div(F a, F b) { return _mm256_div_ps(a, b); }
+  static F sqrt(F a) { return _mm256_sqrt_ps(a); }
+  static F neg(F a) { return _mm256_xor_ps(a, _mm256_set1_ps(-0.0f)); }
+  static F min(F a, F b) { return _mm256_min_ps(a, b); }
+  static F to_float(I a) { return _mm256_cvtepi32_ps(a); }
+  static I addi(I a, I b) { return _mm256_add_epi32(a, b); }
+  static I subi(I a, I b) { return _mm256_sub_epi32(a, b); }
+  static I andi(I a, I b) { return _mm256_and_si256(a, b); }
+  static I mini(I a, I b) { return _mm256_min_epi32(a, b); }
+  static I srli(I a, int k) { return _mm256_srli_epi32(a, k); }
+
+  // The first `count` (0..n) lanes; masked loads read nothing past them
+  // and give 0 in the other lanes.
+  static M first(int count) {
+    return _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(std::clamp(count, 0, n)), iota()));
+  }
+  static F load(const float* p) { return _mm256_loadu_ps(p); }
+  static F load(const float* p, int count) {
+    return count >= n ? _mm256_loadu_ps(p) : _mm256_maskload_ps(p, _mm256_castps_si256(first(count)));
+  }
+  static I load(const uint32_t* p, int count) {
+    const int* q = reinterpret_cast<const int*>(p);
+    return count >= n ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q))
+                      : _mm256_maskload_epi32(q, _mm256_castps_si256(first(count)));
+  }
+  // `count` bytes, zero-extended to a lane each.
+  static I load_u8(const uint8_t* p, int count) {
+    int64_t b = 0;
+    std::memcpy(&b, p, size_t(std::clamp(count, 0, n)));
+    return _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(b));
+  }
+  // Lane j of v at lane idx[j] (0..n-1).
+  static F permute(F v, I idx) { return _mm256_permutevar8x32_ps(v, idx); }
+  static I permute(I v, I idx) { return _mm256_permutevar8x32_epi32(v, idx); }
+
+  static M lt(F a, F b) { return _mm256_cmp_ps(a, b, _CMP_LT_OQ); }
+  static M gt(F a, F b) { return _mm256_cmp_ps(a, b, _CMP_GT_OQ); }
+  static M ge(I a, I b) { return _mm256_castsi256_ps(_mm256_xor_si256(_mm256_cmpgt_epi32(b, a), _mm256_set1_epi32(-1))); }
+  // m and (a < b), m and (a > b)
+  static M lt(M m, F a, F b) { return _mm256_and_ps(m, lt(a, b)); }
+  static M gt(M m, F a, F b) { return _mm256_and_ps(m, gt(a, b)); }
+  static M both(M a, M b) { return _mm256_and_ps(a, b); }
+  static M but(M a, M b) { return _mm256_andnot_ps(b, a); }  // a and not b
+  static unsigned bits(M m) { return unsigned(_mm256_movemask_ps(m)); }
+  // m ? min(a, s) : s
+  static F min_where(F s, M m, F a) { return _mm256_blendv_ps(s, _mm256_min_ps(a, s), m); }
+  // The largest of v's lanes in m (INT_MIN when m is empty).
+  static int max_where(M m, I v) {
+    I x = _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(_mm256_set1_epi32(INT_MIN)),
+                                               _mm256_castsi256_ps(v), m));
+    x = _mm256_max_epi32(x, _mm256_permute2x128_si256(x, x, 1));
+    x = _mm256_max_epi32(x, _mm256_shuffle_epi32(x, _MM_SHUFFLE(1, 0, 3, 2)));
+    x = _mm256_max_epi32(x, _mm256_shuffle_epi32(x, _MM_SHUFFLE(2, 3, 0, 1)));
+    return _mm256_cvtsi256_si32(x);
+  }
+  static F sum8(const F s[8]) {
+    F a = _mm256_setzero_ps();
+    for (int k = 0; k < 8; ++k) a = _mm256_add_ps(a, s[k]);
+    return a;
+  }
+  // count (0..n) bytes: `yes` in the lanes of m and `on`, `no` in those of
+  // m alone, 0 elsewhere.
+  static void store_u8(uint8_t* p, int count, M m, M on, uint8_t yes, uint8_t no) {
+    const unsigned mb = bits(m), ob = bits(on);
+    uint8_t b[n];
+    for (int j = 0; j < n; ++j) b[j] = (mb >> j) & 1 ? ((ob >> j) & 1 ? yes : no) : 0;
+    std::memcpy(p, b, size_t(std::clamp(count, 0, n)));
+  }
+};
+
+}  // namespace ssvis::lanes
+#endif  // __AVX2__
+
+#if SSVIS_WIDE
+SSVIS_WIDE_BEGIN
+namespace ssvis::lanes {
+
+struct Lanes16 {
+  static constexpr int n = 16;
+  using F = __m512;
+  using I = __m512i;
+  using M = __mmask16;
+
+  static F set1(float v) { return _mm512_set1_ps(v); }
+  static I set1i(int32_t v) { return _mm512_set1_epi32(v); }
+  static I iota() { return _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15); }
+  static F add(F a, F b) { return _mm512_add_ps(a, b); }
+  static F sub(F a, F b) { return _mm512_sub_ps(a, b); }
+  static F mul(F a, F b) { return _mm512_mul_ps(a, b); }
+  static F div(F a, F b) { return _mm512_div_ps(a, b); }
+  static F sqrt(F a) { return _mm512_sqrt_ps(a); }
+  static F neg(F a) { return _mm512_xor_ps(a, _mm512_set1_ps(-0.0f)); }
+  static F min(F a, F b) { return _mm512_min_ps(a, b); }
+  static F to_float(I a) { return _mm512_cvtepi32_ps(a); }
+  static I addi(I a, I b) { return _mm512_add_epi32(a, b); }
+  static I subi(I a, I b) { return _mm512_sub_epi32(a, b); }
+  static I andi(I a, I b) { return _mm512_and_si512(a, b); }
+  static I mini(I a, I b) { return _mm512_min_epi32(a, b); }
+  static I srli(I a, int k) { return _mm512_srli_epi32(a, unsigned(k)); }
+
+  static M first(int count) { return wide::first(count); }
+  static F load(const float* p) { return _mm512_loadu_ps(p); }
+  static F load(const float* p, int count) { return wide::load_ps(p, count); }
+  static I load(const uint32_t* p, int count) { return wide::load_epi32(p, count); }
+  static I load_u8(const uint8_t* p, int count) { return _mm512_cvtepu8_epi32(wide::load_epi8(p, count)); }
+  static F permute(F v, I idx) { return _mm512_permutexvar_ps(idx, v); }
+  static I permute(I v, I idx) { return _mm512_permutexvar_epi32(idx, v); }
+
+  static M lt(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_LT_OQ); }
+  static M gt(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_GT_OQ); }
+  static M ge(I a, I b) { return _mm512_cmpge_epi32_mask(a, b); }
+  static M lt(M m, F a, F b) { return _mm512_mask_cmp_ps_mask(m, a, b, _CMP_LT_OQ); }
+  static M gt(M m, F a, F b) { return _mm512_mask_cmp_ps_mask(m, a, b, _CMP_GT_OQ); }
+  static M both(M a, M b) { return M(a & b); }
+  static M but(M a, M b) { return M(a & ~b); }
+  static unsigned bits(M m) { return unsigned(m); }
+  static F min_where(F s, M m, F a) { return _mm512_mask_min_ps(s, m, a, s); }
+  static int max_where(M m, I v) { return _mm512_mask_reduce_max_epi32(m, v); }
+  static F sum8(const F s[8]) {
+    F a = _mm512_setzero_ps();
+    for (int k = 0; k < 8; ++k) a = _mm512_add_ps(a, s[k]);
+    return a;
+  }
+  static void store_u8(uint8_t* p, int count, M m, M on, uint8_t yes, uint8_t no) {
+    const __m128i b = _mm_mask_blend_epi8(on, _mm_set1_epi8(char(no)), _mm_set1_epi8(char(yes)));
+    wide::store_epi8(p, count, _mm_maskz_mov_epi8(m, b));
+  }
+};
+
+}  // namespace ssvis::lanes
+SSVIS_WIDE_END
+#endif  // SSVIS_WIDE

@@ -1,0 +1,106 @@
+// The occlusion test of a row, S::n pixels at a time, one per lane, one
+// sector at a time; included by occlusion.cpp once per width (lanes.hpp),
+// inside a namespace that names the width `S`. The per-pixel test
+// (occluded_at) does 8 sectors in a vector but then spends as much on
+// building each level's ring of cells as on the arithmetic, where here the
+// lanes' rings come from three row loads and a permute per sector. Every
+// lane runs the per-pixel test's operations in the same order (no
+// contraction), so the results are the same bits.
+
+// No include guard: included once per width.
+void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, size_t& kept) {
+  using F = S::F;
+  using I = S::I;
+  using M = S::M;
+  constexpr int L = S::n;
+  // At level k >= 1 the lanes' cells span (L - 1) >> k + 1 columns; with the
+  // one either side they must fit a register.
+  static_assert(L / 2 + 3 <= L);
+  const DepthPyramid& pyr = t.pyr;
+  const int W = t.z0.width;
+  const I lane = S::iota();
+  const F pcx = S::set1(t.pcx), pcy = S::set1(t.pcy);
+  const F ifx = S::set1(t.ifx), ify = S::set1(t.ify);
+  const F one = S::set1(1.0f), inf = S::set1(INFINITY), zero = S::set1(0.0f);
+  for (int x0 = 0; x0 < W; x0 += L) {
+    const int n = std::min(L, W - x0);
+    const size_t i0 = size_t(y) * size_t(W) + size_t(x0);
+    const F z = S::load(t.z0.data.data() + i0, n);
+    const M tested = S::lt(S::first(n), z, inf);  // not background
+    if (!S::bits(tested)) continue;
+    const I l = S::mini(S::load_u8(t.levels.level.data.data() + i0, n), S::set1i(t.top));
+    const int lmax = S::max_where(tested, l);
+    // The group's cells must lie inside every level it reaches (as the
+    // per-pixel test's interior case); otherwise (the first and last group
+    // of a row, rows near the top and bottom) pixel by pixel.
+    bool interior = true;
+    for (int k = 0; k <= lmax && interior; ++k) {
+      const Image<float>& zk = pyr.z[size_t(k)];
+      const int cy = y >> k;
+      interior = cy >= 1 && cy + 1 < zk.height && (x0 >> k) >= 1 && ((x0 + n - 1) >> k) + 1 < zk.width;
+    }
+    if (!interior) {
+      const unsigned bits = S::bits(tested);
+      for (int j = 0; j < n; ++j)
+        if ((bits >> j) & 1) test_pixel(t, x0 + j, y, code.data[i0 + size_t(j)], removed, kept);
+      continue;
+    }
+    // Each lane's point and direction toward the eye.
+    const F xf = S::to_float(S::addi(S::set1i(x0), lane));
+    const F px = S::mul(S::mul(S::sub(xf, pcx), ifx), z);
+    const F py = S::mul(S::mul(S::sub(S::set1(float(y)), pcy), ify), z);
+    const F pz = z;
+    const F il = S::div(one, S::sqrt(S::add(S::add(S::mul(px, px), S::mul(py, py)), S::mul(pz, pz))));
+    const F ex = S::mul(S::neg(px), il), ey = S::mul(S::neg(py), il), ez = S::mul(S::neg(pz), il);
+    F sector[8];
+    for (F& s : sector) s = one;
+    // One sector's cell (depth zq, source pixel sx, sy) for the lanes in
+    // `active`: an empty cell or the same point leaves the sector as it is.
+    auto close = [&](int s, F zq, F sx, F sy, M active) {
+      const F dx = S::sub(S::mul(S::mul(S::sub(sx, pcx), ifx), zq), px);
+      const F dy = S::sub(S::mul(S::mul(S::sub(sy, pcy), ify), zq), py);
+      const F dz = S::sub(zq, pz);
+      const F d2 = S::add(S::add(S::mul(dx, dx), S::mul(dy, dy)), S::mul(dz, dz));
+      const F dot = S::add(S::add(S::mul(dx, ex), S::mul(dy, ey)), S::mul(dz, ez));
+      const F open = S::sub(one, S::div(dot, S::sqrt(d2)));
+      const M valid = S::gt(S::lt(active, zq, inf), d2, zero);
+      sector[s] = S::min_where(sector[s], valid, open);
+    };
+    for (int k = 0; k <= lmax; ++k) {
+      const M active = S::both(tested, S::ge(l, S::set1i(k)));
+      const Image<float>& zk = pyr.z[size_t(k)];
+      const size_t w = size_t(zk.width);
+      if (k == 0) {  // the neighbours' pixels: 8 loads, sources from the coordinates
+        for (int s = 0; s < 8; ++s) {
+          const F zq = S::load(zk.data.data() + size_t(y + kDy[s]) * w + size_t(x0 + kDx[s]));
+          close(s, zq, S::add(xf, S::set1(float(kDx[s]))), S::set1(float(y + kDy[s])), active);
+        }
+        continue;
+      }
+      // Lane j's cell is column (x0 + j) >> k, at most L / 2 columns from
+      // the first lane's: one load of the columns from (x0 >> k) - 1 per row
+      // covers every lane's three, and a permute picks each lane's.
+      const int first = x0 >> k, cy = y >> k;
+      const I col = S::subi(S::srli(S::addi(S::set1i(x0), lane), k), S::set1i(first));
+      const int span = ((x0 + n - 1) >> k) - first + 3;
+      const uint32_t* sk = pyr.src[size_t(k)].data.data();
+      F zr[3];
+      I sr[3];
+      for (int r = 0; r < 3; ++r) {
+        const size_t o = size_t(cy - 1 + r) * w + size_t(first - 1);
+        zr[r] = S::load(zk.data.data() + o, span);
+        sr[r] = S::load(sk + o, span);
+      }
+      for (int s = 0; s < 8; ++s) {
+        const I pick = S::addi(col, S::set1i(kDx[s] + 1));
+        const F zq = S::permute(zr[kDy[s] + 1], pick);
+        const I sq = S::permute(sr[kDy[s] + 1], pick);
+        close(s, zq, S::to_float(S::andi(sq, S::set1i(0xffff))), S::to_float(S::srli(sq, 16)), active);
+      }
+    }
+    const M occluded = S::lt(tested, S::sum8(sector), S::set1(t.thr8));
+    S::store_u8(code.data.data() + i0, n, tested, occluded, kMaskRemoved, kMaskKept);  // 0: kMaskEmpty
+    removed += size_t(std::popcount(S::bits(occluded)));
+    kept += size_t(std::popcount(S::bits(S::but(tested, occluded))));
+  }
+}
