@@ -491,16 +491,19 @@ TEST(LevelMap, DensityEmptyCellsHaveNoLevel) {
   EXPECT_EQ(g.cell_level.at(2, 0), 3);  // its only neighbours: itself (cell 1 empty)
 }
 
-// Each cell's statistics 16 columns at a time (AVX-512) and row by row give
-// the same grid and levels, for cells narrower, as wide as and wider than 16
-// pixels, images that do not divide into cells, both front thresholds.
-TEST(LevelMap, DensityWidePathGivesTheSameGrid) {
-  if (!wide_simd_supported()) GTEST_SKIP() << "this CPU or build has no AVX-512 path";
+namespace {
+
+// The density grid written out plainly, cell by cell and pixel by pixel:
+// level_map_density (8 or 16 columns at a time, or row by row in a portable
+// build) gives the same grid and levels, for cells narrower, as wide as and
+// wider than 8 and 16 pixels, images that do not divide into cells, both
+// front thresholds.
+void expect_plain_grid() {
   const PointCloud c = random_cube(60000, -1, 1, 3, true);
   const Camera cam = look_at({0.2, -2.4, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, 203, 150);
   PointImage img;
   project(c, cam, img);
-  for (int cell : {5, 16, 37})
+  for (int cell : {5, 8, 16, 37})
     for (double e_cells : {0.0, 0.5}) {
       SCOPED_TRACE("cell " + std::to_string(cell) + ", e_cells " + std::to_string(e_cells));
       DensityOptions o;
@@ -508,28 +511,65 @@ TEST(LevelMap, DensityWidePathGivesTheSameGrid) {
       o.e = 0.05;
       o.e_cells = e_cells;
       o.focal = cam.fx;
-      DensityGrid a, b;
-      LevelMap la, lb;
-      {
-        const WideSimd row_by_row(false);
-        level_map_density(img, o, a, la);
-      }
-      {
-        const WideSimd wide(true);
-        level_map_density(img, o, b, lb);
-      }
-      EXPECT_EQ(a.zmin.data, b.zmin.data);
-      EXPECT_EQ(a.front_count.data, b.front_count.data);
-      EXPECT_EQ(a.sigma.data, b.sigma.data);
-      EXPECT_EQ(a.raw_level.data, b.raw_level.data);
-      EXPECT_EQ(la.level.data, lb.level.data);
+      DensityGrid g;
+      LevelMap lm;
+      level_map_density(img, o, g, lm);
+      const int gw = (cam.width + cell - 1) / cell, gh = (cam.height + cell - 1) / cell;
+      ASSERT_EQ(g.zmin.width, gw);
+      ASSERT_EQ(g.zmin.height, gh);
+      std::set<uint32_t> counts;
+      std::set<int8_t> levels;
+      for (int cy = 0; cy < gh; ++cy)
+        for (int cx = 0; cx < gw; ++cx) {
+          const int x0 = cx * cell, x1 = std::min(cam.width, x0 + cell);
+          const int y0 = cy * cell, y1 = std::min(cam.height, y0 + cell);
+          float zmin = INFINITY;
+          for (int y = y0; y < y1; ++y)
+            for (int x = x0; x < x1; ++x)
+              if (img.index.at(x, y) != kNoPoint) zmin = std::min(zmin, img.depth.at(x, y));
+          int8_t level = -1;
+          if (zmin < INFINITY) {
+            const float e = e_cells > 0 ? float(e_cells * cell / cam.fx) * zmin : float(o.e);
+            uint32_t count = 0;
+            for (int y = y0; y < y1; ++y)
+              for (int x = x0; x < x1; ++x)
+                count += img.index.at(x, y) != kNoPoint && img.depth.at(x, y) - zmin < e;
+            const float sigma = float(count) / float((x1 - x0) * (y1 - y0));
+            level = int8_t(level_from_side(o.p / std::sqrt(double(sigma)), o.max_level));
+            ASSERT_EQ(g.zmin.at(cx, cy), zmin) << "cell " << cx << ", " << cy;
+            ASSERT_EQ(g.front_count.at(cx, cy), count) << "cell " << cx << ", " << cy;
+            ASSERT_EQ(g.sigma.at(cx, cy), sigma) << "cell " << cx << ", " << cy;
+            counts.insert(count);
+          }
+          ASSERT_EQ(g.raw_level.at(cx, cy), level) << "cell " << cx << ", " << cy;
+          levels.insert(level);
+        }
+      for (int y = 0; y < cam.height; ++y)
+        for (int x = 0; x < cam.width; ++x)
+          ASSERT_EQ(lm.level.at(x, y), img.index.at(x, y) == kNoPoint
+                                           ? 0
+                                           : std::max<int8_t>(0, g.cell_level.at(x / cell, y / cell)))
+              << "pixel " << x << ", " << y;
       // Cells of several counts and levels, and empty ones.
-      const std::set<uint32_t> counts(b.front_count.data.begin(), b.front_count.data.end());
-      const std::set<int8_t> levels(b.raw_level.data.begin(), b.raw_level.data.end());
-      EXPECT_GT(counts.size(), 5u);
+      EXPECT_GE(counts.size(), 4u);
       EXPECT_GE(levels.size(), 3u);
       EXPECT_TRUE(levels.count(-1)) << "no empty cell";
     }
+}
+
+}  // namespace
+
+TEST(LevelMap, DensityGridIsThePlainCount) {
+  const WideSimd narrow(false);
+  expect_plain_grid();
+}
+
+// The 16-column path (AVX-512), where the CPU has it.
+TEST(LevelMap, DensityWidePathIsThePlainCount) {
+  if (!wide_simd_supported()) GTEST_SKIP() << "this CPU or build has no AVX-512 path";
+  const WideSimd wide(true);
+  ASSERT_TRUE(wide_simd());
+  expect_plain_grid();
 }
 
 TEST(LevelMap, MedianRemovesASpike) {

@@ -1,5 +1,5 @@
 // Internal to src/cpu: the vector layer that a row kernel written once runs
-// in at two widths (see occlusion_row.inl): Lanes8 (AVX2, the build's own
+// in at two widths (occlusion_row.inl, density_cells.inl): Lanes8 (AVX2, the build's own
 // target) and Lanes16 (AVX-512, compiled between SSVIS_WIDE_BEGIN and
 // SSVIS_WIDE_END). A kernel file is included once per width, inside a
 // namespace that names its `S`, so each copy is compiled for its own target.
@@ -59,6 +59,11 @@ struct Lanes8 {
     return count >= n ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q))
                       : _mm256_maskload_epi32(q, _mm256_castps_si256(first(count)));
   }
+  // The lanes of m (others 0), reading nothing else.
+  static F load(const float* p, M m) { return _mm256_maskload_ps(p, _mm256_castps_si256(m)); }
+  static I load(const uint32_t* p, M m) {
+    return _mm256_maskload_epi32(reinterpret_cast<const int*>(p), _mm256_castps_si256(m));
+  }
   // `count` bytes, zero-extended to a lane each.
   static I load_u8(const uint8_t* p, int count) {
     int64_t b = 0;
@@ -72,8 +77,11 @@ struct Lanes8 {
   static M lt(F a, F b) { return _mm256_cmp_ps(a, b, _CMP_LT_OQ); }
   static M gt(F a, F b) { return _mm256_cmp_ps(a, b, _CMP_GT_OQ); }
   static M ge(I a, I b) { return _mm256_castsi256_ps(_mm256_xor_si256(_mm256_cmpgt_epi32(b, a), _mm256_set1_epi32(-1))); }
-  // m and (a < b), m and (a > b)
+  // m and (a < b), m and (a > b), m and (a != b)
   static M lt(M m, F a, F b) { return _mm256_and_ps(m, lt(a, b)); }
+  static M ne(M m, I a, I b) {
+    return _mm256_andnot_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(a, b)), m);
+  }
   static M gt(M m, F a, F b) { return _mm256_and_ps(m, gt(a, b)); }
   static M both(M a, M b) { return _mm256_and_ps(a, b); }
   static M but(M a, M b) { return _mm256_andnot_ps(b, a); }  // a and not b
@@ -88,6 +96,13 @@ struct Lanes8 {
     x = _mm256_max_epi32(x, _mm256_shuffle_epi32(x, _MM_SHUFFLE(1, 0, 3, 2)));
     x = _mm256_max_epi32(x, _mm256_shuffle_epi32(x, _MM_SHUFFLE(2, 3, 0, 1)));
     return _mm256_cvtsi256_si32(x);
+  }
+  // The smallest lane (of values that are not NaN).
+  static float reduce_min(F v) {
+    __m128 x = _mm_min_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+    x = _mm_min_ps(x, _mm_movehl_ps(x, x));
+    x = _mm_min_ss(x, _mm_movehdup_ps(x));
+    return _mm_cvtss_f32(x);
   }
   static F sum8(const F s[8]) {
     F a = _mm256_setzero_ps();
@@ -138,6 +153,8 @@ struct Lanes16 {
   static F load(const float* p) { return _mm512_loadu_ps(p); }
   static F load(const float* p, int count) { return wide::load_ps(p, count); }
   static I load(const uint32_t* p, int count) { return wide::load_epi32(p, count); }
+  static F load(const float* p, M m) { return _mm512_maskz_loadu_ps(m, p); }
+  static I load(const uint32_t* p, M m) { return _mm512_maskz_loadu_epi32(m, p); }
   static I load_u8(const uint8_t* p, int count) { return _mm512_cvtepu8_epi32(wide::load_epi8(p, count)); }
   static F permute(F v, I idx) { return _mm512_permutexvar_ps(idx, v); }
   static I permute(I v, I idx) { return _mm512_permutexvar_epi32(idx, v); }
@@ -147,11 +164,13 @@ struct Lanes16 {
   static M ge(I a, I b) { return _mm512_cmpge_epi32_mask(a, b); }
   static M lt(M m, F a, F b) { return _mm512_mask_cmp_ps_mask(m, a, b, _CMP_LT_OQ); }
   static M gt(M m, F a, F b) { return _mm512_mask_cmp_ps_mask(m, a, b, _CMP_GT_OQ); }
+  static M ne(M m, I a, I b) { return _mm512_mask_cmpneq_epi32_mask(m, a, b); }
   static M both(M a, M b) { return M(a & b); }
   static M but(M a, M b) { return M(a & ~b); }
   static unsigned bits(M m) { return unsigned(m); }
   static F min_where(F s, M m, F a) { return _mm512_mask_min_ps(s, m, a, s); }
   static int max_where(M m, I v) { return _mm512_mask_reduce_max_epi32(m, v); }
+  static float reduce_min(F v) { return _mm512_reduce_min_ps(v); }
   static F sum8(const F s[8]) {
     F a = _mm512_setzero_ps();
     for (int k = 0; k < 8; ++k) a = _mm512_add_ps(a, s[k]);

@@ -14,7 +14,7 @@
 #endif
 
 #include "ssvis/stages.hpp"
-#include "wide.hpp"
+#include "lanes.hpp"
 
 namespace ssvis {
 
@@ -39,63 +39,20 @@ float largest_float(Pred pred) {
   return std::bit_cast<float>(lo);
 }
 
+// The density grid's cells at 8 lanes (AVX2) and, compiled for AVX-512 and
+// run only where the CPU has it (wide_simd()), at 16.
+#if defined(__AVX2__)
+namespace cells8 {
+using S = lanes::Lanes8;
+#include "density_cells.inl"
+}  // namespace cells8
+#endif
 #if SSVIS_WIDE
 SSVIS_WIDE_BEGIN
-
-// The nearest depth of a cell (columns x0..x1-1 of rows y0..y1-1; +inf when
-// it has no point) and its count of front points (depth - zmin < e), 16
-// columns at a time: lane j keeps the minimum of its columns over the rows,
-// reduced once at the end (a minimum of the same values: the same float),
-// where the per-row loops reduce once a row.
-[[gnu::always_inline]] inline void cell_stats_wide(const PointImage& points, int x0, int x1, int y0, int y1,
-                                                   bool relative, float e_scale, float e_fixed, float& zmin_out,
-                                                   uint32_t& count_out) {
-  const int W = points.depth.width;
-  const __m512 inf = _mm512_set1_ps(INFINITY);
-  const __m512i none = _mm512_set1_epi32(int32_t(kNoPoint));
-  __m512 zmin = inf;
-  for (int y = y0; y < y1; ++y)
-    for (int x = x0; x < x1; x += 16) {
-      // Masked loads (nothing here reads back a masked store): measured
-      // faster than plain ones for whole vectors.
-      const __mmask16 m = wide::first(x1 - x);
-      const size_t i = size_t(y) * size_t(W) + size_t(x);
-      const __mmask16 has = _mm512_mask_cmpneq_epi32_mask(m, _mm512_maskz_loadu_epi32(m, points.index.data.data() + i), none);
-      zmin = _mm512_mask_min_ps(zmin, has, _mm512_maskz_loadu_ps(has, points.depth.data.data() + i), zmin);
-    }
-  const float z = _mm512_reduce_min_ps(zmin);
-  zmin_out = z;
-  if (z == INFINITY) return;
-  const float e = relative ? e_scale * z : e_fixed;
-  const __m512 vz = _mm512_set1_ps(z), ve = _mm512_set1_ps(e);
-  uint32_t count = 0;
-  for (int y = y0; y < y1; ++y)
-    for (int x = x0; x < x1; x += 16) {
-      const __mmask16 m = wide::first(x1 - x);
-      const size_t i = size_t(y) * size_t(W) + size_t(x);
-      const __mmask16 has = _mm512_mask_cmpneq_epi32_mask(m, _mm512_maskz_loadu_epi32(m, points.index.data.data() + i), none);
-      const __m512 d = _mm512_sub_ps(_mm512_maskz_loadu_ps(has, points.depth.data.data() + i), vz);
-      count += uint32_t(std::popcount(unsigned(_mm512_mask_cmp_ps_mask(has, d, ve, _CMP_LT_OQ))));
-    }
-  count_out = count;
-}
-
-// The cells of grid row cy (c x c pixels): done(cx, zmin, count) for each
-// cell with a point. A row of cells a call: called once per cell from the
-// AVX2 code, the wide code ran slower.
-template <class Done>
-void cell_row_wide(const PointImage& points, int c, int cy, bool relative, float e_scale, float e_fixed,
-                   Done& done) {
-  const int W = points.depth.width, H = points.depth.height;
-  const int y0 = cy * c, y1 = std::min(H, y0 + c);
-  for (int cx = 0, x0 = 0; x0 < W; ++cx, x0 += c) {
-    float zmin = INFINITY;
-    uint32_t count = 0;
-    cell_stats_wide(points, x0, std::min(W, x0 + c), y0, y1, relative, e_scale, e_fixed, zmin, count);
-    if (zmin < INFINITY) done(cx, zmin, count);
-  }
-}
-
+namespace cells16 {
+using S = lanes::Lanes16;
+#include "density_cells.inl"
+}  // namespace cells16
 SSVIS_WIDE_END
 #endif  // SSVIS_WIDE
 
@@ -198,7 +155,7 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
   const bool relative = o.e_cells > 0 && o.focal > 0;
   const float e_scale = relative ? float(o.e_cells * c / o.focal) : 0.0f;
 #if SSVIS_WIDE
-  const bool wide = wide_simd();  // each cell's statistics 16 columns at a time
+  const bool wide = wide_simd();  // each cell's statistics 16 columns at a time (else 8)
 #endif
 
 #pragma omp parallel for schedule(static)
@@ -216,10 +173,13 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
     };
 #if SSVIS_WIDE
     if (wide) {
-      cell_row_wide(points, c, cy, relative, e_scale, e_fixed, done);
+      cells16::cell_row(points, c, cy, relative, e_scale, e_fixed, done);
       continue;
     }
 #endif
+#if defined(__AVX2__)
+    cells8::cell_row(points, c, cy, relative, e_scale, e_fixed, done);
+#else
     for (int cx = 0; cx < gw; ++cx) {
       const int x0 = cx * c, x1 = std::min(W, x0 + c);
       // Branch-free rows (empty pixels count as +inf), so they vectorize.
@@ -242,6 +202,7 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
       }
       done(cx, zmin, count);
     }
+#endif
   }
   if (o.median)
     median_filter_levels(g.raw_level, g.cell_level);
