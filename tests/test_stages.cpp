@@ -998,11 +998,12 @@ TEST(Fill, BackgroundTestMatchesABruteForceOne) {
     }
 }
 
-// The albedo words gathered 16 at a time (AVX-512) against one at a time,
-// for colors and for intensities below, inside and above the mapped range
-// (and NaN), at an image size that does not divide by 16.
-TEST(Fill, WideAlbedoWordsAreTheSame) {
-  if (!wide_simd_supported()) GTEST_SKIP() << "this CPU or build has no AVX-512 path";
+// pixel_albedo's words, gathered 16 (AVX-512) or 8 (AVX2) pixels at a time
+// or pixel by pixel, against the formulas (131 x 97 pixels: not a multiple
+// of either): the point's color, or its intensity mapped to 0..1 as
+// (i - imin) x (1 / (imax - imin)) and clamped (NaN kept), where a pixel
+// has one.
+TEST(Fill, AlbedoWordsAreTheFormulas) {
   PointCloud c = random_cube(30000, -1, 1, 6, true);
   std::mt19937 rng(2);
   for (size_t i = 0; i < c.size(); ++i) {
@@ -1012,27 +1013,30 @@ TEST(Fill, WideAlbedoWordsAreTheSame) {
   const Camera cam = look_at({0.2, -2.2, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, 131, 97);
   PointImage img;
   project(c, cam, img);
-  for (AlbedoSource source : {AlbedoSource::Color, AlbedoSource::Intensity}) {
-    PixelAlbedo narrow, wide;
-    {
-      const WideSimd mode(false);
-      pixel_albedo(c, img, source, 0.0f, 1000.0f, narrow);
-    }
-    {
-      const WideSimd mode(true);
-      pixel_albedo(c, img, source, 0.0f, 1000.0f, wide);
-    }
-    size_t points = 0, clamped = 0;
-    for (size_t i = 0; i < img.index.size(); ++i) {
-      if (img.index.data[i] == kNoPoint) continue;
-      ++points;
-      ASSERT_EQ(wide.word.data[i], narrow.word.data[i]) << "pixel " << i << ", source " << int(source);
-      const float g = std::bit_cast<float>(wide.word.data[i]);
-      clamped += source == AlbedoSource::Intensity && (g == 0.0f || g == 1.0f);
-    }
-    EXPECT_GT(points, 5000u);
-    if (source == AlbedoSource::Intensity) {
-      EXPECT_GT(clamped, points / 3);
+  for (bool wide : {false, true}) {
+    if (wide && !wide_simd_supported()) continue;
+    const WideSimd mode(wide);
+    for (AlbedoSource source : {AlbedoSource::Color, AlbedoSource::Intensity}) {
+      PixelAlbedo got;
+      pixel_albedo(c, img, source, 0.0f, 1000.0f, got);
+      size_t points = 0, clamped = 0, nan = 0;
+      for (size_t i = 0; i < img.index.size(); ++i) {
+        const uint32_t idx = img.index.data[i];
+        if (idx == kNoPoint) continue;
+        ++points;
+        const uint32_t want = source == AlbedoSource::Color
+                                  ? c.colors[idx]
+                                  : std::bit_cast<uint32_t>(std::clamp((c.intensity[idx] - 0.0f) * (1.0f / 1000.0f), 0.0f, 1.0f));
+        ASSERT_EQ(got.word.data[i], want) << "pixel " << i << ", source " << int(source) << (wide ? ", wide" : "");
+        const float g = std::bit_cast<float>(got.word.data[i]);
+        clamped += source == AlbedoSource::Intensity && (g == 0.0f || g == 1.0f);
+        nan += source == AlbedoSource::Intensity && std::isnan(g);
+      }
+      EXPECT_GT(points, 5000u);
+      if (source == AlbedoSource::Intensity) {
+        EXPECT_GT(clamped, points / 3);
+        EXPECT_GT(nan, 0u);
+      }
     }
   }
 }
@@ -1189,10 +1193,10 @@ TEST(Shade, BlendsWithTheBackgroundByWeight) {
   EXPECT_EQ(out.at(1, 0), (Rgb8{128, 0, 100}));
 }
 
-// Shading without lighting, 16 pixels at a time (AVX-512) and pixel by
-// pixel, against the formula written out: random weights (a quarter of
+// Shading without lighting, 16 (AVX-512) or 8 (AVX2) pixels at a time, or
+// pixel by pixel in a portable build, against the formula written out: random weights (a quarter of
 // them 0, so background) and colors, at widths that are and are not
-// multiples of 16.
+// multiples of 8 or 16.
 TEST(Shade, WithoutLightingEveryPathGivesTheFormulasBytes) {
   for (int width : {16, 37, 203}) {
     FilledImage f;

@@ -1,5 +1,5 @@
 // Internal to src/cpu: the vector layer that a row kernel written once runs
-// in at two widths (occlusion_row.inl, density_cells.inl): Lanes8 (AVX2, the build's own
+// in at two widths (occlusion_row.inl, density_cells.inl, shade_rows.inl): Lanes8 (AVX2, the build's own
 // target) and Lanes16 (AVX-512, compiled between SSVIS_WIDE_BEGIN and
 // SSVIS_WIDE_END). A kernel file is included once per width, inside a
 // namespace that names its `S`, so each copy is compiled for its own target.
@@ -16,6 +16,7 @@
 #include <immintrin.h>
 
 #include <algorithm>
+#include <array>
 #include <climits>
 #include <cstdint>
 #include <cstring>
@@ -63,6 +64,63 @@ struct Lanes8 {
   static F load(const float* p, M m) { return _mm256_maskload_ps(p, _mm256_castps_si256(m)); }
   static I load(const uint32_t* p, M m) {
     return _mm256_maskload_epi32(reinterpret_cast<const int*>(p), _mm256_castps_si256(m));
+  }
+  // The first `count` lanes to p: a plain store for a whole register (a
+  // masked one does not forward to the loads that read it back soon).
+  static void store(float* p, int count, F v) {
+    if (count >= n)
+      _mm256_storeu_ps(p, v);
+    else
+      _mm256_maskstore_ps(p, _mm256_castps_si256(first(count)), v);
+  }
+  static void store(uint32_t* p, int count, I v) { store(reinterpret_cast<float*>(p), count, _mm256_castsi256_ps(v)); }
+  static F as_float(I a) { return _mm256_castsi256_ps(a); }
+  static I truncate(F a) { return _mm256_cvttps_epi32(a); }
+  static F max(F a, F b) { return _mm256_max_ps(a, b); }
+  static F select(M m, F a, F b) { return _mm256_blendv_ps(b, a, m); }  // m ? a : b
+  static I select(M m, I a, I b) {
+    return _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(b), _mm256_castsi256_ps(a), m));
+  }
+  // The 32-bit words at base[idx[j]] for the lanes of m, 0 in the others.
+  static I gather(const void* base, I idx, M m) {
+    return _mm256_mask_i32gather_epi32(_mm256_setzero_si256(), static_cast<const int*>(base), idx,
+                                       _mm256_castps_si256(m), 4);
+  }
+  // `count` (1..n) consecutive triples (r g b) from p, a channel a register:
+  // lane j of channel ch is element 3 j + ch, of register (3 j + ch) / 8 at
+  // (3 j + ch) % 8, so a permute of each register and two blends.
+  static void load3(const float* p, int count, F out[3]) {
+    struct Pick {
+      int32_t at[3][8], from1[3][8], from2[3][8];  // the permute; the lanes from registers 1 and 2
+    };
+    alignas(32) static constexpr Pick kPick = [] {
+      Pick t{};
+      for (int ch = 0; ch < 3; ++ch)
+        for (int j = 0; j < 8; ++j) {
+          const int e = 3 * j + ch;
+          t.at[ch][j] = e % 8, t.from1[ch][j] = e / 8 == 1 ? -1 : 0, t.from2[ch][j] = e / 8 == 2 ? -1 : 0;
+        }
+      return t;
+    }();
+    auto row = [](const int32_t* r) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(r)); };
+    F v[3];
+    for (int k = 0; k < 3; ++k) v[k] = load(p + 8 * k, 3 * count - 8 * k);
+    for (int ch = 0; ch < 3; ++ch) {
+      const I idx = row(kPick.at[ch]);
+      const F c = _mm256_blendv_ps(_mm256_permutevar8x32_ps(v[0], idx), _mm256_permutevar8x32_ps(v[1], idx),
+                                   _mm256_castsi256_ps(row(kPick.from1[ch])));
+      out[ch] = _mm256_blendv_ps(c, _mm256_permutevar8x32_ps(v[2], idx), _mm256_castsi256_ps(row(kPick.from2[ch])));
+    }
+  }
+  // The low bytes of `count` (0..n) lanes of q[0], q[1], q[2], interleaved
+  // (r g b r g b ...), to p.
+  static void store3_u8(uint8_t* p, int count, const I q[3]) {
+    alignas(32) int32_t c[3][8];
+    for (int ch = 0; ch < 3; ++ch) _mm256_store_si256(reinterpret_cast<__m256i*>(c[ch]), q[ch]);
+    uint8_t b[3 * n];
+    for (int j = 0; j < n; ++j)
+      for (int ch = 0; ch < 3; ++ch) b[3 * j + ch] = uint8_t(c[ch][j]);
+    std::memcpy(p, b, size_t(3 * std::clamp(count, 0, n)));
   }
   // `count` bytes, zero-extended to a lane each.
   static I load_u8(const uint8_t* p, int count) {
@@ -156,6 +214,45 @@ struct Lanes16 {
   static F load(const float* p, M m) { return _mm512_maskz_loadu_ps(m, p); }
   static I load(const uint32_t* p, M m) { return _mm512_maskz_loadu_epi32(m, p); }
   static I load_u8(const uint8_t* p, int count) { return _mm512_cvtepu8_epi32(wide::load_epi8(p, count)); }
+  static void store(float* p, int count, F v) { wide::store_ps(p, count, v); }
+  static void store(uint32_t* p, int count, I v) { wide::store_epi32(p, count, v); }
+  static F as_float(I a) { return _mm512_castsi512_ps(a); }
+  static I truncate(F a) { return _mm512_cvttps_epi32(a); }
+  static F max(F a, F b) { return _mm512_max_ps(a, b); }
+  static F select(M m, F a, F b) { return _mm512_mask_blend_ps(m, b, a); }
+  static I select(M m, I a, I b) { return _mm512_mask_blend_epi32(m, b, a); }
+  static I gather(const void* base, I idx, M m) {
+    return _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), m, idx, base, 4);
+  }
+  static void load3(const float* p, int count, F out[3]) {
+    F v[3];
+    wide::load48(p, 3 * count, v);
+    for (int ch = 0; ch < 3; ++ch) out[ch] = wide::channel3(v, ch);
+  }
+  static void store3_u8(uint8_t* p, int count, const I q[3]) {
+    // Byte shuffles interleave the 16 pixels' r, g, b bytes into 48: output
+    // byte e (of register e / 16) is pixel e / 3's channel e % 3, taken from
+    // that channel's register (0x80: zero from the others).
+    static constexpr std::array<std::array<std::array<uint8_t, 16>, 3>, 3> kRgbBytes = [] {
+      std::array<std::array<std::array<uint8_t, 16>, 3>, 3> t{};
+      for (int ch = 0; ch < 3; ++ch)
+        for (int k = 0; k < 3; ++k)
+          for (int j = 0; j < 16; ++j) {
+            const int e = 16 * k + j;
+            t[size_t(ch)][size_t(k)][size_t(j)] = e % 3 == ch ? uint8_t(e / 3) : uint8_t(0x80);
+          }
+      return t;
+    }();
+    __m128i bytes[3];
+    for (int ch = 0; ch < 3; ++ch) bytes[ch] = _mm512_cvtepi32_epi8(q[ch]);
+    for (int k = 0; k < 3; ++k) {
+      __m128i o = _mm_setzero_si128();
+      for (int ch = 0; ch < 3; ++ch)
+        o = _mm_or_si128(o, _mm_shuffle_epi8(bytes[ch], _mm_loadu_si128(reinterpret_cast<const __m128i*>(
+                                                            kRgbBytes[size_t(ch)][size_t(k)].data()))));
+      wide::store_epi8(p + 16 * k, 3 * count - 16 * k, o);
+    }
+  }
   static F permute(F v, I idx) { return _mm512_permutexvar_ps(idx, v); }
   static I permute(I v, I idx) { return _mm512_permutexvar_epi32(idx, v); }
 
