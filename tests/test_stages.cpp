@@ -1041,14 +1041,14 @@ TEST(Fill, AlbedoWordsAreTheFormulas) {
   }
 }
 
-// Level 1 of the pull and the level-0 pass 16 pixels at a time (AVX-512)
-// against pixel by pixel: every bit of depth, weight, color, the
-// background flags and the pull-push pyramid, for each
-// albedo source, with and without the background test, at widths that are
-// and are not multiples of 16, with kept, removed and empty pixels, holes
-// and background.
-TEST(Fill, WidePassGivesThePixelByPixelBits) {
-  if (!wide_simd_supported()) GTEST_SKIP() << "this CPU or build has no AVX-512 path";
+// Level 1 of the pull and the level-0 pass 16 (AVX-512) or 8 (AVX2) pixels
+// at a time, from the albedo words, against pixel by pixel from an albedo
+// image of the same colors (which takes the per-pixel path in every build):
+// every bit of depth, weight, color, the background flags and the
+// pull-push pyramid, for each albedo source, with and without the
+// background test, at widths that are and are not multiples of 8 and 16,
+// with kept, removed and empty pixels, holes and background.
+TEST(Fill, EveryPathGivesThePixelByPixelBits) {
   for (const auto& [w, h] : std::vector<std::pair<int, int>>{{131, 97}, {256, 160}, {203, 120}}) {
     PointCloud c = random_cube(size_t(w) * size_t(h) / 2, -1, 1, 5, true);
     std::mt19937 rng(7);
@@ -1071,28 +1071,32 @@ TEST(Fill, WidePassGivesThePixelByPixelBits) {
                      std::to_string(int(source)) + ", sectors " + std::to_string(sectors));
         PixelAlbedo albedo;
         pixel_albedo(c, img, source, 0, 1, albedo);
+        Image<Vec3f> colors;
+        pixel_albedo(c, img, source, 0, 1, colors);
         FillOptions o;
         o.background_sectors = sectors;
         FillScratch sa, sb;
         FilledImage a, b;
         {
-          const WideSimd one_pixel(false);
-          fill(img, mask, albedo, o, sa, a);
-        }
-        {
-          const WideSimd wide(true);
-          fill(img, mask, albedo, o, sb, b);
+          const WideSimd narrow(false);
+          fill(img, mask, colors, o, sa, a);  // pixel by pixel
         }
         auto same_bits = [](const auto& x, const auto& y) {
           return x.size() == y.size() && std::memcmp(x.data(), y.data(), x.size() * sizeof(x[0])) == 0;
         };
-        EXPECT_TRUE(same_bits(a.depth.data, b.depth.data));
-        EXPECT_TRUE(same_bits(a.weight.data, b.weight.data));
-        EXPECT_TRUE(same_bits(a.color.data, b.color.data));
-        EXPECT_TRUE(same_bits(sa.background.data, sb.background.data));
-        for (size_t k = 1; k < sa.w.size(); ++k) {  // the pyramid too
-          EXPECT_TRUE(same_bits(sa.w[k].data, sb.w[k].data)) << "level " << k;
-          EXPECT_TRUE(same_bits(sa.v[k].data, sb.v[k].data)) << "level " << k;
+        for (bool wide : {false, true}) {
+          if (wide && !wide_simd_supported()) continue;
+          SCOPED_TRACE(wide ? "16 lanes" : "8 lanes (pixel by pixel in a portable build)");
+          const WideSimd mode(wide);
+          fill(img, mask, albedo, o, sb, b);
+          EXPECT_TRUE(same_bits(a.depth.data, b.depth.data));
+          EXPECT_TRUE(same_bits(a.weight.data, b.weight.data));
+          EXPECT_TRUE(same_bits(a.color.data, b.color.data));
+          EXPECT_TRUE(same_bits(sa.background.data, sb.background.data));
+          for (size_t k = 1; k < sa.w.size(); ++k) {  // the pyramid too
+            EXPECT_TRUE(same_bits(sa.w[k].data, sb.w[k].data)) << "level " << k;
+            EXPECT_TRUE(same_bits(sa.v[k].data, sb.v[k].data)) << "level " << k;
+          }
         }
         // Every case occurs: kept, removed, filled holes, background.
         size_t removed = 0, filled = 0, background = 0;

@@ -10,7 +10,7 @@
 #endif
 
 #include "ssvis/stages.hpp"
-#include "wide.hpp"
+#include "lanes.hpp"
 
 namespace ssvis {
 
@@ -77,8 +77,8 @@ struct WideAlbedo {
   const uint32_t* word = nullptr;
 };
 
-#if SSVIS_WIDE
-// The level-0 pass's inputs and outputs, for fill_group_wide.
+#if defined(__AVX2__)
+// The level-0 pass's inputs and outputs, for fill_group (fill_rows.inl).
 struct Level0 {
   int W;
   const uint8_t* code;
@@ -98,96 +98,22 @@ struct Level0 {
   uint8_t* background;
 };
 
-// Permutes that write 16 lanes' r, g, b as 48 consecutive floats: element
-// e of the output is lane e / 3's channel e % 3. [0]: r or g from (r, g);
-// [1]: b from b, the rest from the first result.
-constexpr std::array<std::array<std::array<int32_t, 16>, 3>, 2> kInterleave = [] {
-  std::array<std::array<std::array<int32_t, 16>, 3>, 2> t{};
-  for (int k = 0; k < 3; ++k)
-    for (int p = 0; p < 16; ++p) {
-      const int e = 16 * k + p, l = e / 3, ch = e % 3;
-      t[0][size_t(k)][size_t(p)] = ch == 0 ? l : 16 + l;
-      t[1][size_t(k)][size_t(p)] = ch == 2 ? 16 + l : p;
-    }
-  return t;
-}();
-static_assert(sizeof(Vec3f) == 3 * sizeof(float), "colors are written as 3 floats a pixel");
+#endif  // __AVX2__
 
+// Level 1 of the pull and the level-0 pass at 8 lanes (AVX2) and, compiled
+// for AVX-512 and run only where the CPU has it (wide_simd()), at 16.
+#if defined(__AVX2__)
+namespace rows8 {
+using S = lanes::Lanes8;
+#include "fill_rows.inl"
+}  // namespace rows8
+#endif
+#if SSVIS_WIDE
 SSVIS_WIDE_BEGIN
-
-// Albedo words (kind Color or Intensity) or the gray, per lane, as the
-// per-pixel decoders give them: red(c) / 255.0f is int to float, then the
-// one rounded division.
-inline void decode_albedo_wide(WideAlbedo::Kind kind, __m512i word, __m512 out[3]) {
-  switch (kind) {
-    case WideAlbedo::Color:
-      for (int ch = 0; ch < 3; ++ch)
-        out[ch] = _mm512_div_ps(_mm512_cvtepi32_ps(_mm512_and_si512(_mm512_srli_epi32(word, unsigned(8 * ch)),
-                                                                    _mm512_set1_epi32(0xff))),
-                                _mm512_set1_ps(255.0f));
-      break;
-    case WideAlbedo::Intensity: out[0] = out[1] = out[2] = _mm512_castsi512_ps(word); break;
-    default: out[0] = out[1] = out[2] = _mm512_set1_ps(0.8f); break;
-  }
-}
-
-// Level 1 of the pull from the point image, for row y of level 1: 16
-// texels at a time, their 32 children in each of two rows split into the
-// even and odd columns. The per-texel path's sums in its order (child
-// (0,0), (0,1), (1,0), (1,1); a child not kept adds nothing), so the same
-// bits; children past the image's right or bottom edge read as not kept.
-void pull1_row_wide(const uint8_t* code, const float* depth, WideAlbedo albedo, int W, int H, int y,
-                    float* pw, float* pv) {
-  const int w = (W + 1) / 2;
-  const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
-  const __m512i odd = _mm512_add_epi32(even, _mm512_set1_epi32(1));
-  const __m512 one = _mm512_set1_ps(1.0f);
-  for (int x0 = 0; x0 < w; x0 += 16) {
-    const int n = std::min(16, w - x0), children = std::min(32, W - 2 * x0);
-    const __mmask32 cm = children == 32 ? ~__mmask32(0) : __mmask32((1u << children) - 1);
-    __m512 sw = _mm512_setzero_ps();
-    __m512 acc[4] = {sw, sw, sw, sw};
-    for (int dy = 0; dy < 2 && 2 * y + dy < H; ++dy) {
-      const size_t i = size_t(2 * y + dy) * size_t(W) + size_t(2 * x0);
-      // Byte pairs (even | odd << 8); bytes past the edge load as 0 (empty).
-      const __m512i pair = _mm512_cvtepu16_epi32(children == 32 ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(code + i))
-                                                                 : _mm256_maskz_loadu_epi8(cm, code + i));
-      const __m512 za = wide::load_ps(depth + i, children), zb = wide::load_ps(depth + i + 16, children - 16);
-      __m512i wa = _mm512_setzero_si512(), wb = wa;
-      if (albedo.kind == WideAlbedo::Color || albedo.kind == WideAlbedo::Intensity) {
-        wa = wide::load_epi32(albedo.word + i, children);
-        wb = wide::load_epi32(albedo.word + i + 16, children - 16);
-      }
-      for (int dx = 0; dx < 2; ++dx) {
-        const __m512i cc = dx == 0 ? _mm512_and_si512(pair, _mm512_set1_epi32(0xff)) : _mm512_srli_epi32(pair, 8);
-        const __mmask16 kept = _mm512_cmpeq_epi32_mask(cc, _mm512_set1_epi32(kMaskKept));
-        const __m512i pick = dx == 0 ? even : odd;
-        __m512 a[3];
-        decode_albedo_wide(albedo.kind, _mm512_permutex2var_epi32(wa, pick, wb), a);
-        acc[0] = _mm512_mask_add_ps(acc[0], kept, acc[0], a[0]);
-        acc[1] = _mm512_mask_add_ps(acc[1], kept, acc[1], a[1]);
-        acc[2] = _mm512_mask_add_ps(acc[2], kept, acc[2], a[2]);
-        acc[3] = _mm512_mask_add_ps(acc[3], kept, acc[3], _mm512_permutex2var_ps(za, pick, zb));
-        sw = _mm512_mask_add_ps(sw, kept, sw, one);
-      }
-    }
-    const __mmask16 some = _mm512_cmp_ps_mask(sw, _mm512_setzero_ps(), _CMP_GT_OQ);
-    for (__m512& a : acc) a = _mm512_mask_div_ps(a, some, a, sw);
-    const size_t j = size_t(y) * size_t(w) + size_t(x0);
-    wide::store_ps(pw + j, n, _mm512_min_ps(sw, one));  // sw < 1 ? sw : 1
-    // r, g, b, z per texel: a 4x4 transpose in each 128-bit lane, then the
-    // lanes put in texel order.
-    const __m512 t0 = _mm512_unpacklo_ps(acc[0], acc[1]), t1 = _mm512_unpackhi_ps(acc[0], acc[1]);
-    const __m512 t2 = _mm512_unpacklo_ps(acc[2], acc[3]), t3 = _mm512_unpackhi_ps(acc[2], acc[3]);
-    const __m512 u0 = _mm512_shuffle_ps(t0, t2, 0x44), u1 = _mm512_shuffle_ps(t0, t2, 0xee);  // texels 4q, 4q+1
-    const __m512 u2 = _mm512_shuffle_ps(t1, t3, 0x44), u3 = _mm512_shuffle_ps(t1, t3, 0xee);  // 4q+2, 4q+3
-    const __m512 v0 = _mm512_shuffle_f32x4(u0, u1, 0x44), v1 = _mm512_shuffle_f32x4(u2, u3, 0x44);
-    const __m512 v2 = _mm512_shuffle_f32x4(u0, u1, 0xee), v3 = _mm512_shuffle_f32x4(u2, u3, 0xee);
-    const __m512 out[4] = {_mm512_shuffle_f32x4(v0, v1, 0x88), _mm512_shuffle_f32x4(v0, v1, 0xdd),
-                           _mm512_shuffle_f32x4(v2, v3, 0x88), _mm512_shuffle_f32x4(v2, v3, 0xdd)};
-    for (int k = 0; k < 4; ++k) wide::store_ps(pv + 4 * j + size_t(16 * k), 4 * n - 16 * k, out[k]);
-  }
-}
+namespace rows16 {
+using S = lanes::Lanes16;
+#include "fill_rows.inl"
+}  // namespace rows16
 
 // Levels above 1 of the pull, and the push, 4 texels a register: a texel's
 // r g b z in each 128-bit lane, its weight broadcast there. The per-texel
@@ -274,111 +200,6 @@ void push_row_wide(const float* pwt, const float* pvt, int pww, int pwh, float* 
   }
 }
 
-// The level-0 pass for the 16 pixels of row y from x0 (a multiple of 16),
-// one per lane, with the per-pixel path's operations in the same order, so
-// the same bits. False, with nothing written, for a group whose pixels are
-// not all away from the borders (four parents inside level 1; the
-// background test's cells not on its top level's first or last row or
-// column): those go pixel by pixel.
-[[gnu::always_inline]] inline bool fill_group_wide(const Level0& c, int x0, int y, int fy) {
-  const int n = std::min(16, c.W - x0);
-  const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
-  if (x0 < 2 || qy < 0 || qy >= c.pw_height || ((x0 + n) >> 1) >= c.pw_width) return false;
-  if (c.test_background && (fy != 0 || (x0 >> c.top) < 1 || ((x0 + n - 1) >> c.top) >= c.top_w - 1))
-    return false;
-  const __mmask16 in_row = wide::first(n);
-  const size_t i0 = size_t(y) * size_t(c.W) + size_t(x0);
-  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  const __m512i code = _mm512_cvtepu8_epi32(wide::load_epi8(c.code + i0, n));
-  const __mmask16 kept = _mm512_mask_cmpeq_epi32_mask(in_row, code, _mm512_set1_epi32(kMaskKept));
-  const __m512 one = _mm512_set1_ps(1.0f), zero = _mm512_setzero_ps();
-
-  // The background test (away from the borders: closed sectors fewer than
-  // `sectors` of 8), for pixels with no point.
-  __mmask16 background = 0;
-  if (c.test_background) {
-    const __mmask16 empty = _mm512_mask_cmpeq_epi32_mask(in_row, code, _mm512_setzero_si512());
-    __m512i closed = _mm512_cvtepu8_epi32(wide::load_epi8(c.nb0 + i0, n));
-    if (c.nb1) {
-      // Lane j's level-1 cell is (x0 + j) >> 1 = (x0 >> 1) + (j >> 1).
-      const int first = x0 >> 1, cells = ((x0 + n - 1) >> 1) - first + 1;
-      const __m512i row = _mm512_cvtepu8_epi32(_mm_maskz_loadu_epi8(
-          wide::first(cells), c.nb1 + size_t(py) * size_t(c.nb1_width) + size_t(first)));
-      closed = _mm512_or_si512(closed, _mm512_permutexvar_epi32(_mm512_srli_epi32(lane, 1), row));
-    }
-    // The bits set in each byte.
-    __m512i b = _mm512_sub_epi32(closed, _mm512_and_si512(_mm512_srli_epi32(closed, 1), _mm512_set1_epi32(0x55)));
-    b = _mm512_add_epi32(_mm512_and_si512(b, _mm512_set1_epi32(0x33)),
-                         _mm512_and_si512(_mm512_srli_epi32(b, 2), _mm512_set1_epi32(0x33)));
-    b = _mm512_and_si512(_mm512_add_epi32(b, _mm512_srli_epi32(b, 4)), _mm512_set1_epi32(0x0f));
-    background = _mm512_mask_cmplt_epi32_mask(empty, b, _mm512_set1_epi32(c.sectors));
-  }
-
-  // The push from level 1's four parents (all inside): columns px = x >> 1
-  // and qx = px -+ 1 of rows py and qy, within the 10 texels from
-  // (x0 >> 1) - 1; weights to lanes by one permute, the r g b z texels
-  // (40 floats over three registers) by two and a blend per channel.
-  const int base = (x0 >> 1) - 1, span = ((x0 + n) >> 1) - base + 1;
-  const __mmask16 wmask = wide::first(span);
-  const __m512i cp = _mm512_add_epi32(_mm512_srli_epi32(lane, 1), _mm512_set1_epi32(1));
-  const __m512i odd = _mm512_and_si512(lane, _mm512_set1_epi32(1));
-  const __m512i cq = _mm512_add_epi32(cp, _mm512_sub_epi32(_mm512_add_epi32(odd, odd), _mm512_set1_epi32(1)));
-  const float* prow = c.pw + size_t(py) * size_t(c.pw_width) + size_t(base);
-  const float* qrow = c.pw + size_t(qy) * size_t(c.pw_width) + size_t(base);
-  const __m512 wp = _mm512_maskz_loadu_ps(wmask, prow), wq = _mm512_maskz_loadu_ps(wmask, qrow);
-  const __m512 t00 = _mm512_mul_ps(_mm512_set1_ps(0.5625f), _mm512_permutexvar_ps(cp, wp));
-  const __m512 t01 = _mm512_mul_ps(_mm512_set1_ps(0.1875f), _mm512_permutexvar_ps(cq, wp));
-  const __m512 t10 = _mm512_mul_ps(_mm512_set1_ps(0.1875f), _mm512_permutexvar_ps(cp, wq));
-  const __m512 t11 = _mm512_mul_ps(_mm512_set1_ps(0.0625f), _mm512_permutexvar_ps(cq, wq));
-  const __m512 swb = _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(t00, t01), t10), t11);
-  auto channel = [&](const __m512 v[3], __m512i col, int ch) {
-    return wide::pick48(v, _mm512_add_epi32(_mm512_slli_epi32(col, 2), _mm512_set1_epi32(ch)));
-  };
-  __m512 vp[3], vq[3];
-  wide::load48(c.pv + (size_t(py) * size_t(c.pw_width) + size_t(base)) * 4, 4 * span, vp);
-  wide::load48(c.pv + (size_t(qy) * size_t(c.pw_width) + size_t(base)) * 4, 4 * span, vq);
-  const __mmask16 pushed = _mm512_mask_cmp_ps_mask(in_row & ~kept & ~background, swb, zero, _CMP_GT_OQ);
-  __m512 r[4];
-  for (int ch = 0; ch < 4; ++ch) {
-    __m512 a = zero;
-    a = _mm512_add_ps(a, _mm512_mul_ps(t00, channel(vp, cp, ch)));
-    a = _mm512_add_ps(a, _mm512_mul_ps(t01, channel(vp, cq, ch)));
-    a = _mm512_add_ps(a, _mm512_mul_ps(t10, channel(vq, cp, ch)));
-    a = _mm512_add_ps(a, _mm512_mul_ps(t11, channel(vq, cq, ch)));
-    r[ch] = _mm512_maskz_div_ps(pushed, a, swb);  // (a / sb) / total with sb = 1, total = swb
-  }
-
-  // Kept pixels: their point's depth and albedo.
-  const __m512 z = wide::load_ps(c.depth + i0, n);
-  __m512 albedo[3];
-  decode_albedo_wide(c.albedo.kind,
-                     c.albedo.word ? wide::load_epi32(c.albedo.word + i0, n) : _mm512_setzero_si512(),
-                     albedo);
-
-  wide::store_ps(c.weight + i0, n, _mm512_mask_blend_ps(kept, _mm512_maskz_min_ps(pushed, swb, one), one));
-  wide::store_ps(c.depth_out + i0, n, _mm512_mask_blend_ps(kept, r[3], z));
-  wide::store_epi8(c.background + i0, n, _mm_maskz_mov_epi8(background, _mm_set1_epi8(1)));
-  __m512 rgb[3];
-  for (int ch = 0; ch < 3; ++ch) rgb[ch] = _mm512_mask_blend_ps(kept, r[ch], albedo[ch]);
-  float* out = c.color + 3 * i0;
-  for (int k = 0; k < 3; ++k) {
-    const __m512 rg = _mm512_permutex2var_ps(rgb[0], _mm512_loadu_si512(kInterleave[0][k].data()), rgb[1]);
-    const __m512 v = _mm512_permutex2var_ps(rg, _mm512_loadu_si512(kInterleave[1][k].data()), rgb[2]);
-    wide::store_ps(out + 16 * k, 3 * n - 16 * k, v);
-  }
-  return true;
-}
-
-// Row y of the level-0 pass: the groups of 16 that fill_group_wide takes,
-// `pixel(x, y)` for the others. A row a call: called once per group from
-// the AVX2 code, the wide code ran slower (see albedo_words_wide).
-template <class Pixel>
-void fill_row_wide(const Level0& c, int y, int fy, Pixel& pixel) {
-  for (int x0 = 0; x0 < c.W; x0 += 16)
-    if (!fill_group_wide(c, x0, y, fy))
-      for (int x = x0; x < std::min(c.W, x0 + 16); ++x) pixel(x, y);
-}
-
 SSVIS_WIDE_END
 #endif  // SSVIS_WIDE
 
@@ -401,18 +222,28 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
 
   // Pull: weighted mean of the 2x2 children, weight min(1, sum). Level 1
   // from the point image (children of weight 1 or 0: the same sums).
+#if defined(__AVX2__)
+  // Where the albedo is one word a pixel, level 1 of the pull and the
+  // level-0 pass go 16 (AVX-512) or 8 at a time (the same bits).
+  const bool use_lanes = levels > 1 && wide.kind != WideAlbedo::None;
 #if SSVIS_WIDE
-  // Where the CPU has AVX-512 and the albedo is one word a pixel, level 1
-  // of the pull and the level-0 pass go 16 at a time (the same bits).
-  const bool use_wide = levels > 1 && wide.kind != WideAlbedo::None && wide_simd();
-  if (use_wide) {
+  const bool lanes16 = wide_simd();
+#endif
+  if (use_lanes) {
     Image<float>& pw = s.w[1];
     Image<V4>& pv = s.v[1];
     pw.reshape((W + 1) / 2, (H + 1) / 2);
     pv.reshape(pw.width, pw.height);
 #pragma omp parallel for schedule(static)
-    for (int y = 0; y < pw.height; ++y)
-      pull1_row_wide(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+    for (int y = 0; y < pw.height; ++y) {
+#if SSVIS_WIDE
+      if (lanes16) {
+        rows16::pull1_row(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+        continue;
+      }
+#endif
+      rows8::pull1_row(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+    }
   } else
 #endif
   if (levels > 1)
@@ -691,9 +522,9 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     od[i] = acc[3] / sb / total;
     oc[i] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
   };
-#if SSVIS_WIDE
-  Level0 l0{};  // for fill_row_wide
-  if (use_wide) {
+#if defined(__AVX2__)
+  Level0 l0{};  // for fill_row
+  if (use_lanes) {
     l0.W = W;
     l0.code = code;
     l0.depth = depth;
@@ -720,10 +551,16 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     const int ty = y >> top;
     const int fy = (ty == 0 ? 4 : 0) | (ty == top_h - 1 ? 8 : 0);
     const uint8_t* n1 = nb1 ? nb1 + size_t(y >> 1) * size_t(nb1_width) : nullptr;
-#if SSVIS_WIDE
-    if (use_wide) {
+#if defined(__AVX2__)
+    if (use_lanes) {
       auto one = [&](int x, int yy) { pixel(x, yy, fy, n1); };
-      fill_row_wide(l0, y, fy, one);
+#if SSVIS_WIDE
+      if (lanes16) {
+        rows16::fill_row(l0, y, fy, one);
+        continue;
+      }
+#endif
+      rows8::fill_row(l0, y, fy, one);
       continue;
     }
 #endif

@@ -1,5 +1,6 @@
 // Internal to src/cpu: the vector layer that a row kernel written once runs
-// in at two widths (occlusion_row.inl, density_cells.inl, shade_rows.inl): Lanes8 (AVX2, the build's own
+// in at two widths (occlusion_row.inl, density_cells.inl, shade_rows.inl,
+// fill_rows.inl): Lanes8 (AVX2, the build's own
 // target) and Lanes16 (AVX-512, compiled between SSVIS_WIDE_BEGIN and
 // SSVIS_WIDE_END). A kernel file is included once per width, inside a
 // namespace that names its `S`, so each copy is compiled for its own target.
@@ -122,6 +123,74 @@ struct Lanes8 {
       for (int ch = 0; ch < 3; ++ch) b[3 * j + ch] = uint8_t(c[ch][j]);
     std::memcpy(p, b, size_t(3 * std::clamp(count, 0, n)));
   }
+  static I ori(I a, I b) { return _mm256_or_si256(a, b); }
+  static I slli(I a, int k) { return _mm256_slli_epi32(a, k); }
+  static M eq(M m, I a, I b) { return _mm256_and_ps(m, _mm256_castsi256_ps(_mm256_cmpeq_epi32(a, b))); }
+  static M lt(M m, I a, I b) { return _mm256_and_ps(m, _mm256_castsi256_ps(_mm256_cmpgt_epi32(b, a))); }
+  static F add_where(M m, F acc, F a) { return _mm256_blendv_ps(acc, _mm256_add_ps(acc, a), m); }  // m ? acc + a : acc
+  static F div_where(M m, F a, F b) { return _mm256_blendv_ps(a, _mm256_div_ps(a, b), m); }        // m ? a / b : a
+  // Lane j: element 2 j + odd of the 2n elements of a then b.
+  static F deinterleave(F a, F b, int odd) {
+    const I idx = odd ? _mm256_setr_epi32(1, 3, 5, 7, 1, 3, 5, 7) : _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
+    return _mm256_blend_ps(_mm256_permutevar8x32_ps(a, idx), _mm256_permutevar8x32_ps(b, idx), 0xf0);
+  }
+  static I deinterleave(I a, I b, int odd) {
+    return _mm256_castps_si256(deinterleave(_mm256_castsi256_ps(a), _mm256_castsi256_ps(b), odd));
+  }
+  // Three registers from p, of which the first `count` floats are read (the
+  // rest are 0), and lane j's element idx[j] (0..3n-1) of them.
+  static void load3n(const float* p, int count, F v[3]) {
+    for (int k = 0; k < 3; ++k) v[k] = load(p + n * k, count - n * k);
+  }
+  static F pick3n(const F v[3], I idx) {
+    const F a = _mm256_permutevar8x32_ps(v[0], idx), b = _mm256_permutevar8x32_ps(v[1], idx);
+    const F c = _mm256_permutevar8x32_ps(v[2], idx);  // permutevar8x32 reads idx's low 3 bits
+    const F ab = _mm256_blendv_ps(a, b, _mm256_castsi256_ps(_mm256_cmpgt_epi32(idx, _mm256_set1_epi32(7))));
+    return _mm256_blendv_ps(ab, c, _mm256_castsi256_ps(_mm256_cmpgt_epi32(idx, _mm256_set1_epi32(15))));
+  }
+  // The first `count` (0..n) lanes of c[0..k-1] interleaved (c[0] c[1] ...
+  // per lane), k = 3 or 4, to p.
+  static void store3(float* p, int count, const F c[3]) {
+    // Output element e (of register e / 8) is lane e / 3's channel e % 3:
+    // a permute of each channel and two blends.
+    struct Put {
+      int32_t at[3][8], ch1[3][8], ch2[3][8];
+    };
+    alignas(32) static constexpr Put kPut = [] {
+      Put t{};
+      for (int k = 0; k < 3; ++k)
+        for (int j = 0; j < 8; ++j) {
+          const int e = 8 * k + j;
+          t.at[k][j] = e / 3, t.ch1[k][j] = e % 3 == 1 ? -1 : 0, t.ch2[k][j] = e % 3 == 2 ? -1 : 0;
+        }
+      return t;
+    }();
+    auto row = [](const int32_t* r) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(r)); };
+    for (int k = 0; k < 3; ++k) {
+      const I idx = row(kPut.at[k]);
+      F v = _mm256_permutevar8x32_ps(c[0], idx);
+      v = _mm256_blendv_ps(v, _mm256_permutevar8x32_ps(c[1], idx), _mm256_castsi256_ps(row(kPut.ch1[k])));
+      v = _mm256_blendv_ps(v, _mm256_permutevar8x32_ps(c[2], idx), _mm256_castsi256_ps(row(kPut.ch2[k])));
+      store(p + 8 * k, 3 * count - 8 * k, v);
+    }
+  }
+  static void store4(float* p, int count, const F c[4]) {
+    // A 4x4 transpose in each 128-bit half (lanes 0-3 and 4-7), then the
+    // halves put in lane order.
+    const F t0 = _mm256_unpacklo_ps(c[0], c[1]), t1 = _mm256_unpackhi_ps(c[0], c[1]);
+    const F t2 = _mm256_unpacklo_ps(c[2], c[3]), t3 = _mm256_unpackhi_ps(c[2], c[3]);
+    const F u0 = _mm256_shuffle_ps(t0, t2, 0x44), u1 = _mm256_shuffle_ps(t0, t2, 0xee);  // lanes 0, 1 | 4, 5
+    const F u2 = _mm256_shuffle_ps(t1, t3, 0x44), u3 = _mm256_shuffle_ps(t1, t3, 0xee);  // 2, 3 | 6, 7
+    const F out[4] = {_mm256_permute2f128_ps(u0, u1, 0x20), _mm256_permute2f128_ps(u2, u3, 0x20),
+                      _mm256_permute2f128_ps(u0, u1, 0x31), _mm256_permute2f128_ps(u2, u3, 0x31)};
+    for (int k = 0; k < 4; ++k) store(p + 8 * k, 4 * count - 8 * k, out[k]);
+  }
+  // Lane j: p[2 j] | p[2 j + 1] << 8, of `count` (0..2n) bytes (the rest 0).
+  static I load_u8_pairs(const uint8_t* p, int count) {
+    alignas(16) uint8_t b[2 * n] = {};
+    std::memcpy(b, p, size_t(std::clamp(count, 0, 2 * n)));
+    return _mm256_cvtepu16_epi32(_mm_load_si128(reinterpret_cast<const __m128i*>(b)));
+  }
   // `count` bytes, zero-extended to a lane each.
   static I load_u8(const uint8_t* p, int count) {
     int64_t b = 0;
@@ -223,6 +292,58 @@ struct Lanes16 {
   static I select(M m, I a, I b) { return _mm512_mask_blend_epi32(m, b, a); }
   static I gather(const void* base, I idx, M m) {
     return _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), m, idx, base, 4);
+  }
+  static I ori(I a, I b) { return _mm512_or_si512(a, b); }
+  static I slli(I a, int k) { return _mm512_slli_epi32(a, unsigned(k)); }
+  static M eq(M m, I a, I b) { return _mm512_mask_cmpeq_epi32_mask(m, a, b); }
+  static M lt(M m, I a, I b) { return _mm512_mask_cmplt_epi32_mask(m, a, b); }
+  static F add_where(M m, F acc, F a) { return _mm512_mask_add_ps(acc, m, acc, a); }
+  static F div_where(M m, F a, F b) { return _mm512_mask_div_ps(a, m, a, b); }
+  static I deinterleave(I a, I b, int odd) {
+    const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    return _mm512_permutex2var_epi32(a, odd ? _mm512_add_epi32(even, _mm512_set1_epi32(1)) : even, b);
+  }
+  static F deinterleave(F a, F b, int odd) {
+    return _mm512_castsi512_ps(deinterleave(_mm512_castps_si512(a), _mm512_castps_si512(b), odd));
+  }
+  static void load3n(const float* p, int count, F v[3]) { wide::load48(p, count, v); }
+  static F pick3n(const F v[3], I idx) { return wide::pick48(v, idx); }
+  static void store3(float* p, int count, const F c[3]) {
+    // Permutes that write 16 lanes' r, g, b as 48 consecutive floats:
+    // element e of the output is lane e / 3's channel e % 3. [0]: r or g
+    // from (r, g); [1]: b from b, the rest from the first result.
+    static constexpr std::array<std::array<std::array<int32_t, 16>, 3>, 2> kInterleave = [] {
+      std::array<std::array<std::array<int32_t, 16>, 3>, 2> t{};
+      for (int k = 0; k < 3; ++k)
+        for (int j = 0; j < 16; ++j) {
+          const int e = 16 * k + j, l = e / 3, ch = e % 3;
+          t[0][size_t(k)][size_t(j)] = ch == 0 ? l : 16 + l;
+          t[1][size_t(k)][size_t(j)] = ch == 2 ? 16 + l : j;
+        }
+      return t;
+    }();
+    for (int k = 0; k < 3; ++k) {
+      const __m512 rg = _mm512_permutex2var_ps(c[0], _mm512_loadu_si512(kInterleave[0][size_t(k)].data()), c[1]);
+      const __m512 v = _mm512_permutex2var_ps(rg, _mm512_loadu_si512(kInterleave[1][size_t(k)].data()), c[2]);
+      wide::store_ps(p + 16 * k, 3 * count - 16 * k, v);
+    }
+  }
+  static void store4(float* p, int count, const F c[4]) {
+    // A 4x4 transpose in each 128-bit lane, then the lanes put in order.
+    const __m512 t0 = _mm512_unpacklo_ps(c[0], c[1]), t1 = _mm512_unpackhi_ps(c[0], c[1]);
+    const __m512 t2 = _mm512_unpacklo_ps(c[2], c[3]), t3 = _mm512_unpackhi_ps(c[2], c[3]);
+    const __m512 u0 = _mm512_shuffle_ps(t0, t2, 0x44), u1 = _mm512_shuffle_ps(t0, t2, 0xee);  // lanes 4q, 4q+1
+    const __m512 u2 = _mm512_shuffle_ps(t1, t3, 0x44), u3 = _mm512_shuffle_ps(t1, t3, 0xee);  // 4q+2, 4q+3
+    const __m512 v0 = _mm512_shuffle_f32x4(u0, u1, 0x44), v1 = _mm512_shuffle_f32x4(u2, u3, 0x44);
+    const __m512 v2 = _mm512_shuffle_f32x4(u0, u1, 0xee), v3 = _mm512_shuffle_f32x4(u2, u3, 0xee);
+    const __m512 out[4] = {_mm512_shuffle_f32x4(v0, v1, 0x88), _mm512_shuffle_f32x4(v0, v1, 0xdd),
+                           _mm512_shuffle_f32x4(v2, v3, 0x88), _mm512_shuffle_f32x4(v2, v3, 0xdd)};
+    for (int k = 0; k < 4; ++k) wide::store_ps(p + 16 * k, 4 * count - 16 * k, out[k]);
+  }
+  static I load_u8_pairs(const uint8_t* p, int count) {
+    const int c = std::clamp(count, 0, 32);
+    return _mm512_cvtepu16_epi32(c == 32 ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p))
+                                         : _mm256_maskz_loadu_epi8(__mmask32((uint64_t(1) << c) - 1), p));
   }
   static void load3(const float* p, int count, F out[3]) {
     F v[3];

@@ -1,0 +1,165 @@
+// Level 1 of the pull and the level-0 pass, S::n texels or pixels at a
+// time; included by fill.cpp once per width (lanes.hpp), inside a namespace
+// that names the width `S`. Each lane runs the per-texel or per-pixel
+// path's operations in the same order (no contraction), so the same bits.
+// No include guard: included once per width.
+
+// Albedo words (kind Color or Intensity) or the gray, per lane, as the
+// per-pixel decoders give them: red(c) / 255.0f is int to float, then the
+// one rounded division.
+inline void decode_albedo(WideAlbedo::Kind kind, S::I word, S::F out[3]) {
+  switch (kind) {
+    case WideAlbedo::Color:
+      for (int ch = 0; ch < 3; ++ch)
+        out[ch] = S::div(S::to_float(S::andi(S::srli(word, 8 * ch), S::set1i(0xff))), S::set1(255.0f));
+      break;
+    case WideAlbedo::Intensity: out[0] = out[1] = out[2] = S::as_float(word); break;
+    default: out[0] = out[1] = out[2] = S::set1(0.8f); break;
+  }
+}
+
+// Level 1 of the pull from the point image, for row y of level 1: S::n
+// texels at a time, their 2 S::n children in each of two rows split into
+// the even and odd columns. The per-texel path's sums in its order (child
+// (0,0), (0,1), (1,0), (1,1); a child not kept adds nothing), so the same
+// bits; children past the image's right or bottom edge read as not kept.
+void pull1_row(const uint8_t* code, const float* depth, WideAlbedo albedo, int W, int H, int y, float* pw,
+               float* pv) {
+  using F = S::F;
+  using I = S::I;
+  constexpr int L = S::n;
+  const int w = (W + 1) / 2;
+  const F one = S::set1(1.0f), zero = S::set1(0.0f);
+  const bool words = albedo.kind == WideAlbedo::Color || albedo.kind == WideAlbedo::Intensity;
+  for (int x0 = 0; x0 < w; x0 += L) {
+    const int n = std::min(L, w - x0), children = std::min(2 * L, W - 2 * x0);
+    F sw = zero;
+    F acc[4] = {zero, zero, zero, zero};
+    for (int dy = 0; dy < 2 && 2 * y + dy < H; ++dy) {
+      const size_t i = size_t(2 * y + dy) * size_t(W) + size_t(2 * x0);
+      // Byte pairs (even | odd << 8); bytes past the edge load as 0 (empty).
+      const I pair = S::load_u8_pairs(code + i, children);
+      const F za = S::load(depth + i, children), zb = S::load(depth + i + L, children - L);
+      I wa = S::set1i(0), wb = wa;
+      if (words) {
+        wa = S::load(albedo.word + i, children);
+        wb = S::load(albedo.word + i + L, children - L);
+      }
+      for (int dx = 0; dx < 2; ++dx) {
+        const I cc = dx == 0 ? S::andi(pair, S::set1i(0xff)) : S::srli(pair, 8);
+        const S::M kept = S::eq(S::first(L), cc, S::set1i(kMaskKept));
+        F a[3];
+        decode_albedo(albedo.kind, S::deinterleave(wa, wb, dx), a);
+        acc[0] = S::add_where(kept, acc[0], a[0]);
+        acc[1] = S::add_where(kept, acc[1], a[1]);
+        acc[2] = S::add_where(kept, acc[2], a[2]);
+        acc[3] = S::add_where(kept, acc[3], S::deinterleave(za, zb, dx));
+        sw = S::add_where(kept, sw, one);
+      }
+    }
+    const S::M some = S::gt(S::first(L), sw, zero);
+    for (F& a : acc) a = S::div_where(some, a, sw);
+    const size_t j = size_t(y) * size_t(w) + size_t(x0);
+    S::store(pw + j, n, S::min(sw, one));  // sw < 1 ? sw : 1
+    S::store4(pv + 4 * j, n, acc);         // r, g, b, z per texel
+  }
+}
+
+// The level-0 pass for the S::n pixels of row y from x0 (a multiple of
+// S::n), one per lane. False, with nothing written, for a group whose pixels
+// are not all away from the borders (four parents inside level 1; the
+// background test's cells not on its top level's first or last row or
+// column): those go pixel by pixel.
+[[gnu::always_inline]] inline bool fill_group(const Level0& c, int x0, int y, int fy) {
+  using F = S::F;
+  using I = S::I;
+  using M = S::M;
+  constexpr int L = S::n;
+  // The four parents of the group's pixels lie within L / 2 + 2 columns
+  // from (x0 >> 1) - 1, their r g b z within three registers.
+  static_assert(4 * (L / 2 + 2) <= 3 * L);
+  const int n = std::min(L, c.W - x0);
+  const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
+  if (x0 < 2 || qy < 0 || qy >= c.pw_height || ((x0 + n) >> 1) >= c.pw_width) return false;
+  if (c.test_background && (fy != 0 || (x0 >> c.top) < 1 || ((x0 + n - 1) >> c.top) >= c.top_w - 1))
+    return false;
+  const M in_row = S::first(n);
+  const size_t i0 = size_t(y) * size_t(c.W) + size_t(x0);
+  const I lane = S::iota();
+  const I code = S::load_u8(c.code + i0, n);
+  const M kept = S::eq(in_row, code, S::set1i(kMaskKept));
+  const F one = S::set1(1.0f), zero = S::set1(0.0f);
+
+  // The background test (away from the borders: closed sectors fewer than
+  // `sectors` of 8), for pixels with no point.
+  M background = S::first(0);
+  if (c.test_background) {
+    const M empty = S::eq(in_row, code, S::set1i(0));
+    I closed = S::load_u8(c.nb0 + i0, n);
+    if (c.nb1) {
+      // Lane j's level-1 cell is (x0 + j) >> 1 = (x0 >> 1) + (j >> 1).
+      const int first = x0 >> 1, cells = ((x0 + n - 1) >> 1) - first + 1;
+      const I row = S::load_u8(c.nb1 + size_t(py) * size_t(c.nb1_width) + size_t(first), cells);
+      closed = S::ori(closed, S::permute(row, S::srli(lane, 1)));
+    }
+    // The bits set in each byte.
+    I b = S::subi(closed, S::andi(S::srli(closed, 1), S::set1i(0x55)));
+    b = S::addi(S::andi(b, S::set1i(0x33)), S::andi(S::srli(b, 2), S::set1i(0x33)));
+    b = S::andi(S::addi(b, S::srli(b, 4)), S::set1i(0x0f));
+    background = S::lt(empty, b, S::set1i(c.sectors));
+  }
+
+  // The push from level 1's four parents (all inside): columns px = x >> 1
+  // and qx = px -+ 1 of rows py and qy, within the texels from
+  // (x0 >> 1) - 1; weights to lanes by one permute, the r g b z texels
+  // (over three registers) by a pick per channel.
+  const int base = (x0 >> 1) - 1, span = ((x0 + n) >> 1) - base + 1;
+  const I cp = S::addi(S::srli(lane, 1), S::set1i(1));
+  const I odd = S::andi(lane, S::set1i(1));
+  const I cq = S::addi(cp, S::subi(S::addi(odd, odd), S::set1i(1)));
+  const float* prow = c.pw + size_t(py) * size_t(c.pw_width) + size_t(base);
+  const float* qrow = c.pw + size_t(qy) * size_t(c.pw_width) + size_t(base);
+  const F wp = S::load(prow, span), wq = S::load(qrow, span);
+  const F t00 = S::mul(S::set1(0.5625f), S::permute(wp, cp));
+  const F t01 = S::mul(S::set1(0.1875f), S::permute(wp, cq));
+  const F t10 = S::mul(S::set1(0.1875f), S::permute(wq, cp));
+  const F t11 = S::mul(S::set1(0.0625f), S::permute(wq, cq));
+  const F swb = S::add(S::add(S::add(t00, t01), t10), t11);
+  auto channel = [&](const F v[3], I col, int ch) { return S::pick3n(v, S::addi(S::slli(col, 2), S::set1i(ch))); };
+  F vp[3], vq[3];
+  S::load3n(c.pv + (size_t(py) * size_t(c.pw_width) + size_t(base)) * 4, 4 * span, vp);
+  S::load3n(c.pv + (size_t(qy) * size_t(c.pw_width) + size_t(base)) * 4, 4 * span, vq);
+  const M pushed = S::gt(S::but(S::but(in_row, kept), background), swb, zero);
+  F r[4];
+  for (int ch = 0; ch < 4; ++ch) {
+    F a = zero;
+    a = S::add(a, S::mul(t00, channel(vp, cp, ch)));
+    a = S::add(a, S::mul(t01, channel(vp, cq, ch)));
+    a = S::add(a, S::mul(t10, channel(vq, cp, ch)));
+    a = S::add(a, S::mul(t11, channel(vq, cq, ch)));
+    r[ch] = S::select(pushed, S::div(a, swb), zero);  // (a / sb) / total with sb = 1, total = swb
+  }
+
+  // Kept pixels: their point's depth and albedo.
+  const F z = S::load(c.depth + i0, n);
+  F albedo[3];
+  decode_albedo(c.albedo.kind, c.albedo.word ? S::load(c.albedo.word + i0, n) : S::set1i(0), albedo);
+
+  S::store(c.weight + i0, n, S::select(kept, one, S::select(pushed, S::min(swb, one), zero)));
+  S::store(c.depth_out + i0, n, S::select(kept, z, r[3]));
+  S::store_u8(c.background + i0, n, background, background, 1, 0);
+  F rgb[3];
+  for (int ch = 0; ch < 3; ++ch) rgb[ch] = S::select(kept, albedo[ch], r[ch]);
+  S::store3(c.color + 3 * i0, n, rgb);
+  return true;
+}
+
+// Row y of the level-0 pass: the groups that fill_group takes, `pixel(x, y)`
+// for the others. A row a call: called once per group from the AVX2 code,
+// the 16-lane code ran slower (see albedo_words).
+template <class Pixel>
+void fill_row(const Level0& c, int y, int fy, Pixel& pixel) {
+  for (int x0 = 0; x0 < c.W; x0 += S::n)
+    if (!fill_group(c, x0, y, fy))
+      for (int x = x0; x < std::min(c.W, x0 + S::n); ++x) pixel(x, y);
+}
