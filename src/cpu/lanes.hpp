@@ -115,13 +115,41 @@ struct Lanes8 {
   }
   // The low bytes of `count` (0..n) lanes of q[0], q[1], q[2], interleaved
   // (r g b r g b ...), to p.
-  static void store3_u8(uint8_t* p, int count, const I q[3]) {
-    alignas(32) int32_t c[3][8];
-    for (int ch = 0; ch < 3; ++ch) _mm256_store_si256(reinterpret_cast<__m256i*>(c[ch]), q[ch]);
-    uint8_t b[3 * n];
-    for (int j = 0; j < n; ++j)
-      for (int ch = 0; ch < 3; ++ch) b[3 * j + ch] = uint8_t(c[ch][j]);
-    std::memcpy(p, b, size_t(3 * std::clamp(count, 0, n)));
+  [[gnu::always_inline]] static void store3_u8(uint8_t* p, int count, const I q[3]) {
+    // Bytes r0..r7 g0..g7 and b0..b7, then byte shuffles: output byte e is
+    // pixel e / 3's channel e % 3 (0x80: zero from the other register).
+    struct Shuffle {
+      uint8_t rg[2][16], b[2][16];  // output bytes 0-15, 16-23
+    };
+    alignas(16) static constexpr Shuffle kShuffle = [] {
+      Shuffle t{};
+      for (int k = 0; k < 2; ++k)
+        for (int j = 0; j < 16; ++j) {
+          const int e = 16 * k + j, px = e / 3, ch = e % 3;
+          const bool in = e < 3 * n;
+          t.rg[k][j] = in && ch < 2 ? uint8_t(8 * ch + px) : uint8_t(0x80);
+          t.b[k][j] = in && ch == 2 ? uint8_t(px) : uint8_t(0x80);
+        }
+      return t;
+    }();
+    auto bytes = [](I v) {  // lanes of 0..255 to 8 bytes
+      const __m128i w = _mm_packus_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+      return _mm_packus_epi16(w, w);
+    };
+    auto table = [](const uint8_t* t) { return _mm_load_si128(reinterpret_cast<const __m128i*>(t)); };
+    const __m128i rg = _mm_unpacklo_epi64(bytes(q[0]), bytes(q[1])), b = bytes(q[2]);
+    const __m128i o0 = _mm_or_si128(_mm_shuffle_epi8(rg, table(kShuffle.rg[0])), _mm_shuffle_epi8(b, table(kShuffle.b[0])));
+    const __m128i o1 = _mm_or_si128(_mm_shuffle_epi8(rg, table(kShuffle.rg[1])), _mm_shuffle_epi8(b, table(kShuffle.b[1])));
+    const int c = 3 * std::clamp(count, 0, n);
+    if (c == 3 * n) {
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(p), o0);
+      _mm_storel_epi64(reinterpret_cast<__m128i*>(p + 16), o1);
+      return;
+    }
+    alignas(16) uint8_t out[32];
+    _mm_store_si128(reinterpret_cast<__m128i*>(out), o0);
+    _mm_store_si128(reinterpret_cast<__m128i*>(out + 16), o1);
+    std::memcpy(p, out, size_t(c));
   }
   static I ori(I a, I b) { return _mm256_or_si256(a, b); }
   static I slli(I a, int k) { return _mm256_slli_epi32(a, k); }
@@ -186,15 +214,17 @@ struct Lanes8 {
     for (int k = 0; k < 4; ++k) store(p + 8 * k, 4 * count - 8 * k, out[k]);
   }
   // Lane j: p[2 j] | p[2 j + 1] << 8, of `count` (0..2n) bytes (the rest 0).
-  static I load_u8_pairs(const uint8_t* p, int count) {
+  [[gnu::always_inline]] static I load_u8_pairs(const uint8_t* p, int count) {
+    if (count >= 2 * n) return _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
     alignas(16) uint8_t b[2 * n] = {};
     std::memcpy(b, p, size_t(std::clamp(count, 0, 2 * n)));
     return _mm256_cvtepu16_epi32(_mm_load_si128(reinterpret_cast<const __m128i*>(b)));
   }
   // `count` bytes, zero-extended to a lane each.
-  static I load_u8(const uint8_t* p, int count) {
+  [[gnu::always_inline]] static I load_u8(const uint8_t* p, int count) {
+    if (count >= n) return _mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p)));
     int64_t b = 0;
-    std::memcpy(&b, p, size_t(std::clamp(count, 0, n)));
+    std::memcpy(&b, p, size_t(std::max(count, 0)));
     return _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(b));
   }
   // Lane j of v at lane idx[j] (0..n-1).
@@ -238,11 +268,17 @@ struct Lanes8 {
   }
   // count (0..n) bytes: `yes` in the lanes of m and `on`, `no` in those of
   // m alone, 0 elsewhere.
-  static void store_u8(uint8_t* p, int count, M m, M on, uint8_t yes, uint8_t no) {
-    const unsigned mb = bits(m), ob = bits(on);
-    uint8_t b[n];
-    for (int j = 0; j < n; ++j) b[j] = (mb >> j) & 1 ? ((ob >> j) & 1 ? yes : no) : 0;
-    std::memcpy(p, b, size_t(std::clamp(count, 0, n)));
+  [[gnu::always_inline]] static void store_u8(uint8_t* p, int count, M m, M on, uint8_t yes, uint8_t no) {
+    const I v = select(m, select(on, set1i(yes), set1i(no)), set1i(0));
+    const __m128i w = _mm_packus_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+    const __m128i b = _mm_packus_epi16(w, w);  // the 8 lanes' bytes (all 0..255)
+    if (count >= n) {
+      _mm_storel_epi64(reinterpret_cast<__m128i*>(p), b);
+      return;
+    }
+    alignas(16) uint8_t out[16];
+    _mm_store_si128(reinterpret_cast<__m128i*>(out), b);
+    std::memcpy(p, out, size_t(std::max(count, 0)));
   }
 };
 
