@@ -119,7 +119,7 @@ struct Test {
           const float d2 = dx * dx + dy * dy + dz * dz;
           const float op = 1.0f - (dx * ex + dy * ey + dz * ez) / std::sqrt(d2);
           // An empty cell (+inf) or the same point (d2 = 0) leaves it open.
-          open[s] = (zq < INFINITY) & (d2 > 0) ? op : 1.0f;
+          open[s] = ((zq < INFINITY) & (d2 > 0)) ? op : 1.0f;
         }
       };
       if (k == 0) {  // level 0 stores no sources: a texel's is itself

@@ -182,7 +182,7 @@ PointBatches make_batches(const PointCloud& cloud, size_t size) {
       // std::min and std::max keep the bound when p is NaN.
       bb[0] = std::min(bb[0], p.x), bb[1] = std::min(bb[1], p.y), bb[2] = std::min(bb[2], p.z);
       bb[3] = std::max(bb[3], p.x), bb[4] = std::max(bb[4], p.y), bb[5] = std::max(bb[5], p.z);
-      finite &= std::isfinite(p.x) & std::isfinite(p.y) & std::isfinite(p.z);
+      finite &= int(std::isfinite(p.x)) & int(std::isfinite(p.y)) & int(std::isfinite(p.z));
     }
     b.bounds[size_t(k)] = bb;
     b.finite[size_t(k)] = finite ? 1 : 0;
