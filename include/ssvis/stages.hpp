@@ -28,15 +28,16 @@ namespace ssvis {
 
 // ---- SIMD width (src/cpu/simd.cpp) -----------------------------------------
 
-// The projection's first pass, the density grid, the occlusion test, the
-// fill (albedo gather, pull, push, level-0 pass) and shading without
-// lighting run 16 points or pixels at a time in AVX-512 lanes (the push and
-// the pull above level 1: 4 texels a register) where the CPU has AVX-512 F,
-// BW, VL and DQ (detected at run time, in a build with AVX2), and one or 8
-// (AVX2) at a time otherwise; both give the same bits. wide_simd_supported() is
-// false without such a CPU or with SSVIS_SIMD=avx2 in the environment;
-// wide_simd() says which paths run now; allow_wide_simd(false) forces the
-// narrow ones (for tests and benchmarks; process-wide).
+// In a build with AVX2, the density grid, the occlusion test, the fill's
+// albedo gather, level-1 pull and level-0 pass, and shading without
+// lighting run 8 pixels at a time, or 16 in AVX-512 lanes where the CPU has
+// AVX-512 F, BW, VL and DQ (detected at run time); the projection's first
+// pass and the fill's higher pull and push levels (4 texels a register)
+// have 16-lane paths there too. A portable build goes pixel by pixel. Every
+// width gives the same bits. wide_simd_supported() is false without such a
+// CPU or with SSVIS_SIMD=avx2 in the environment; wide_simd() says whether
+// the 16-lane paths run now; allow_wide_simd(false) keeps to the narrower
+// ones (for tests and benchmarks; process-wide).
 bool wide_simd_supported();
 bool wide_simd();
 void allow_wide_simd(bool allowed);
