@@ -223,6 +223,11 @@ struct Lanes8 {
   // `count` bytes, zero-extended to a lane each.
   [[gnu::always_inline]] static I load_u8(const uint8_t* p, int count) {
     if (count >= n) return _mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p)));
+    if (count == n / 2) {  // a group's cells one level up (the fill's background test)
+      int32_t h;
+      std::memcpy(&h, p, sizeof h);
+      return _mm256_cvtepu8_epi32(_mm_cvtsi32_si128(h));
+    }
     int64_t b = 0;
     std::memcpy(&b, p, size_t(std::max(count, 0)));
     return _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(b));
