@@ -1049,8 +1049,11 @@ TEST(Fill, AlbedoWordsAreTheFormulas) {
 // background test, at widths that are and are not multiples of 8 and 16,
 // with kept, removed and empty pixels, holes and background.
 TEST(Fill, EveryPathGivesThePixelByPixelBits) {
+  // Half a point a pixel, and a sparse cloud whose holes are filled from
+  // the levels above 1 (pulled and pushed 4 or 2 texels a register).
+  for (int per : {2, 24})
   for (const auto& [w, h] : std::vector<std::pair<int, int>>{{131, 97}, {256, 160}, {203, 120}}) {
-    PointCloud c = random_cube(size_t(w) * size_t(h) / 2, -1, 1, 5, true);
+    PointCloud c = random_cube(size_t(w) * size_t(h) / size_t(per), -1, 1, 5, true);
     std::mt19937 rng(7);
     for (size_t i = 0; i < c.size(); ++i) {
       c.colors.push_back(pack_rgb(uint8_t(rng()), uint8_t(rng()), uint8_t(rng())));
@@ -1067,7 +1070,7 @@ TEST(Fill, EveryPathGivesThePixelByPixelBits) {
     estimate_occlusion(pyr, lm, kDefaultThreshold, mask);
     for (AlbedoSource source : {AlbedoSource::Color, AlbedoSource::Intensity, AlbedoSource::Gray})
       for (int sectors : {7, 0}) {
-        SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h) + ", source " +
+        SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h) + ", 1/" + std::to_string(per) + " point a pixel, source " +
                      std::to_string(int(source)) + ", sectors " + std::to_string(sectors));
         PixelAlbedo albedo;
         pixel_albedo(c, img, source, 0, 1, albedo);
@@ -1104,6 +1107,11 @@ TEST(Fill, EveryPathGivesThePixelByPixelBits) {
           removed += mask.code.data[i] == kMaskRemoved;
           filled += mask.code.data[i] != kMaskKept && b.weight.data[i] > 0;
           background += sb.background.data[i] != 0;
+        }
+        if (per > 2) {  // sparse: mostly holes, filled from levels 2 and up
+          EXPECT_LT(mask.kept, size_t(w * h / 20));
+          EXPECT_GT(filled, size_t(w * h / 4));
+          continue;
         }
         EXPECT_GT(mask.kept, size_t(w * h / 10));
         EXPECT_GT(removed, size_t(w * h / 20));

@@ -31,10 +31,10 @@ namespace ssvis {
 // In a build with AVX2, the density grid, the occlusion test, the fill's
 // albedo gather, level-1 pull and level-0 pass, and shading without
 // lighting run 8 pixels at a time, or 16 in AVX-512 lanes where the CPU has
-// AVX-512 F, BW, VL and DQ (detected at run time); the projection's first
-// pass and the fill's higher pull and push levels (4 texels a register)
-// have 16-lane paths there too. A portable build goes pixel by pixel. Every
-// width gives the same bits. wide_simd_supported() is false without such a
+// AVX-512 F, BW, VL and DQ (detected at run time); the fill's higher pull
+// and push levels 2 or 4 texels a register; the projection's first pass
+// has a 16-lane path. A portable build goes pixel by pixel. Every width
+// gives the same bits. wide_simd_supported() is false without such a
 // CPU or with SSVIS_SIMD=avx2 in the environment; wide_simd() says whether
 // the 16-lane paths run now; allow_wide_simd(false) keeps to the narrower
 // ones (for tests and benchmarks; process-wide).
@@ -289,7 +289,10 @@ struct FillScratch {
 };
 
 // `albedo` holds the 0..1 RGB color of each pixel's point (see
-// pixel_albedo()); only pixels coded kMaskKept in `mask` are sources.
+// pixel_albedo()); only pixels coded kMaskKept in `mask` are sources. This
+// overload goes pixel by pixel and texel by texel in every build (the
+// reference the vector paths are tested against); the one taking a
+// PixelAlbedo below gives the same bits with them.
 void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f>& albedo,
           const FillOptions& options, FillScratch& scratch, FilledImage& out);
 

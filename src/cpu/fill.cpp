@@ -100,6 +100,93 @@ struct Level0 {
 
 #endif  // __AVX2__
 
+#if defined(__AVX2__)
+// The levels above 1 of the pull, and the push, in AVX2: 2 texels a
+// register, a texel's r g b z in each 128-bit half, its weight broadcast
+// there (the 16-lane pull_row_wide and push_row_wide below at half the
+// width). The per-texel loops' operations in their order, so the same bits.
+
+// Pull: row y of the level above the cw x ch level (weights cwt, values
+// cvt); children past the right or bottom edge load as weight 0.
+void pull_row8(const float* cwt, const float* cvt, int cw, int ch, int y, float* pw, float* pv) {
+  using S = lanes::Lanes8;
+  const int w = (cw + 1) / 2;
+  const __m256i even = _mm256_setr_epi32(0, 0, 0, 0, 2, 2, 2, 2), odd = _mm256_setr_epi32(1, 1, 1, 1, 3, 3, 3, 3);
+  const __m256i lane0 = _mm256_setr_epi32(0, 4, 0, 0, 0, 0, 0, 0);
+  const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
+  for (int x0 = 0; x0 < w; x0 += 2) {
+    const int n = std::min(2, w - x0), children = std::min(4, cw - 2 * x0);
+    __m256 acc = zero, sw = zero;
+    for (int dy = 0; dy < 2 && 2 * y + dy < ch; ++dy) {
+      const size_t i = size_t(2 * y + dy) * size_t(cw) + size_t(2 * x0);
+      const __m256 wt = S::load(cwt + i, children);
+      const __m256 a = S::load(cvt + 4 * i, 4 * children), b = S::load(cvt + 4 * i + 8, 4 * children - 8);
+      for (int dx = 0; dx < 2; ++dx) {
+        const __m256 wc = _mm256_permutevar8x32_ps(wt, dx == 0 ? even : odd);
+        const __m256 v = dx == 0 ? _mm256_permute2f128_ps(a, b, 0x20) : _mm256_permute2f128_ps(a, b, 0x31);
+        const __m256 pos = _mm256_cmp_ps(wc, zero, _CMP_GT_OQ);  // wc <= 0 adds nothing
+        acc = S::add_where(pos, acc, _mm256_mul_ps(wc, v));
+        sw = S::add_where(pos, sw, wc);
+      }
+    }
+    acc = S::div_where(_mm256_cmp_ps(sw, zero, _CMP_GT_OQ), acc, sw);
+    const size_t j = size_t(y) * size_t(w) + size_t(x0);
+    S::store(pv + 4 * j, 4 * n, acc);
+    S::store(pw + j, n, _mm256_permutevar8x32_ps(_mm256_min_ps(sw, one), lane0));
+  }
+}
+
+// Push: row y of level k (weights cwt, values cvt, w texels wide) from its
+// parents on level k + 1 (pww x pwh). Pairs of texels whose four parents
+// all lie inside (sb = 1) go 2 at a time, the others through texel(x, y).
+template <class Texel>
+void push_row8(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, float* cvt, int w, int y,
+               Texel& texel) {
+  using S = lanes::Lanes8;
+  const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
+  const bool rows_inside = qy >= 0 && qy < pwh;
+  // Texel t of 2 (x0 even): parents px = x0 / 2, qx = px -+ 1; relative to
+  // x0 / 2 - 1, columns 1 1 and 0 2.
+  const __m256i wpx = _mm256_set1_epi32(1), wqx = _mm256_setr_epi32(0, 0, 0, 0, 2, 2, 2, 2);
+  const __m256i own = _mm256_setr_epi32(0, 0, 0, 0, 1, 1, 1, 1), lane0 = _mm256_setr_epi32(0, 4, 0, 0, 0, 0, 0, 0);
+  const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
+  for (int x0 = 0; x0 < w; x0 += 2) {
+    const int n = std::min(2, w - x0), base = (x0 >> 1) - 1, last = (x0 + n) >> 1;  // parent columns
+    if (!rows_inside || base < 0 || last >= pww) {
+      for (int x = x0; x < x0 + n; ++x) texel(x, y);
+      continue;
+    }
+    const int cols = last - base + 1;
+    __m256 swb = zero, acc = zero;
+    const float bw[2][2] = {{0.5625f, 0.1875f}, {0.1875f, 0.0625f}};  // 0.75 and 0.25, multiplied
+    for (int j = 0; j < 2; ++j) {
+      const size_t r = size_t(j == 0 ? py : qy) * size_t(pww) + size_t(base);
+      const __m256 wrow = S::load(pwt + r, cols);
+      const __m256 v01 = S::load(pvt + 4 * r, 4 * cols), v2 = S::load(pvt + 4 * r + 8, 4 * cols - 8);
+      for (int i = 0; i < 2; ++i) {
+        const __m256 wp = _mm256_permutevar8x32_ps(wrow, i == 0 ? wpx : wqx);
+        const __m256 v = i == 0 ? _mm256_permute2f128_ps(v01, v01, 0x11) : _mm256_permute2f128_ps(v01, v2, 0x20);
+        const __m256 bwp = _mm256_mul_ps(_mm256_set1_ps(bw[j][i]), wp);
+        const __m256 pos = _mm256_cmp_ps(wp, zero, _CMP_GT_OQ);  // wp <= 0 adds nothing
+        acc = S::add_where(pos, acc, _mm256_mul_ps(bwp, v));
+        swb = S::add_where(pos, swb, bwp);
+      }
+    }
+    const size_t k = size_t(y) * size_t(w) + size_t(x0);
+    const __m256 w0 = _mm256_permutevar8x32_ps(S::load(cwt + k, n), own);
+    const __m256 v = S::load(cvt + 4 * k, 4 * n);
+    const __m256 update = _mm256_and_ps(_mm256_cmp_ps(w0, one, _CMP_LT_OQ), _mm256_cmp_ps(swb, zero, _CMP_GT_OQ));
+    // All four parents inside: sb = 1, and x / 1 is x exactly, so the
+    // texel path's divisions by sb drop out.
+    const __m256 rest = _mm256_sub_ps(one, w0);
+    const __m256 total = _mm256_add_ps(w0, _mm256_mul_ps(rest, swb));
+    const __m256 pushed = _mm256_div_ps(_mm256_add_ps(_mm256_mul_ps(w0, v), _mm256_mul_ps(rest, acc)), total);
+    S::store(cvt + 4 * k, 4 * n, _mm256_blendv_ps(v, pushed, update));
+    S::store(cwt + k, n, _mm256_permutevar8x32_ps(_mm256_blendv_ps(w0, total, update), lane0));
+  }
+}
+#endif  // __AVX2__
+
 // Level 1 of the pull and the level-0 pass at 8 lanes (AVX2) and, compiled
 // for AVX-512 and run only where the CPU has it (wide_simd()), at 16.
 #if defined(__AVX2__)
@@ -254,22 +341,35 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       acc[0] += c.x, acc[1] += c.y, acc[2] += c.z, acc[3] += depth[i];
       sw += 1.0f;
     });
+#if defined(__AVX2__)
+  // The levels above 1 too, 4 (AVX-512) or 2 texels a register, for the
+  // albedo words (an albedo image takes the per-texel path throughout).
+  const bool vector_levels = wide.kind != WideAlbedo::None;
+#endif
 #if SSVIS_WIDE
-  const bool wide_levels = wide_simd();  // the levels above 1, 4 texels a register
+  const bool wide_levels = vector_levels && wide_simd();
 #endif
   for (int k = 2; k < levels; ++k) {
     const Image<float>& cw = s.w[size_t(k - 1)];
     const Image<V4>& cv = s.v[size_t(k - 1)];
-#if SSVIS_WIDE
-    if (wide_levels) {
+#if defined(__AVX2__)
+    if (vector_levels) {
       Image<float>& pw = s.w[size_t(k)];
       Image<V4>& pv = s.v[size_t(k)];
       pw.reshape((cw.width + 1) / 2, (cw.height + 1) / 2);
       pv.reshape(pw.width, pw.height);
 #pragma omp parallel for schedule(static)
-      for (int y = 0; y < pw.height; ++y)
-        pull_row_wide(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
-                      pv.data.data()->data());
+      for (int y = 0; y < pw.height; ++y) {
+#if SSVIS_WIDE
+        if (wide_levels) {
+          pull_row_wide(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+                        pv.data.data()->data());
+          continue;
+        }
+#endif
+        pull_row8(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+                  pv.data.data()->data());
+      }
       continue;
     }
 #endif
@@ -422,6 +522,13 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       if (wide_levels) {
         push_row_wide(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
                       cv.data.data()->data(), cw.width, y, texel);
+        continue;
+      }
+#endif
+#if defined(__AVX2__)
+      if (vector_levels) {
+        push_row8(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+                  cv.data.data()->data(), cw.width, y, texel);
         continue;
       }
 #endif
