@@ -100,95 +100,8 @@ struct Level0 {
 
 #endif  // __AVX2__
 
-#if defined(__AVX2__)
-// The levels above 1 of the pull, and the push, in AVX2: 2 texels a
-// register, a texel's r g b z in each 128-bit half, its weight broadcast
-// there (the 16-lane pull_row_wide and push_row_wide below at half the
-// width). The per-texel loops' operations in their order, so the same bits.
-
-// Pull: row y of the level above the cw x ch level (weights cwt, values
-// cvt); children past the right or bottom edge load as weight 0.
-void pull_row8(const float* cwt, const float* cvt, int cw, int ch, int y, float* pw, float* pv) {
-  using S = lanes::Lanes8;
-  const int w = (cw + 1) / 2;
-  const __m256i even = _mm256_setr_epi32(0, 0, 0, 0, 2, 2, 2, 2), odd = _mm256_setr_epi32(1, 1, 1, 1, 3, 3, 3, 3);
-  const __m256i lane0 = _mm256_setr_epi32(0, 4, 0, 0, 0, 0, 0, 0);
-  const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
-  for (int x0 = 0; x0 < w; x0 += 2) {
-    const int n = std::min(2, w - x0), children = std::min(4, cw - 2 * x0);
-    __m256 acc = zero, sw = zero;
-    for (int dy = 0; dy < 2 && 2 * y + dy < ch; ++dy) {
-      const size_t i = size_t(2 * y + dy) * size_t(cw) + size_t(2 * x0);
-      const __m256 wt = S::load(cwt + i, children);
-      const __m256 a = S::load(cvt + 4 * i, 4 * children), b = S::load(cvt + 4 * i + 8, 4 * children - 8);
-      for (int dx = 0; dx < 2; ++dx) {
-        const __m256 wc = _mm256_permutevar8x32_ps(wt, dx == 0 ? even : odd);
-        const __m256 v = dx == 0 ? _mm256_permute2f128_ps(a, b, 0x20) : _mm256_permute2f128_ps(a, b, 0x31);
-        const __m256 pos = _mm256_cmp_ps(wc, zero, _CMP_GT_OQ);  // wc <= 0 adds nothing
-        acc = S::add_where(pos, acc, _mm256_mul_ps(wc, v));
-        sw = S::add_where(pos, sw, wc);
-      }
-    }
-    acc = S::div_where(_mm256_cmp_ps(sw, zero, _CMP_GT_OQ), acc, sw);
-    const size_t j = size_t(y) * size_t(w) + size_t(x0);
-    S::store(pv + 4 * j, 4 * n, acc);
-    S::store(pw + j, n, _mm256_permutevar8x32_ps(_mm256_min_ps(sw, one), lane0));
-  }
-}
-
-// Push: row y of level k (weights cwt, values cvt, w texels wide) from its
-// parents on level k + 1 (pww x pwh). Pairs of texels whose four parents
-// all lie inside (sb = 1) go 2 at a time, the others through texel(x, y).
-template <class Texel>
-void push_row8(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, float* cvt, int w, int y,
-               Texel& texel) {
-  using S = lanes::Lanes8;
-  const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
-  const bool rows_inside = qy >= 0 && qy < pwh;
-  // Texel t of 2 (x0 even): parents px = x0 / 2, qx = px -+ 1; relative to
-  // x0 / 2 - 1, columns 1 1 and 0 2.
-  const __m256i wpx = _mm256_set1_epi32(1), wqx = _mm256_setr_epi32(0, 0, 0, 0, 2, 2, 2, 2);
-  const __m256i own = _mm256_setr_epi32(0, 0, 0, 0, 1, 1, 1, 1), lane0 = _mm256_setr_epi32(0, 4, 0, 0, 0, 0, 0, 0);
-  const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
-  for (int x0 = 0; x0 < w; x0 += 2) {
-    const int n = std::min(2, w - x0), base = (x0 >> 1) - 1, last = (x0 + n) >> 1;  // parent columns
-    if (!rows_inside || base < 0 || last >= pww) {
-      for (int x = x0; x < x0 + n; ++x) texel(x, y);
-      continue;
-    }
-    const int cols = last - base + 1;
-    __m256 swb = zero, acc = zero;
-    const float bw[2][2] = {{0.5625f, 0.1875f}, {0.1875f, 0.0625f}};  // 0.75 and 0.25, multiplied
-    for (int j = 0; j < 2; ++j) {
-      const size_t r = size_t(j == 0 ? py : qy) * size_t(pww) + size_t(base);
-      const __m256 wrow = S::load(pwt + r, cols);
-      const __m256 v01 = S::load(pvt + 4 * r, 4 * cols), v2 = S::load(pvt + 4 * r + 8, 4 * cols - 8);
-      for (int i = 0; i < 2; ++i) {
-        const __m256 wp = _mm256_permutevar8x32_ps(wrow, i == 0 ? wpx : wqx);
-        const __m256 v = i == 0 ? _mm256_permute2f128_ps(v01, v01, 0x11) : _mm256_permute2f128_ps(v01, v2, 0x20);
-        const __m256 bwp = _mm256_mul_ps(_mm256_set1_ps(bw[j][i]), wp);
-        const __m256 pos = _mm256_cmp_ps(wp, zero, _CMP_GT_OQ);  // wp <= 0 adds nothing
-        acc = S::add_where(pos, acc, _mm256_mul_ps(bwp, v));
-        swb = S::add_where(pos, swb, bwp);
-      }
-    }
-    const size_t k = size_t(y) * size_t(w) + size_t(x0);
-    const __m256 w0 = _mm256_permutevar8x32_ps(S::load(cwt + k, n), own);
-    const __m256 v = S::load(cvt + 4 * k, 4 * n);
-    const __m256 update = _mm256_and_ps(_mm256_cmp_ps(w0, one, _CMP_LT_OQ), _mm256_cmp_ps(swb, zero, _CMP_GT_OQ));
-    // All four parents inside: sb = 1, and x / 1 is x exactly, so the
-    // texel path's divisions by sb drop out.
-    const __m256 rest = _mm256_sub_ps(one, w0);
-    const __m256 total = _mm256_add_ps(w0, _mm256_mul_ps(rest, swb));
-    const __m256 pushed = _mm256_div_ps(_mm256_add_ps(_mm256_mul_ps(w0, v), _mm256_mul_ps(rest, acc)), total);
-    S::store(cvt + 4 * k, 4 * n, _mm256_blendv_ps(v, pushed, update));
-    S::store(cwt + k, n, _mm256_permutevar8x32_ps(_mm256_blendv_ps(w0, total, update), lane0));
-  }
-}
-#endif  // __AVX2__
-
-// Level 1 of the pull and the level-0 pass at 8 lanes (AVX2) and, compiled
-// for AVX-512 and run only where the CPU has it (wide_simd()), at 16.
+// The fill's passes at 8 lanes (AVX2) and, compiled for AVX-512 and run
+// only where the CPU has it (wide_simd()), at 16.
 #if defined(__AVX2__)
 namespace rows8 {
 using S = lanes::Lanes8;
@@ -201,91 +114,6 @@ namespace rows16 {
 using S = lanes::Lanes16;
 #include "fill_rows.inl"
 }  // namespace rows16
-
-// Levels above 1 of the pull, and the push, 4 texels a register: a texel's
-// r g b z in each 128-bit lane, its weight broadcast there. The per-texel
-// loops' operations in their order, so the same bits.
-
-// Pull: row y of the level above the cw x ch level (weights cwt, values
-// cvt); children past the right or bottom edge load as weight 0.
-void pull_row_wide(const float* cwt, const float* cvt, int cw, int ch, int y, float* pw, float* pv) {
-  const int w = (cw + 1) / 2;
-  const __m512i even = _mm512_setr_epi32(0, 0, 0, 0, 2, 2, 2, 2, 4, 4, 4, 4, 6, 6, 6, 6);
-  const __m512i odd = _mm512_add_epi32(even, _mm512_set1_epi32(1));
-  const __m512i lane0 = _mm512_setr_epi32(0, 4, 8, 12, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0);
-  const __m512 zero = _mm512_setzero_ps(), one = _mm512_set1_ps(1.0f);
-  for (int x0 = 0; x0 < w; x0 += 4) {
-    const int n = std::min(4, w - x0), children = std::min(8, cw - 2 * x0);
-    __m512 acc = zero, sw = zero;
-    for (int dy = 0; dy < 2 && 2 * y + dy < ch; ++dy) {
-      const size_t i = size_t(2 * y + dy) * size_t(cw) + size_t(2 * x0);
-      const __m512 wt = wide::load_ps(cwt + i, children);
-      const __m512 a = wide::load_ps(cvt + 4 * i, 4 * children), b = wide::load_ps(cvt + 4 * i + 16, 4 * children - 16);
-      for (int dx = 0; dx < 2; ++dx) {
-        const __m512 wc = _mm512_permutexvar_ps(dx == 0 ? even : odd, wt);
-        const __m512 v = dx == 0 ? _mm512_shuffle_f32x4(a, b, 0x88) : _mm512_shuffle_f32x4(a, b, 0xdd);
-        const __mmask16 pos = _mm512_cmp_ps_mask(wc, zero, _CMP_GT_OQ);  // wc <= 0 adds nothing
-        acc = _mm512_mask_add_ps(acc, pos, acc, _mm512_mul_ps(wc, v));
-        sw = _mm512_mask_add_ps(sw, pos, sw, wc);
-      }
-    }
-    acc = _mm512_mask_div_ps(acc, _mm512_cmp_ps_mask(sw, zero, _CMP_GT_OQ), acc, sw);
-    const size_t j = size_t(y) * size_t(w) + size_t(x0);
-    wide::store_ps(pv + 4 * j, 4 * n, acc);
-    wide::store4_ps(pw + j, n, _mm512_castps512_ps128(_mm512_permutexvar_ps(lane0, _mm512_min_ps(sw, one))));
-  }
-}
-
-// Push: row y of level k (weights cwt, values cvt, w texels wide) from its
-// parents on level k + 1 (pww x pwh). Groups of 4 texels whose four parents
-// all lie inside (sb = 1) go 4 at a time, the others through texel(x, y).
-template <class Texel>
-void push_row_wide(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, float* cvt, int w, int y,
-                   Texel& texel) {
-  const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
-  const bool rows_inside = qy >= 0 && qy < pwh;
-  // Texel t of 4 (x0 even): parents px = x0 / 2 + (t >> 1), qx = px -+ 1;
-  // relative to x0 / 2 - 1, columns 1 1 2 2 and 0 2 1 3.
-  const __m512i wpx = _mm512_setr_epi32(1, 1, 1, 1, 1, 1, 1, 1, 2, 2, 2, 2, 2, 2, 2, 2);
-  const __m512i wqx = _mm512_setr_epi32(0, 0, 0, 0, 2, 2, 2, 2, 1, 1, 1, 1, 3, 3, 3, 3);
-  const __m512i own = _mm512_setr_epi32(0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3);
-  const __m512i lane0 = _mm512_setr_epi32(0, 4, 8, 12, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0);
-  const __m512 zero = _mm512_setzero_ps(), one = _mm512_set1_ps(1.0f);
-  for (int x0 = 0; x0 < w; x0 += 4) {
-    const int n = std::min(4, w - x0), base = (x0 >> 1) - 1, last = (x0 + n) >> 1;  // parent columns
-    if (!rows_inside || base < 0 || last >= pww) {
-      for (int x = x0; x < x0 + n; ++x) texel(x, y);
-      continue;
-    }
-    const int cols = last - base + 1;
-    __m512 swb = zero, acc = zero;
-    const float bw[2][2] = {{0.5625f, 0.1875f}, {0.1875f, 0.0625f}};  // 0.75 and 0.25, multiplied
-    for (int j = 0; j < 2; ++j) {
-      const size_t r = size_t(j == 0 ? py : qy) * size_t(pww) + size_t(base);
-      const __m512 wrow = wide::load_ps(pwt + r, cols), vrow = wide::load_ps(pvt + 4 * r, 4 * cols);
-      for (int i = 0; i < 2; ++i) {
-        const __m512 wp = _mm512_permutexvar_ps(i == 0 ? wpx : wqx, wrow);
-        const __m512 v = i == 0 ? _mm512_shuffle_f32x4(vrow, vrow, 0xa5) : _mm512_shuffle_f32x4(vrow, vrow, 0xd8);
-        const __m512 bwp = _mm512_mul_ps(_mm512_set1_ps(bw[j][i]), wp);
-        const __mmask16 pos = _mm512_cmp_ps_mask(wp, zero, _CMP_GT_OQ);  // wp <= 0 adds nothing
-        acc = _mm512_mask_add_ps(acc, pos, acc, _mm512_mul_ps(bwp, v));
-        swb = _mm512_mask_add_ps(swb, pos, swb, bwp);
-      }
-    }
-    const size_t k = size_t(y) * size_t(w) + size_t(x0);
-    const __m512 w0 = _mm512_permutexvar_ps(own, wide::load_ps(cwt + k, n));
-    const __m512 v = wide::load_ps(cvt + 4 * k, 4 * n);
-    const __mmask16 update = _mm512_cmp_ps_mask(w0, one, _CMP_LT_OQ) & _mm512_cmp_ps_mask(swb, zero, _CMP_GT_OQ);
-    // All four parents inside: sb = 1, and x / 1 is x exactly, so the
-    // texel path's divisions by sb drop out.
-    const __m512 rest = _mm512_sub_ps(one, w0);
-    const __m512 total = _mm512_add_ps(w0, _mm512_mul_ps(rest, swb));
-    const __m512 pushed = _mm512_div_ps(_mm512_add_ps(_mm512_mul_ps(w0, v), _mm512_mul_ps(rest, acc)), total);
-    wide::store_ps(cvt + 4 * k, 4 * n, _mm512_mask_blend_ps(update, v, pushed));
-    wide::store4_ps(cwt + k, n,
-                    _mm512_castps512_ps128(_mm512_permutexvar_ps(lane0, _mm512_mask_blend_ps(update, w0, total))));
-  }
-}
 
 SSVIS_WIDE_END
 #endif  // SSVIS_WIDE
@@ -362,13 +190,13 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       for (int y = 0; y < pw.height; ++y) {
 #if SSVIS_WIDE
         if (wide_levels) {
-          pull_row_wide(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
-                        pv.data.data()->data());
+          rows16::pull_row(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+                           pv.data.data()->data());
           continue;
         }
 #endif
-        pull_row8(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
-                  pv.data.data()->data());
+        rows8::pull_row(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+                        pv.data.data()->data());
       }
       continue;
     }
@@ -520,15 +348,15 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     for (int y = 0; y < cw.height; ++y) {
 #if SSVIS_WIDE
       if (wide_levels) {
-        push_row_wide(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
-                      cv.data.data()->data(), cw.width, y, texel);
+        rows16::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+                         cv.data.data()->data(), cw.width, y, texel);
         continue;
       }
 #endif
 #if defined(__AVX2__)
       if (vector_levels) {
-        push_row8(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
-                  cv.data.data()->data(), cw.width, y, texel);
+        rows8::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+                        cv.data.data()->data(), cw.width, y, texel);
         continue;
       }
 #endif

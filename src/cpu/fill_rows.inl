@@ -1,5 +1,6 @@
-// Level 1 of the pull and the level-0 pass, S::n texels or pixels at a
-// time; included by fill.cpp once per width (lanes.hpp), inside a namespace
+// The fill's passes S::n texels or pixels at a time (level 1 of the pull,
+// the higher pull levels and the push, the level-0 pass); included by
+// fill.cpp once per width (lanes.hpp), inside a namespace
 // that names the width `S`. Each lane runs the per-texel or per-pixel
 // path's operations in the same order (no contraction), so the same bits.
 // No include guard: included once per width.
@@ -62,6 +63,109 @@ void pull1_row(const uint8_t* code, const float* depth, WideAlbedo albedo, int W
     const size_t j = size_t(y) * size_t(w) + size_t(x0);
     S::store(pw + j, n, S::min(sw, one));  // sw < 1 ? sw : 1
     S::store4(pv + 4 * j, n, acc);         // r, g, b, z per texel
+  }
+}
+
+// Levels above 1 of the pull, and the push, S::n / 4 texels a register: a
+// texel's r g b z in each group of 4 lanes, its weight broadcast there.
+
+// Pull: row y of the level above the cw x ch level (weights cwt, values
+// cvt); children past the right or bottom edge load as weight 0.
+void pull_row(const float* cwt, const float* cvt, int cw, int ch, int y, float* pw, float* pv) {
+  using F = S::F;
+  using I = S::I;
+  constexpr int T = S::n / 4;
+  const int w = (cw + 1) / 2;
+  const I lane = S::iota(), t = S::srli(lane, 2), c = S::andi(lane, S::set1i(3));  // texel, channel
+  // Texel t's children 2 t (dx = 0) and 2 t + 1: their weights' index in
+  // the row's, their values' in the row's 8 T.
+  const I wi[2] = {S::slli(t, 1), S::addi(S::slli(t, 1), S::set1i(1))};
+  const I vi[2] = {S::addi(S::slli(wi[0], 2), c), S::addi(S::slli(wi[1], 2), c)};
+  const I lane0 = S::slli(lane, 2);  // lane j from lane 4 j: texel j's weight
+  const F zero = S::set1(0.0f), one = S::set1(1.0f);
+  for (int x0 = 0; x0 < w; x0 += T) {
+    const int n = std::min(T, w - x0), children = std::min(2 * T, cw - 2 * x0);
+    F acc = zero, sw = zero;
+    for (int dy = 0; dy < 2 && 2 * y + dy < ch; ++dy) {
+      const size_t i = size_t(2 * y + dy) * size_t(cw) + size_t(2 * x0);
+      const F wt = S::load(cwt + i, children);
+      const F a = S::load(cvt + 4 * i, 4 * children), b = S::load(cvt + 4 * i + S::n, 4 * children - S::n);
+      for (int dx = 0; dx < 2; ++dx) {
+        const F wc = S::permute(wt, wi[dx]);
+        const S::M pos = S::gt(wc, zero);  // wc <= 0 adds nothing
+        acc = S::add_where(pos, acc, S::mul(wc, S::pick2(a, b, vi[dx])));
+        sw = S::add_where(pos, sw, wc);
+      }
+    }
+    acc = S::div_where(S::gt(sw, zero), acc, sw);
+    const size_t j = size_t(y) * size_t(w) + size_t(x0);
+    S::store(pv + 4 * j, 4 * n, acc);
+    // Plain stores where whole (a masked one does not forward to the loads
+    // that read it back soon).
+    S::store_quarter(pw + j, n, S::permute(S::min(sw, one), lane0));  // sw < 1 ? sw : 1
+  }
+}
+
+// Push: row y of level k (weights cwt, values cvt, w texels wide) from its
+// parents on level k + 1 (pww x pwh). Groups of S::n / 4 texels whose four
+// parents all lie inside (sb = 1) go together, the others through
+// texel(x, y).
+template <class Texel>
+void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, float* cvt, int w, int y,
+              Texel& texel) {
+  using F = S::F;
+  using I = S::I;
+  constexpr int T = S::n / 4;
+  // The parents of a group lie within T / 2 + 2 columns, their r g b z
+  // within two registers.
+  static_assert(4 * (T / 2 + 2) <= 2 * S::n);
+  const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
+  const bool rows_inside = qy >= 0 && qy < pwh;
+  // Texel t of a group (x0 even): parents px = x0 / 2 + (t >> 1) and
+  // qx = px -+ 1 (t even: -); relative to x0 / 2 - 1, columns 1 + (t >> 1)
+  // and that -+ 1.
+  const I lane = S::iota(), t = S::srli(lane, 2), c = S::andi(lane, S::set1i(3));
+  const I pc = S::addi(S::srli(t, 1), S::set1i(1));
+  const I qc = S::addi(pc, S::subi(S::slli(S::andi(t, S::set1i(1)), 1), S::set1i(1)));
+  const I col[2] = {pc, qc}, at[2] = {S::addi(S::slli(pc, 2), c), S::addi(S::slli(qc, 2), c)};
+  const I lane0 = S::slli(lane, 2);  // lane j from lane 4 j
+  const F zero = S::set1(0.0f), one = S::set1(1.0f);
+  for (int x0 = 0; x0 < w; x0 += T) {
+    const int n = std::min(T, w - x0), base = (x0 >> 1) - 1, last = (x0 + n) >> 1;  // parent columns
+    if (!rows_inside || base < 0 || last >= pww) {
+      for (int x = x0; x < x0 + n; ++x) texel(x, y);
+      continue;
+    }
+    const int cols = last - base + 1;
+    F swb = zero, acc = zero;
+    const float bw[2][2] = {{0.5625f, 0.1875f}, {0.1875f, 0.0625f}};  // 0.75 and 0.25, multiplied
+    for (int j = 0; j < 2; ++j) {
+      const size_t r = size_t(j == 0 ? py : qy) * size_t(pww) + size_t(base);
+      const F wrow = S::load(pwt + r, cols);
+      // The parents' values: one register at 16 lanes, two at 8.
+      constexpr bool one_register = 4 * (T / 2 + 2) <= S::n;
+      const F va = S::load(pvt + 4 * r, 4 * cols);
+      const F vb = one_register ? zero : S::load(pvt + 4 * r + S::n, 4 * cols - S::n);
+      for (int i = 0; i < 2; ++i) {
+        const F wp = S::permute(wrow, col[i]);
+        const F bwp = S::mul(S::set1(bw[j][i]), wp);
+        const S::M pos = S::gt(wp, zero);  // wp <= 0 adds nothing
+        const F v = one_register ? S::permute(va, at[i]) : S::pick2(va, vb, at[i]);
+        acc = S::add_where(pos, acc, S::mul(bwp, v));
+        swb = S::add_where(pos, swb, bwp);
+      }
+    }
+    const size_t k = size_t(y) * size_t(w) + size_t(x0);
+    const F w0 = S::permute(S::load(cwt + k, n), t);
+    const F v = S::load(cvt + 4 * k, 4 * n);
+    const S::M update = S::gt(S::lt(S::first(S::n), w0, one), swb, zero);
+    // All four parents inside: sb = 1, and x / 1 is x exactly, so the
+    // texel path's divisions by sb drop out.
+    const F rest = S::sub(one, w0);
+    const F total = S::add(w0, S::mul(rest, swb));
+    const F pushed = S::div(S::add(S::mul(w0, v), S::mul(rest, acc)), total);
+    S::store(cvt + 4 * k, 4 * n, S::select(update, pushed, v));
+    S::store_quarter(cwt + k, n, S::permute(S::select(update, total, w0), lane0));
   }
 }
 

@@ -75,6 +75,14 @@ struct Lanes8 {
       _mm256_maskstore_ps(p, _mm256_castps_si256(first(count)), v);
   }
   static void store(uint32_t* p, int count, I v) { store(reinterpret_cast<float*>(p), count, _mm256_castsi256_ps(v)); }
+  // The first `count` (0..n / 4) lanes to p, a plain store when all.
+  static void store_quarter(float* p, int count, F v) {
+    const __m128 lo = _mm256_castps256_ps128(v);
+    if (count >= 2)
+      _mm_storel_pi(reinterpret_cast<__m64*>(p), lo);
+    else if (count == 1)
+      _mm_store_ss(p, lo);
+  }
   static F as_float(I a) { return _mm256_castsi256_ps(a); }
   static I truncate(F a) { return _mm256_cvttps_epi32(a); }
   static F max(F a, F b) { return _mm256_max_ps(a, b); }
@@ -157,6 +165,11 @@ struct Lanes8 {
   static M lt(M m, I a, I b) { return _mm256_and_ps(m, _mm256_castsi256_ps(_mm256_cmpgt_epi32(b, a))); }
   static F add_where(M m, F acc, F a) { return _mm256_blendv_ps(acc, _mm256_add_ps(acc, a), m); }  // m ? acc + a : acc
   static F div_where(M m, F a, F b) { return _mm256_blendv_ps(a, _mm256_div_ps(a, b), m); }        // m ? a / b : a
+  // Lane j: element idx[j] (0..2n-1) of a then b.
+  static F pick2(F a, F b, I idx) {
+    return _mm256_blendv_ps(_mm256_permutevar8x32_ps(a, idx), _mm256_permutevar8x32_ps(b, idx),
+                            _mm256_castsi256_ps(_mm256_cmpgt_epi32(idx, _mm256_set1_epi32(7))));
+  }
   // Lane j: element 2 j + odd of the 2n elements of a then b.
   static F deinterleave(F a, F b, int odd) {
     const I idx = odd ? _mm256_setr_epi32(1, 3, 5, 7, 1, 3, 5, 7) : _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
@@ -326,6 +339,7 @@ struct Lanes16 {
   static I load_u8(const uint8_t* p, int count) { return _mm512_cvtepu8_epi32(wide::load_epi8(p, count)); }
   static void store(float* p, int count, F v) { wide::store_ps(p, count, v); }
   static void store(uint32_t* p, int count, I v) { wide::store_epi32(p, count, v); }
+  static void store_quarter(float* p, int count, F v) { wide::store4_ps(p, count, _mm512_castps512_ps128(v)); }
   static F as_float(I a) { return _mm512_castsi512_ps(a); }
   static I truncate(F a) { return _mm512_cvttps_epi32(a); }
   static F max(F a, F b) { return _mm512_max_ps(a, b); }
@@ -340,6 +354,7 @@ struct Lanes16 {
   static M lt(M m, I a, I b) { return _mm512_mask_cmplt_epi32_mask(m, a, b); }
   static F add_where(M m, F acc, F a) { return _mm512_mask_add_ps(acc, m, acc, a); }
   static F div_where(M m, F a, F b) { return _mm512_mask_div_ps(a, m, a, b); }
+  static F pick2(F a, F b, I idx) { return _mm512_permutex2var_ps(a, idx, b); }
   static I deinterleave(I a, I b, int odd) {
     const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
     return _mm512_permutex2var_epi32(a, odd ? _mm512_add_epi32(even, _mm512_set1_epi32(1)) : even, b);
