@@ -1,9 +1,10 @@
-// Internal to src/cpu: the vector layer that a row kernel written once runs
-// in at two widths (occlusion_row.inl, density_cells.inl, shade_rows.inl,
-// fill_rows.inl): Lanes8 (AVX2, the build's own
-// target) and Lanes16 (AVX-512, compiled between SSVIS_WIDE_BEGIN and
-// SSVIS_WIDE_END). A kernel file is included once per width, inside a
-// namespace that names its `S`, so each copy is compiled for its own target.
+// Internal to src/cpu: the vector layer that the row kernels written once
+// (occlusion_row.inl, density_cells.inl, shade_rows.inl, fill_rows.inl) run
+// in at two widths: Lanes8 (AVX2, the build's own target) and Lanes16
+// (AVX-512, compiled between SSVIS_WIDE_BEGIN and SSVIS_WIDE_END). A kernel
+// file is included once per width, inside a namespace that names its `S`,
+// so each copy is compiled for its own target. Both structs have the same
+// operations; Lanes8's comments say what each does.
 //
 // F: n floats; I: n 32-bit ints; M: a mask of n lanes. Each operation is the
 // one IEEE operation its name says, lane by lane (no contraction), so both
@@ -189,8 +190,8 @@ struct Lanes8 {
     const F ab = _mm256_blendv_ps(a, b, _mm256_castsi256_ps(_mm256_cmpgt_epi32(idx, _mm256_set1_epi32(7))));
     return _mm256_blendv_ps(ab, c, _mm256_castsi256_ps(_mm256_cmpgt_epi32(idx, _mm256_set1_epi32(15))));
   }
-  // The first `count` (0..n) lanes of c[0..k-1] interleaved (c[0] c[1] ...
-  // per lane), k = 3 or 4, to p.
+  // The first `count` (0..n) lanes of c[0..2] (store3) or c[0..3] (store4)
+  // interleaved, c[0] c[1] ... per lane, to p.
   static void store3(float* p, int count, const F c[3]) {
     // Output element e (of register e / 8) is lane e / 3's channel e % 3:
     // a permute of each channel and two blends.
