@@ -70,8 +70,9 @@ void pull_level(int cw, int ch, Image<float>& pw, Image<V4>& pv, Child child) {
     }
 }
 
-// The albedo as the wide level-0 pass reads it: one word a pixel (see
-// PixelAlbedo), or None where the pass runs pixel by pixel.
+// The albedo as the vector passes read it: one word a pixel (see
+// PixelAlbedo), or None where the fill runs pixel by pixel and texel by
+// texel (an albedo image).
 struct WideAlbedo {
   enum Kind { None, Color, Intensity, Gray } kind = None;
   const uint32_t* word = nullptr;

@@ -1,7 +1,8 @@
-// Internal to src/cpu: the 16-lane AVX-512 paths (see wide_simd() in
-// stages.hpp). They are compiled with GCC's target pragma, next to the AVX2
-// code, and run only where the CPU has AVX-512; a portable build
-// (-DSSVIS_AVX2=OFF) keeps the generic code alone.
+// Internal to src/cpu: what the 16-lane AVX-512 code builds on (Lanes16 in
+// lanes.hpp, the projection's chunk_wide; see wide_simd() in stages.hpp).
+// It is compiled with GCC's target pragma, next to the AVX2 code, and runs
+// only where the CPU has AVX-512; a portable build (-DSSVIS_AVX2=OFF) keeps
+// the generic code alone.
 #pragma once
 
 #if defined(__AVX2__) && defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
