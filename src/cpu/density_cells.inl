@@ -1,6 +1,6 @@
-// The density grid's cells, S::n columns at a time; included by
-// level_map.cpp once per width (lanes.hpp), inside a namespace that names
-// the width `S`. No include guard: included once per width.
+// The density grid's cells, S::n columns at a time; included by level_map.cpp
+// once per width through at_each_width.inl (`S`: the width, from lanes.hpp).
+// No include guard: included once per width.
 
 // The nearest depth of a cell (columns x0..x1-1 of rows y0..y1-1; +inf when
 // it has no point) and its count of front points (depth - zmin < e): lane j

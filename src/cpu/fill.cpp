@@ -101,23 +101,9 @@ struct Level0 {
 
 #endif  // __AVX2__
 
-// The fill's passes at 8 lanes (AVX2) and, compiled for AVX-512 and run
-// only where the CPU has it (wide_simd()), at 16.
-#if defined(__AVX2__)
-namespace rows8 {
-using S = lanes::Lanes8;
-#include "fill_rows.inl"
-}  // namespace rows8
-#endif
-#if SSVIS_WIDE
-SSVIS_WIDE_BEGIN
-namespace rows16 {
-using S = lanes::Lanes16;
-#include "fill_rows.inl"
-}  // namespace rows16
-
-SSVIS_WIDE_END
-#endif  // SSVIS_WIDE
+// The fill's passes at 8 lanes (at8) and 16 (at16).
+#define SSVIS_KERNELS "fill_rows.inl"
+#include "at_each_width.inl"
 
 // Level 0 of the pull-push is never stored: a kept pixel has weight 1 and
 // (albedo, depth), any other weight 0, so the first pull reads the point
@@ -154,11 +140,11 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     for (int y = 0; y < pw.height; ++y) {
 #if SSVIS_WIDE
       if (lanes16) {
-        rows16::pull1_row(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+        at16::pull1_row(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
         continue;
       }
 #endif
-      rows8::pull1_row(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+      at8::pull1_row(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
     }
   } else
 #endif
@@ -191,12 +177,12 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       for (int y = 0; y < pw.height; ++y) {
 #if SSVIS_WIDE
         if (wide_levels) {
-          rows16::pull_row(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+          at16::pull_row(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
                            pv.data.data()->data());
           continue;
         }
 #endif
-        rows8::pull_row(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+        at8::pull_row(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
                         pv.data.data()->data());
       }
       continue;
@@ -349,14 +335,14 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     for (int y = 0; y < cw.height; ++y) {
 #if SSVIS_WIDE
       if (wide_levels) {
-        rows16::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+        at16::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
                          cv.data.data()->data(), cw.width, y, texel);
         continue;
       }
 #endif
 #if defined(__AVX2__)
       if (vector_levels) {
-        rows8::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+        at8::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
                         cv.data.data()->data(), cw.width, y, texel);
         continue;
       }
@@ -492,11 +478,11 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       auto one = [&](int x, int yy) { pixel(x, yy, fy, n1); };
 #if SSVIS_WIDE
       if (lanes16) {
-        rows16::fill_row(l0, y, fy, one);
+        at16::fill_row(l0, y, fy, one);
         continue;
       }
 #endif
-      rows8::fill_row(l0, y, fy, one);
+      at8::fill_row(l0, y, fy, one);
       continue;
     }
 #endif

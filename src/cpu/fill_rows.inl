@@ -1,9 +1,9 @@
-// The fill's passes S::n texels or pixels at a time (level 1 of the pull,
-// the higher pull levels and the push, the level-0 pass); included by
-// fill.cpp once per width (lanes.hpp), inside a namespace that names the
-// width `S`. Each lane runs the per-texel or per-pixel path's operations in
-// the same order (no contraction), so the same bits. No include guard:
-// included once per width.
+// The fill's passes S::n texels or pixels at a time (level 1 of the pull, the
+// higher pull levels and the push, the level-0 pass); included by fill.cpp
+// once per width through at_each_width.inl (`S`: the width, from lanes.hpp).
+// Each lane runs the per-texel or per-pixel path's operations in the same
+// order (no contraction), so the same bits. No include guard: included once
+// per width.
 
 // Albedo words (kind Color or Intensity) or the gray, per lane, as the
 // per-pixel decoders give them: red(c) / 255.0f is int to float, then the

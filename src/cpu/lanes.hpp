@@ -1,10 +1,11 @@
 // Internal to src/cpu: the vector layer that the row kernels written once
 // (occlusion_row.inl, density_cells.inl, shade_rows.inl, fill_rows.inl) run
 // in at two widths: Lanes8 (AVX2, the build's own target) and Lanes16
-// (AVX-512, compiled between SSVIS_WIDE_BEGIN and SSVIS_WIDE_END). A kernel
-// file is included once per width, inside a namespace that names its `S`,
-// so each copy is compiled for its own target. Both structs have the same
-// operations; Lanes8's comments say what each does.
+// (AVX-512, compiled between SSVIS_WIDE_BEGIN and SSVIS_WIDE_END).
+// at_each_width.inl includes a kernel file once per width, inside a
+// namespace that names its `S`, so each copy is compiled for its own target.
+// Both structs have the same operations; Lanes8's comments say what each
+// does.
 //
 // F: n floats; I: n 32-bit ints; M: a mask of n lanes. Each operation is the
 // one IEEE operation its name says, lane by lane (no contraction), so both

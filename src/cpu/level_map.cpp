@@ -9,9 +9,6 @@
 #include <bit>
 #include <cmath>
 #include <limits>
-#if defined(__AVX2__)
-#include <immintrin.h>
-#endif
 
 #include "ssvis/stages.hpp"
 #include "lanes.hpp"
@@ -39,22 +36,9 @@ float largest_float(Pred pred) {
   return std::bit_cast<float>(lo);
 }
 
-// The density grid's cells at 8 lanes (AVX2) and, compiled for AVX-512 and
-// run only where the CPU has it (wide_simd()), at 16.
-#if defined(__AVX2__)
-namespace cells8 {
-using S = lanes::Lanes8;
-#include "density_cells.inl"
-}  // namespace cells8
-#endif
-#if SSVIS_WIDE
-SSVIS_WIDE_BEGIN
-namespace cells16 {
-using S = lanes::Lanes16;
-#include "density_cells.inl"
-}  // namespace cells16
-SSVIS_WIDE_END
-#endif  // SSVIS_WIDE
+// The density grid's cells at 8 lanes (at8) and 16 (at16).
+#define SSVIS_KERNELS "density_cells.inl"
+#include "at_each_width.inl"
 
 }  // namespace
 
@@ -173,12 +157,12 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
     };
 #if SSVIS_WIDE
     if (wide) {
-      cells16::cell_row(points, c, cy, relative, e_scale, e_fixed, done);
+      at16::cell_row(points, c, cy, relative, e_scale, e_fixed, done);
       continue;
     }
 #endif
 #if defined(__AVX2__)
-    cells8::cell_row(points, c, cy, relative, e_scale, e_fixed, done);
+    at8::cell_row(points, c, cy, relative, e_scale, e_fixed, done);
 #else
     for (int cx = 0; cx < gw; ++cx) {
       const int x0 = cx * c, x1 = std::min(W, x0 + c);

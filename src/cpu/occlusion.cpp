@@ -161,22 +161,9 @@ struct Test {
   kept += size_t(!occluded);
 }
 
-// The row kernel at 8 lanes (AVX2) and, compiled for AVX-512 and run only
-// where the CPU has it (wide_simd()), at 16.
-#if defined(__AVX2__)
-namespace row8 {
-using S = lanes::Lanes8;
-#include "occlusion_row.inl"
-}  // namespace row8
-#endif
-#if SSVIS_WIDE
-SSVIS_WIDE_BEGIN
-namespace row16 {
-using S = lanes::Lanes16;
-#include "occlusion_row.inl"
-}  // namespace row16
-SSVIS_WIDE_END
-#endif  // SSVIS_WIDE
+// The row kernel at 8 lanes (at8) and 16 (at16).
+#define SSVIS_KERNELS "occlusion_row.inl"
+#include "at_each_width.inl"
 
 }  // namespace
 
@@ -195,12 +182,12 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
   for (int y = 0; y < H; ++y) {
 #if SSVIS_WIDE
     if (wide) {
-      row16::occlusion_row(t, y, out.code, removed, kept);
+      at16::occlusion_row(t, y, out.code, removed, kept);
       continue;
     }
 #endif
 #if defined(__AVX2__)
-    row8::occlusion_row(t, y, out.code, removed, kept);
+    at8::occlusion_row(t, y, out.code, removed, kept);
 #else
     const float* z = &z0.at(0, y);
     uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address

@@ -1,11 +1,11 @@
 // The occlusion test of a row, S::n pixels at a time, one per lane, one
-// sector at a time; included by occlusion.cpp once per width (lanes.hpp),
-// inside a namespace that names the width `S`. The per-pixel test
+// sector at a time; included by occlusion.cpp once per width through
+// at_each_width.inl (`S`: the width, from lanes.hpp). The per-pixel test
 // (occluded_at) does 8 sectors in a vector but then spends as much on
 // building each level's ring of cells as on the arithmetic, where here the
-// lanes' rings come from three row loads and a permute per sector. Every
-// lane runs the per-pixel test's operations in the same order (no
-// contraction), so the results are the same bits.
+// lanes' rings come from three row loads and a permute per sector. Every lane
+// runs the per-pixel test's operations in the same order (no contraction), so
+// the results are the same bits.
 
 // No include guard: included once per width.
 void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, size_t& kept) {

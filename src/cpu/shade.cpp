@@ -4,13 +4,9 @@
 #include <omp.h>
 
 #include <algorithm>
-#include <array>
 #include <bit>
 #include <cmath>
 #include <cstdint>
-#if defined(__AVX2__)
-#include <immintrin.h>
-#endif
 
 #include "ssvis/stages.hpp"
 #include "lanes.hpp"
@@ -19,22 +15,10 @@ namespace ssvis {
 
 namespace {
 
-// The albedo words and the rows without lighting at 8 lanes (AVX2) and,
-// compiled for AVX-512 and run only where the CPU has it (wide_simd()), at 16.
-#if defined(__AVX2__)
-namespace rows8 {
-using S = lanes::Lanes8;
-#include "shade_rows.inl"
-}  // namespace rows8
-#endif
-#if SSVIS_WIDE
-SSVIS_WIDE_BEGIN
-namespace rows16 {
-using S = lanes::Lanes16;
-#include "shade_rows.inl"
-}  // namespace rows16
-SSVIS_WIDE_END
-#endif  // SSVIS_WIDE
+// The albedo words and the rows without lighting at 8 lanes (at8) and 16
+// (at16).
+#define SSVIS_KERNELS "shade_rows.inl"
+#include "at_each_width.inl"
 
 }  // namespace
 
@@ -77,11 +61,11 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
                                                    : static_cast<const void*>(cloud.intensity.data());
 #if SSVIS_WIDE
   if (wide_simd()) {
-    rows16::albedo_words(index, n, base, source == AlbedoSource::Color, imin, iscale, word);
+    at16::albedo_words(index, n, base, source == AlbedoSource::Color, imin, iscale, word);
     return;
   }
 #endif
-  rows8::albedo_words(index, n, base, source == AlbedoSource::Color, imin, iscale, word);
+  at8::albedo_words(index, n, base, source == AlbedoSource::Color, imin, iscale, word);
 #else
 #pragma omp parallel for schedule(static)
   for (int64_t i = 0; i < n; ++i) {
@@ -152,13 +136,13 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
       const Rgb8 background = o.background;
 #if SSVIS_WIDE
       if (!o.edl && wide) {
-        rows16::shade_row(weight, color, bg, background, W, shaded);
+        at16::shade_row(weight, color, bg, background, W, shaded);
         continue;
       }
 #endif
 #if defined(__AVX2__)
       if (!o.edl) {
-        rows8::shade_row(weight, color, bg, background, W, shaded);
+        at8::shade_row(weight, color, bg, background, W, shaded);
         continue;
       }
 #endif

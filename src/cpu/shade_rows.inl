@@ -1,6 +1,6 @@
 // The albedo words and the rows without lighting, S::n pixels at a time;
-// included by shade.cpp once per width (lanes.hpp), inside a namespace that
-// names the width `S`. No include guard: included once per width.
+// included by shade.cpp once per width through at_each_width.inl (`S`: the
+// width, from lanes.hpp). No include guard: included once per width.
 
 // pixel_albedo's words for the n pixels from `index`: the colors, or the
 // intensities mapped as there (std::clamp's comparisons, so the same bits),
