@@ -125,12 +125,15 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   // Pull: weighted mean of the 2x2 children, weight min(1, sum). Level 1
   // from the point image (children of weight 1 or 0: the same sums).
 #if defined(__AVX2__)
-  // Where the albedo is one word a pixel, level 1 of the pull and the
-  // level-0 pass go 16 (AVX-512) or 8 at a time (the same bits).
-  const bool use_lanes = levels > 1 && wide.kind != WideAlbedo::None;
+  // Where the albedo is one word a pixel, every pass goes 16 (AVX-512) or
+  // 8 pixels at a time (the same bits): level 1 of the pull and the level-0
+  // pass a lane a pixel, the levels between 4 or 2 texels a register. An
+  // albedo image takes the per-pixel and per-texel path throughout.
+  const bool lanes = wide.kind != WideAlbedo::None;
 #if SSVIS_WIDE
-  const bool lanes16 = wide_simd();
+  const bool lanes16 = lanes && wide_simd();
 #endif
+  const bool use_lanes = lanes && levels > 1;  // level 1 and the level-0 pass
   if (use_lanes) {
     Image<float>& pw = s.w[1];
     Image<V4>& pv = s.v[1];
@@ -156,19 +159,11 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       acc[0] += c.x, acc[1] += c.y, acc[2] += c.z, acc[3] += depth[i];
       sw += 1.0f;
     });
-#if defined(__AVX2__)
-  // The levels above 1 too, 4 (AVX-512) or 2 texels a register, for the
-  // albedo words (an albedo image takes the per-texel path throughout).
-  const bool vector_levels = wide.kind != WideAlbedo::None;
-#endif
-#if SSVIS_WIDE
-  const bool wide_levels = vector_levels && wide_simd();
-#endif
   for (int k = 2; k < levels; ++k) {
     const Image<float>& cw = s.w[size_t(k - 1)];
     const Image<V4>& cv = s.v[size_t(k - 1)];
 #if defined(__AVX2__)
-    if (vector_levels) {
+    if (lanes) {
       Image<float>& pw = s.w[size_t(k)];
       Image<V4>& pv = s.v[size_t(k)];
       pw.reshape((cw.width + 1) / 2, (cw.height + 1) / 2);
@@ -176,7 +171,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
 #pragma omp parallel for schedule(static)
       for (int y = 0; y < pw.height; ++y) {
 #if SSVIS_WIDE
-        if (wide_levels) {
+        if (lanes16) {
           at16::pull_row(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
                            pv.data.data()->data());
           continue;
@@ -334,14 +329,14 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
 #pragma omp parallel for schedule(static)
     for (int y = 0; y < cw.height; ++y) {
 #if SSVIS_WIDE
-      if (wide_levels) {
+      if (lanes16) {
         at16::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
                          cv.data.data()->data(), cw.width, y, texel);
         continue;
       }
 #endif
 #if defined(__AVX2__)
-      if (vector_levels) {
+      if (lanes) {
         at8::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
                         cv.data.data()->data(), cw.width, y, texel);
         continue;
