@@ -1144,48 +1144,127 @@ TEST(Shade, EdlDarkensTheFarSideOfAStepOnly) {
 
 // The log depths live in a ring of rows per thread: any thread count and
 // radius gives the image of a direct computation over the whole image.
+// edl_log2 and edl_shadow against std::log2 and std::exp in double, over
+// every 97th float of the ranges that matter (and a few outside).
+TEST(Shade, EdlFunctionsAreWithinTheirBounds) {
+  double worst_log = 0, worst_exp = 0;
+  for (uint32_t b = std::bit_cast<uint32_t>(FLT_MIN); b < std::bit_cast<uint32_t>(INFINITY); b += 97) {
+    const float z = std::bit_cast<float>(b);
+    const double want = std::log2(double(z));
+    worst_log = std::max(worst_log, std::abs(edl_log2(z) - want) / std::max(1.0, std::abs(want)));
+  }
+  EXPECT_LE(worst_log, 2e-7);
+  EXPECT_EQ(edl_log2(FLT_MIN / 4), -126.0f);  // below FLT_MIN: FLT_MIN
+  EXPECT_EQ(edl_log2(1.0f), 0.0f);
+  EXPECT_EQ(edl_log2(8.0f), 3.0f);
+  for (float strength : {1.0f, 80.0f, 300.0f}) {
+    for (uint32_t b = 0; b <= std::bit_cast<uint32_t>(100.0f); b += 89) {
+      const float sum = std::bit_cast<float>(b);
+      const double want = std::exp(-double(strength) * double(sum) / 8.0);
+      const float got = edl_shadow(sum, strength);
+      if (want < 1e-37) {  // below 2^-125: the floor
+        EXPECT_LE(got, 1e-37f) << sum;
+        continue;
+      }
+      worst_exp = std::max(worst_exp, std::abs(got - want) / want / std::max(1.0, -std::log(want)));
+    }
+  }
+  EXPECT_LE(worst_exp, 4e-7);
+  EXPECT_EQ(edl_shadow(0.0f, 80.0f), 1.0f);
+  EXPECT_EQ(edl_shadow(-1.0f, 80.0f), 1.0f);
+}
+
+// Eye-dome lighting from the ring of log rows, 16 (AVX-512) or 8 (AVX2)
+// pixels at a time with the row ends pixel by pixel (vectors of background
+// only skipped), or all pixel by pixel in a portable build, against the rule
+// written out pixel by pixel with
+// edl_log2 and edl_shadow: the same bytes (and the ring's log depths the
+// same bits), and within 1 of the bytes that std::log2 and std::exp give.
 TEST(Shade, EdlRingMatchesADirectComputation) {
   std::mt19937 rng(4);
-  std::uniform_real_distribution<float> z(0.5f, 6.0f);
-  FilledImage f;
-  f.depth.resize(53, 37);
-  f.weight.resize(53, 37, 1.0f);
-  f.color.resize(53, 37, Vec3f{0.9f, 0.6f, 0.3f});
-  for (size_t i = 0; i < f.depth.size(); ++i) {
-    const bool hole = rng() % 7 == 0;
-    f.depth.data[i] = hole ? 0.0f : z(rng);
-    if (hole) f.weight.data[i] = 0.0f;
-  }
-  for (int r : {1, 3, 8}) {
-    ShadeOptions o;
-    o.edl = true;
-    o.edl_radius = r;
-    Image<Rgb8> expect(53, 37);
-    for (int y = 0; y < 37; ++y)
-      for (int x = 0; x < 53; ++x) {
-        const float w = f.weight.at(x, y);
-        if (!(w > 0)) continue;
-        const int dx[8] = {-r, 0, r, r, r, 0, -r, -r}, dy[8] = {-r, -r, -r, 0, r, r, r, 0};
-        const float lz = std::log2(f.depth.at(x, y));
-        float sum = 0;
-        for (int s = 0; s < 8; ++s) {
-          const int xx = x + dx[s], yy = y + dy[s];
-          if (xx < 0 || yy < 0 || xx >= 53 || yy >= 37) continue;
-          const float zn = f.depth.at(xx, yy);
-          const float d = lz - (zn > 0 ? std::log2(zn) : NAN);
-          sum += d > 0 ? d : 0.0f;
+  std::uniform_real_distribution<float> z(0.5f, 6.0f), u(0, 1);
+  for (int width : {53, 203}) {
+    FilledImage f;
+    f.depth.resize(width, 37);
+    f.weight.resize(width, 37, 1.0f);
+    f.color.resize(width, 37, Vec3f{0.9f, 0.6f, 0.3f});
+    for (size_t i = 0; i < f.depth.size(); ++i) {
+      // Scattered holes, and a block of background (whole vectors of it,
+      // which the kernels skip) with its edge inside vectors.
+      const int x = int(i % size_t(width)), y = int(i / size_t(width));
+      const bool hole = rng() % 7 == 0 || (x < width / 2 + 3 && y >= 12 && y < 21);
+      // Near neighbours of similar depth too, so that the shadows are not
+      // all 0 or 1.
+      f.depth.data[i] = hole ? 0.0f : i % 3 ? 2.0f + 0.01f * u(rng) : z(rng);
+      if (hole) f.weight.data[i] = 0.0f;
+      else if (i % 5 == 0) f.weight.data[i] = u(rng);
+      f.color.data[i] = Vec3f{u(rng), u(rng), u(rng)};
+    }
+    for (int r : {1, 3, 8}) {
+      ShadeOptions o;
+      o.edl = true;
+      o.edl_radius = r;
+      o.background = Rgb8{30, 0, 200};
+      const float bg[3] = {30 / 255.0f, 0.0f, 200 / 255.0f};
+      const int H = 37;
+      auto to8 = [](float v) { return uint8_t(std::clamp(v * 255.0f + 0.5f, 0.0f, 255.0f)); };
+      Image<Rgb8> expect(width, H), plain(width, H);  // edl_ functions; std ones
+      for (int y = 0; y < H; ++y)
+        for (int x = 0; x < width; ++x) {
+          const float w = f.weight.at(x, y);
+          if (!(w > 0)) {
+            expect.at(x, y) = plain.at(x, y) = o.background;
+            continue;
+          }
+          const int dx[8] = {-r, 0, r, r, r, 0, -r, -r}, dy[8] = {-r, -r, -r, 0, r, r, r, 0};
+          float sum = 0, std_sum = 0;
+          for (int s = 0; s < 8; ++s) {
+            const int xx = x + dx[s], yy = y + dy[s];
+            if (xx < 0 || yy < 0 || xx >= width || yy >= H) continue;
+            const float zn = f.depth.at(xx, yy);
+            const float d = edl_log2(f.depth.at(x, y)) - (zn > 0 ? edl_log2(zn) : NAN);
+            sum += d > 0 ? d : 0.0f;
+            const float e = std::log2(f.depth.at(x, y)) - (zn > 0 ? std::log2(zn) : NAN);
+            std_sum += e > 0 ? e : 0.0f;
+          }
+          const float k = edl_shadow(sum, float(o.edl_strength));
+          const float std_k = std::exp(-float(o.edl_strength) * std_sum / 8.0f);
+          const Vec3f a = f.color.at(x, y);
+          expect.at(x, y) = Rgb8{to8(bg[0] * (1 - w) + a.x * k * w), to8(bg[1] * (1 - w) + a.y * k * w),
+                                 to8(bg[2] * (1 - w) + a.z * k * w)};
+          plain.at(x, y) = Rgb8{to8(bg[0] * (1 - w) + a.x * std_k * w), to8(bg[1] * (1 - w) + a.y * std_k * w),
+                                to8(bg[2] * (1 - w) + a.z * std_k * w)};
         }
-        const float k = std::exp(-float(o.edl_strength) * sum / 8.0f);
-        auto to8 = [](float v) { return uint8_t(std::clamp(v * 255.0f + 0.5f, 0.0f, 255.0f)); };
-        const Vec3f a = f.color.at(x, y);
-        expect.at(x, y) = Rgb8{to8(a.x * k * w), to8(a.y * k * w), to8(a.z * k * w)};
+      int worst = 0, shadowed = 0;
+      for (size_t i = 0; i < expect.size(); ++i) {
+        const Rgb8 a = expect.data[i], b = plain.data[i];
+        worst = std::max({worst, std::abs(a.r - b.r), std::abs(a.g - b.g), std::abs(a.b - b.b)});
+        shadowed += f.weight.data[i] > 0 && a.r < to8(bg[0] * (1 - f.weight.data[i]) + f.color.data[i].x * f.weight.data[i]);
       }
-    for (int threads : {1, 2, 3, 7}) {
-      set_thread_count(threads);
-      Image<Rgb8> out;
-      Image<float> scratch;
-      shade(f, o, scratch, out);
-      EXPECT_EQ(out.data, expect.data) << "radius " << r << ", " << threads << " threads";
+      EXPECT_LE(worst, 1) << "radius " << r;
+      EXPECT_GT(shadowed, int(expect.size()) / 10) << "radius " << r;  // the test has shadows to check
+      for (bool wide : {false, true}) {
+        if (wide && !wide_simd_supported()) continue;
+        const WideSimd mode(wide);
+        for (int threads : {1, 2, 3, 7}) {
+          set_thread_count(threads);
+          Image<Rgb8> out;
+          Image<float> scratch;
+          shade(f, o, scratch, out);
+          if (threads == 1)  // the ring holds the last 2r + 1 rows' log depths: edl_log2's bits
+            for (int y = H - 1 - 2 * r; y < H; ++y)
+              for (int x = 0; x < width; ++x) {
+                const float zz = f.depth.at(x, y);
+                ASSERT_EQ(std::bit_cast<uint32_t>(scratch.at(x, y % (2 * r + 1))),
+                          std::bit_cast<uint32_t>(zz > 0 ? edl_log2(zz) : NAN))
+                    << x << "," << y << ", radius " << r << (wide ? ", wide" : "");
+              }
+          for (size_t i = 0; i < expect.size(); ++i)
+            ASSERT_EQ(out.data[i], expect.data[i]) << "pixel " << i % width << "," << i / width << ", width "
+                                                   << width << ", radius " << r << ", " << threads << " threads"
+                                                   << (wide ? ", wide" : "");
+        }
+      }
     }
   }
   set_thread_count(0);

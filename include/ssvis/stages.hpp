@@ -328,13 +328,25 @@ void fill(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo
 
 // Eye-dome lighting (Boucheny 2009): for each filled pixel, the sum over its
 // 8 neighbours at `radius` pixels of max(0, log2 z - log2 z_n) (unfilled
-// neighbours count as far), and shade = exp(-strength * sum / 8).
+// neighbours count as far), and shade = exp(-strength * sum / 8), with
+// log2 and exp as edl_log2 and edl_shadow below.
 struct ShadeOptions {
   bool edl = false;
   double edl_strength = 80.0;
   int edl_radius = 1;     // pixels
   Rgb8 background{0, 0, 0};
 };
+
+// The lighting's two functions, written with + - * / and bit operations
+// only, so that the per-pixel code and the vector kernels (which do the same
+// operations lane by lane) give the same bits, where std::log2 and std::exp
+// have no vector form that does. edl_log2(z): log2 z for z > 0, within 2e-7
+// x max(1, |log2 z|) (z below FLT_MIN counts as FLT_MIN). edl_shadow(sum,
+// strength): exp(-strength * sum / 8) for sum >= 0, within 4e-7 x max(1,
+// strength * sum / 8) relative (the float rounding of the exponent); 1 for
+// sum <= 0, about 2^-125 at the least.
+float edl_log2(float z);
+float edl_shadow(float sum, float strength);
 
 // color = background * (1 - weight) + albedo * weight * edl factor.
 // `log_depth` is scratch reused across frames (a ring of 2 r + 1 rows per

@@ -86,6 +86,7 @@ struct Lanes8 {
       _mm_store_ss(p, lo);
   }
   static F as_float(I a) { return _mm256_castsi256_ps(a); }
+  static I as_int(F a) { return _mm256_castps_si256(a); }  // the bits
   static I truncate(F a) { return _mm256_cvttps_epi32(a); }
   static F max(F a, F b) { return _mm256_max_ps(a, b); }
   static F select(M m, F a, F b) { return _mm256_blendv_ps(b, a, m); }  // m ? a : b
@@ -343,6 +344,7 @@ struct Lanes16 {
   static void store(uint32_t* p, int count, I v) { wide::store_epi32(p, count, v); }
   static void store_quarter(float* p, int count, F v) { wide::store4_ps(p, count, _mm512_castps512_ps128(v)); }
   static F as_float(I a) { return _mm512_castsi512_ps(a); }
+  static I as_int(F a) { return _mm512_castps_si512(a); }
   static I truncate(F a) { return _mm512_cvttps_epi32(a); }
   static F max(F a, F b) { return _mm512_max_ps(a, b); }
   static F select(M m, F a, F b) { return _mm512_mask_blend_ps(m, b, a); }

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <cfloat>
 #include <cmath>
 #include <cstdint>
 
@@ -15,12 +16,57 @@ namespace ssvis {
 
 namespace {
 
-// The albedo words and the rows without lighting at 8 lanes (at8) and 16
-// (at16).
+// edl_log2: log2 z = e + log2 m with z = 2^e m, m in [sqrt 1/2, sqrt 2],
+// and log2 m = t Q(t^2) with t = (m - 1) / (m + 1) (|t| <= 3 - 2 sqrt 2):
+// Q's Taylor terms 2 / ((2j + 1) ln 2), j <= 4, the first left out below
+// 3e-9 of the sum.
+constexpr float kSqrt2 = 1.41421356f;
+constexpr float kLog2Terms[5] = {2.88539008f, 0.961796694f, 0.577078016f, 0.412198583f, 0.320598898f};
+// edl_shadow: exp(-strength sum / 8) = 2^y with y = sum x strength x
+// kShadowRate, = 2^n 2^f with n = y rounded to an integer (f in
+// [-1/2, 1/2]) and 2^f's Taylor terms (ln 2)^j / j!, j <= 7, the first left
+// out below 6e-9.
+constexpr float kShadowRate = -0.180336880f;  // -log2(e) / 8
+constexpr float kExp2Terms[8] = {1.0f,          0.693147181f,   0.240226507f,   0.0555041087f,
+                                 0.00961812911f, 0.00133335581f, 0.000154035304f, 1.52527338e-05f};
+// Eye-dome lighting's sectors in the order the sum takes them: offsets
+// (-r, -r), (0, -r), (r, -r), (r, 0), (r, r), (0, r), (-r, r), (-r, 0), and
+// the row of the ring each reads (y - r, y, y + r).
+constexpr int kEdlRow[8] = {0, 0, 0, 1, 2, 2, 2, 1};
+
+// The albedo words, the rows without lighting, and eye-dome lighting's log
+// depths and rows, at 8 lanes (at8) and 16 (at16).
 #define SSVIS_KERNELS "shade_rows.inl"
 #include "at_each_width.inl"
 
 }  // namespace
+
+// The vector kernels' log2_lanes and shadow_lanes do these operations in
+// this order, lane by lane.
+float edl_log2(float z) {
+  z = z > FLT_MIN ? z : FLT_MIN;
+  const uint32_t b = std::bit_cast<uint32_t>(z);
+  float m = std::bit_cast<float>((b & 0x007fffffu) | 0x3f800000u);  // [1, 2)
+  int32_t e = int32_t(b >> 23) - 127;
+  const bool big = m > kSqrt2;
+  m = big ? m * 0.5f : m;
+  e = big ? e + 1 : e;
+  const float t = (m - 1.0f) / (m + 1.0f), s = t * t;
+  float q = kLog2Terms[4];
+  for (int j = 3; j >= 0; --j) q = kLog2Terms[j] + s * q;
+  return float(e) + t * q;
+}
+
+float edl_shadow(float sum, float strength) {
+  float y = sum * (strength * kShadowRate);
+  y = y > -125.0f ? y : -125.0f;  // NaN too
+  y = y < 0.0f ? y : 0.0f;
+  const int32_t n = int32_t(y - 0.5f);  // toward 0: f in [-1/2, 1/2]
+  const float f = y - float(n);
+  float p = kExp2Terms[7];
+  for (int j = 6; j >= 0; --j) p = kExp2Terms[j] + f * p;
+  return p * std::bit_cast<float>(uint32_t(n + 127) << 23);
+}
 
 void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSource source,
                   float imin, float imax, Image<Vec3f>& out) {
@@ -94,8 +140,7 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
   const int r = std::max(1, o.edl_radius);
   const int dx[8] = {-r, 0, r, r, r, 0, -r, -r};
   const int dy[8] = {-r, -r, -r, 0, r, r, r, 0};
-  constexpr int kRow[8] = {0, 0, 0, 1, 2, 2, 2, 1};  // sector s's row: y - r, y, y + r
-  const float strength = float(o.edl_strength);
+  const float strength = float(o.edl_strength), rate = strength * kShadowRate;
   // Eye-dome lighting takes log2 of each depth once (NaN where unfilled),
   // not once per neighbour, into a ring of the 2r + 1 rows around the row
   // being shaded: each thread shades a contiguous block of rows with a ring
@@ -104,7 +149,20 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
   const int T = std::max(1, std::min(omp_get_max_threads(), H));
   if (o.edl) log_depth.reshape(W, T * ring_rows);
 #if SSVIS_WIDE
-  const bool wide = wide_simd();  // the rows without lighting 16 pixels at a time (else 8)
+  const bool wide = wide_simd();  // 16 pixels at a time (else 8)
+#endif
+  // With lighting, the vector kernels take the pixels xa .. xb - 1, whole
+  // vectors whose neighbours r to the left and right are in the row; the
+  // loop below the rest (the same operations, so the same bytes).
+  int xa = 0, xb = 0;
+#if defined(__AVX2__)
+  {
+    int lanes = 8;
+#if SSVIS_WIDE
+    if (wide) lanes = 16;
+#endif
+    if (W - 2 * r >= lanes) xa = r, xb = r + (W - 2 * r) / lanes * lanes;
+  }
 #endif
 #pragma omp parallel num_threads(T)
   {
@@ -118,7 +176,17 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
         for (; next <= std::min(H - 1, y + r); ++next) {
           const float* z = &f.depth.at(0, next);
           float* l = log_row(next);
-          for (int x = 0; x < W; ++x) l[x] = z[x] > 0 ? std::log2(z[x]) : NAN;
+#if SSVIS_WIDE
+          if (wide) {
+            at16::log2_row(z, W, l);
+            continue;
+          }
+#endif
+#if defined(__AVX2__)
+          at8::log2_row(z, W, l);
+#else
+          for (int x = 0; x < W; ++x) l[x] = z[x] > 0 ? edl_log2(z[x]) : NAN;
+#endif
         }
       }
       // The ring's rows y - r .. y + r (those inside the image).
@@ -135,18 +203,26 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
       Rgb8* shaded = &out.at(0, y);
       const Rgb8 background = o.background;
 #if SSVIS_WIDE
-      if (!o.edl && wide) {
-        at16::shade_row(weight, color, bg, background, W, shaded);
-        continue;
-      }
+      if (wide) {
+        if (!o.edl) {
+          at16::shade_row(weight, color, bg, background, W, shaded);
+          continue;
+        }
+        at16::shade_row_edl(weight, color, lrow, r, rate, bg, background, xa, xb, shaded);
+      } else
 #endif
 #if defined(__AVX2__)
-      if (!o.edl) {
-        at8::shade_row(weight, color, bg, background, W, shaded);
-        continue;
+      {
+        if (!o.edl) {
+          at8::shade_row(weight, color, bg, background, W, shaded);
+          continue;
+        }
+        at8::shade_row_edl(weight, color, lrow, r, rate, bg, background, xa, xb, shaded);
       }
 #endif
       for (int x = 0; x < W; ++x) {
+        if (x == xa) x = xb;  // done above
+        if (x >= W) break;
         const float w = weight[x];
         if (!(w > 0)) {
           shaded[x] = background;
@@ -160,10 +236,10 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
             const int xx = x + dx[s], yy = y + dy[s];
             if (xx < 0 || yy < 0 || xx >= W || yy >= H) continue;
             // Unfilled neighbours (NaN) are far: no shadow.
-            const float d = lz - lrow[kRow[s]][xx];
+            const float d = lz - lrow[kEdlRow[s]][xx];
             sum += d > 0 ? d : 0.0f;
           }
-          k = std::exp(-strength * sum / 8.0f);
+          k = edl_shadow(sum, strength);
         }
         const Vec3f a = color[x];
         shaded[x] = Rgb8{to8(bg[0] * (1 - w) + a.x * k * w), to8(bg[1] * (1 - w) + a.y * k * w),

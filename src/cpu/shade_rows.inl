@@ -1,5 +1,5 @@
-// The albedo words and the rows without lighting, S::n pixels at a time;
-// included by shade.cpp once per width through at_each_width.inl (`S`: the
+// The albedo words, the rows without lighting, and the log depths and rows
+// of eye-dome lighting, S::n pixels at a time; included by shade.cpp once per width through at_each_width.inl (`S`: the
 // width, from lanes.hpp). No include guard: included once per width.
 
 // pixel_albedo's words for the n pixels from `index`: the colors, or the
@@ -28,28 +28,97 @@ void albedo_words(const uint32_t* index, int64_t n, const void* base, bool color
   }
 }
 
-// A row without lighting, S::n pixels at a time: to8(bg (1 - w) + a w) per
-// channel as the per-pixel loop computes it (the same operations, so the
-// same bytes), the background where w is not above 0.
-void shade_row(const float* weight, const Vec3f* color, const float bg[3], Rgb8 background, int W, Rgb8* out) {
-  const float* c = &color->x;
-  const int32_t bgc[3] = {background.r, background.g, background.b};
+// Pixels x0 .. x0 + n - 1 of a row: to8(bg (1 - w) + a k w) per channel
+// (a w without lighting, k null), the same operations as the per-pixel loop
+// (so the same bytes), the background where w is not above 0.
+[[gnu::always_inline]] inline void mix_row(const float* weight, const Vec3f* color, const float bg[3],
+                                           const int32_t bgc[3], int x0, int n, const S::F* k, Rgb8* out) {
   const S::F zero = S::set1(0.0f);
+  const S::F w = S::load(weight + x0, n);
+  const S::M lit = S::gt(S::first(n), w, zero);
+  S::F a[3];
+  S::load3(&color->x + 3 * size_t(x0), n, a);
+  const S::F one_minus_w = S::sub(S::set1(1.0f), w);
+  S::I q[3];
+  for (int ch = 0; ch < 3; ++ch) {
+    const S::F ak = k ? S::mul(a[ch], *k) : a[ch];
+    const S::F mixed = S::add(S::mul(S::set1(bg[ch]), one_minus_w), S::mul(ak, w));
+    // to8: clamp(v x 255 + 0.5, 0, 255), truncated.
+    const S::F t = S::add(S::mul(mixed, S::set1(255.0f)), S::set1(0.5f));
+    const S::F clamped = S::min(S::max(t, zero), S::set1(255.0f));
+    q[ch] = S::select(lit, S::truncate(clamped), S::set1i(bgc[ch]));
+  }
+  S::store3_u8(&out[x0].r, n, q);
+}
+
+// A row without lighting, S::n pixels at a time.
+void shade_row(const float* weight, const Vec3f* color, const float bg[3], Rgb8 background, int W, Rgb8* out) {
+  const int32_t bgc[3] = {background.r, background.g, background.b};
+  for (int x0 = 0; x0 < W; x0 += S::n) mix_row(weight, color, bg, bgc, x0, std::min(S::n, W - x0), nullptr, out);
+}
+
+// edl_log2 and edl_shadow lane by lane: the same operations in the same
+// order (see shade.cpp).
+S::F log2_lanes(S::F z) {
+  z = S::max(z, S::set1(FLT_MIN));  // z > FLT_MIN ? z : FLT_MIN
+  const S::I b = S::as_int(z);
+  S::F m = S::as_float(S::ori(S::andi(b, S::set1i(0x007fffff)), S::set1i(0x3f800000)));
+  S::I e = S::subi(S::srli(b, 23), S::set1i(127));
+  const S::M big = S::gt(m, S::set1(kSqrt2));
+  m = S::select(big, S::mul(m, S::set1(0.5f)), m);
+  e = S::select(big, S::addi(e, S::set1i(1)), e);
+  const S::F one = S::set1(1.0f);
+  const S::F t = S::div(S::sub(m, one), S::add(m, one)), s = S::mul(t, t);
+  S::F q = S::set1(kLog2Terms[4]);
+  for (int j = 3; j >= 0; --j) q = S::add(S::set1(kLog2Terms[j]), S::mul(s, q));
+  return S::add(S::to_float(e), S::mul(t, q));
+}
+S::F shadow_lanes(S::F sum, float rate) {
+  S::F y = S::mul(sum, S::set1(rate));
+  y = S::select(S::gt(y, S::set1(-125.0f)), y, S::set1(-125.0f));
+  y = S::select(S::lt(y, S::set1(0.0f)), y, S::set1(0.0f));
+  const S::I n = S::truncate(S::sub(y, S::set1(0.5f)));
+  const S::F f = S::sub(y, S::to_float(n));
+  S::F p = S::set1(kExp2Terms[7]);
+  for (int j = 6; j >= 0; --j) p = S::add(S::set1(kExp2Terms[j]), S::mul(f, p));
+  return S::mul(p, S::as_float(S::slli(S::addi(n, S::set1i(127)), 23)));
+}
+
+// A row of log depths: edl_log2(z) where z > 0, NaN elsewhere.
+void log2_row(const float* z, int W, float* l) {
   for (int x0 = 0; x0 < W; x0 += S::n) {
     const int n = std::min(S::n, W - x0);
-    const S::F w = S::load(weight + x0, n);
-    const S::M lit = S::gt(S::first(n), w, zero);
-    S::F a[3];
-    S::load3(c + 3 * size_t(x0), n, a);
-    const S::F one_minus_w = S::sub(S::set1(1.0f), w);
-    S::I q[3];
-    for (int ch = 0; ch < 3; ++ch) {
-      const S::F mixed = S::add(S::mul(S::set1(bg[ch]), one_minus_w), S::mul(a[ch], w));
-      // to8: clamp(v x 255 + 0.5, 0, 255), truncated.
-      const S::F t = S::add(S::mul(mixed, S::set1(255.0f)), S::set1(0.5f));
-      const S::F clamped = S::min(S::max(t, zero), S::set1(255.0f));
-      q[ch] = S::select(lit, S::truncate(clamped), S::set1i(bgc[ch]));
+    const S::F v = S::load(z + x0, n);
+    const S::M filled = S::gt(v, S::set1(0.0f));
+    // All unfilled (the background around an object): no logs to take.
+    S::store(l + x0, n, S::bits(filled) ? S::select(filled, log2_lanes(v), S::set1(NAN)) : S::set1(NAN));
+  }
+}
+
+// Pixels x0 .. x1 - 1 of a row with lighting, S::n at a time (x1 - x0 a
+// multiple of S::n, and every neighbour r pixels left and right inside the
+// row): the per-pixel loop's sum over the sectors, in its order, the sectors
+// of a row outside the image (null) left out as there.
+void shade_row_edl(const float* weight, const Vec3f* color, const float* const lrow[3], int r, float rate,
+                   const float bg[3], Rgb8 background, int x0, int x1, Rgb8* out) {
+  const int32_t bgc[3] = {background.r, background.g, background.b};
+  const int dx[8] = {-r, 0, r, r, r, 0, -r, -r};
+  const S::F zero = S::set1(0.0f);
+  const S::I bgq[3] = {S::set1i(bgc[0]), S::set1i(bgc[1]), S::set1i(bgc[2])};
+  for (int x = x0; x < x1; x += S::n) {
+    if (!S::bits(S::gt(S::load(weight + x), zero))) {  // all background
+      S::store3_u8(&out[x].r, S::n, bgq);
+      continue;
     }
-    S::store3_u8(&out[x0].r, n, q);
+    const S::F lz = S::load(lrow[1] + x);
+    S::F sum = zero;
+    for (int s = 0; s < 8; ++s) {
+      const float* row = lrow[kEdlRow[s]];
+      if (!row) continue;
+      const S::F d = S::sub(lz, S::load(row + x + dx[s]));
+      sum = S::add(sum, S::select(S::gt(d, zero), d, zero));  // NaN (unfilled): 0
+    }
+    const S::F k = shadow_lanes(sum, rate);
+    mix_row(weight, color, bg, bgc, x, S::n, &k, out);
   }
 }
