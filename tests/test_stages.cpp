@@ -1069,15 +1069,18 @@ TEST(Fill, EveryPathGivesThePixelByPixelBits) {
     OcclusionMask mask;
     estimate_occlusion(pyr, lm, kDefaultThreshold, mask);
     for (AlbedoSource source : {AlbedoSource::Color, AlbedoSource::Intensity, AlbedoSource::Gray})
-      for (int sectors : {7, 0}) {
+      for (int sectors : {7, 0})
+      for (int levels : {FillOptions{}.levels, 2}) {  // 2: pixels whose parents have no weight
         SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h) + ", 1/" + std::to_string(per) + " point a pixel, source " +
-                     std::to_string(int(source)) + ", sectors " + std::to_string(sectors));
+                     std::to_string(int(source)) + ", sectors " + std::to_string(sectors) + ", levels " +
+                     std::to_string(levels));
         PixelAlbedo albedo;
         pixel_albedo(c, img, source, 0, 1, albedo);
         Image<Vec3f> colors;
         pixel_albedo(c, img, source, 0, 1, colors);
         FillOptions o;
         o.background_sectors = sectors;
+        o.levels = levels;
         FillScratch sa, sb;
         FilledImage a, b;
         {
@@ -1102,11 +1105,18 @@ TEST(Fill, EveryPathGivesThePixelByPixelBits) {
           }
         }
         // Every case occurs: kept, removed, filled holes, background.
-        size_t removed = 0, filled = 0, background = 0;
+        size_t removed = 0, filled = 0, background = 0, unreached = 0;
         for (size_t i = 0; i < mask.code.size(); ++i) {
           removed += mask.code.data[i] == kMaskRemoved;
           filled += mask.code.data[i] != kMaskKept && b.weight.data[i] > 0;
           background += sb.background.data[i] != 0;
+          unreached += !(b.weight.data[i] > 0) && sb.background.data[i] == 0;
+        }
+        if (levels == 2) {  // sparse, no background test: holes that level 1 does not reach
+          if (per > 2 && sectors == 0) {
+            EXPECT_GT(unreached, size_t(w * h / 100));
+          }
+          continue;
         }
         if (per > 2) {  // sparse: mostly holes, filled from levels 2 and up
           EXPECT_LT(mask.kept, size_t(w * h / 20));

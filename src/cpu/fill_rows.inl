@@ -229,11 +229,21 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   const F t10 = S::mul(S::set1(0.1875f), S::permute(wq, cp));
   const F t11 = S::mul(S::set1(0.0625f), S::permute(wq, cq));
   const F swb = S::add(S::add(S::add(t00, t01), t10), t11);
+  const M pushed = S::gt(S::but(S::but(in_row, kept), background), swb, zero);
+  if (!S::bits(kept) && !S::bits(pushed)) {
+    // Nothing kept and nothing pushed (background, or no parent with
+    // weight): the zeros the selects below would give.
+    S::store(c.weight + i0, n, zero);
+    S::store(c.depth_out + i0, n, zero);
+    S::store_u8(c.background + i0, n, background, background, 1, 0);
+    const F none[3] = {zero, zero, zero};
+    S::store3(c.color + 3 * i0, n, none);
+    return true;
+  }
   auto channel = [&](const F v[3], I col, int ch) { return S::pick3n(v, S::addi(S::slli(col, 2), S::set1i(ch))); };
   F vp[3], vq[3];
   S::load3n(c.pv + (size_t(py) * size_t(c.pw_width) + size_t(base)) * 4, 4 * span, vp);
   S::load3n(c.pv + (size_t(qy) * size_t(c.pw_width) + size_t(base)) * 4, 4 * span, vq);
-  const M pushed = S::gt(S::but(S::but(in_row, kept), background), swb, zero);
   F r[4];
   for (int ch = 0; ch < 4; ++ch) {
     F a = zero;
