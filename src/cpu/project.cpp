@@ -293,8 +293,13 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
 #if SSVIS_WIDE
     const ChunkPass pass{view, band_lo, band_hi, W, H, dummy};
 #endif
-    for (const auto& unit : units) {
-      if (unit[3] < r0 || unit[2] >= r1) continue;
+    auto mine = [&](size_t u) { return !(units[u][3] < r0 || units[u][2] >= r1); };
+    for (size_t u = 0; u < units.size(); ++u) {
+      const auto& unit = units[u];
+      if (!mine(u)) continue;
+      // The next unit this thread takes (for the prefetch below).
+      size_t next = u + 1;
+      while (next < units.size() && !mine(next)) ++next;
       // Chunks of points: a branch-free pass (vectorized) computes each
       // point's pixel, or one of this thread's dummy slots when it is
       // culled or lands outside the band, then a second pass takes the
@@ -352,6 +357,20 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
           valid = cn;
         }
         landed += size_t(valid);
+        // The points of this thread's next chunk (in this unit or the
+        // next), into the cache while the scatter below runs: it reads no
+        // points, and the stream would stall until the next chunk's loads
+        // (bench path, 10M points: the projection 4.1 -> 3.4 ms).
+        {
+          int64_t a0 = c0 + kChunk, a1 = unit[1];
+          if (a0 >= unit[1]) {
+            const bool more = next < units.size();
+            a0 = more ? units[next][0] : 0, a1 = more ? units[next][1] : 0;
+          }
+          a1 = std::min(a1, a0 + kChunk);
+          const char* to = reinterpret_cast<const char*>(pts + a1);
+          for (const char* q = reinterpret_cast<const char*>(pts + a0); q < to; q += 64) __builtin_prefetch(q, 0, 3);
+        }
         for (int j = 0; j < cn; ++j) {
           uint64_t& slot = keys[pix[j]];
           slot = kk[j] < slot ? kk[j] : slot;
