@@ -49,8 +49,9 @@ struct ChunkPass {
 // the same operations in the same order as its loops (no contraction), so
 // the same pixels and keys. `checked` as there. Returns the points that
 // land in the band.
+template <class Take>
 int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPass& c, uint32_t* pix,
-               uint64_t* kk) {
+               uint64_t* kk, Take& take) {
   const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   __m512 R[9], t[3];
   for (int k = 0; k < 9; ++k) R[k] = _mm512_set1_ps(c.view.R[k]);
@@ -110,6 +111,7 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
       else
         _mm512_mask_storeu_epi64(kk + j0 + 8 * h, __mmask8(live >> (8 * h)), key);
     }
+    take(16);  // 16 minima of the chunk before per 16 points (see project())
   }
   return valid;
 }
@@ -293,6 +295,29 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
 #if SSVIS_WIDE
     const ChunkPass pass{view, band_lo, band_hi, W, H, dummy};
 #endif
+    // Chunks of points: a branch-free pass (vectorized) computes each
+    // point's pixel, or one of this thread's dummy slots when it is culled
+    // or lands outside the band, into one of two buffers; the minima of
+    // the chunk before, in the other buffer, are taken after it, or with
+    // AVX-512 16 points per 16 transformed, so that the scatter's
+    // read-min-write chains and the transform's arithmetic overlap (the
+    // projection 3.6 -> 3.4 ms; in blocks of 16 or 64, GCC's vectorized
+    // loops ran slower). The minima do not depend on the order they are
+    // taken in.
+    constexpr int kChunk = 512;
+    uint32_t pix[2][kChunk];
+    uint64_t kk[2][kChunk];
+    int cur = 0, pending = 0, taken = 0;  // the other buffer's points; those already taken
+    auto take = [&](int count) {
+      const uint32_t* p = pix[cur ^ 1];
+      const uint64_t* k = kk[cur ^ 1];
+      const int end = std::min(pending, taken + count);
+      for (int j = taken; j < end; ++j) {
+        uint64_t& slot = keys[p[j]];
+        slot = k[j] < slot ? k[j] : slot;
+      }
+      taken = end;
+    };
     auto mine = [&](size_t u) { return !(units[u][3] < r0 || units[u][2] >= r1); };
     for (size_t u = 0; u < units.size(); ++u) {
       const auto& unit = units[u];
@@ -300,18 +325,26 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
       // The next unit this thread takes (for the prefetch below).
       size_t next = u + 1;
       while (next < units.size() && !mine(next)) ++next;
-      // Chunks of points: a branch-free pass (vectorized) computes each
-      // point's pixel, or one of this thread's dummy slots when it is
-      // culled or lands outside the band, then a second pass takes the
-      // minima.
-      constexpr int kChunk = 512;
-      uint32_t pix[kChunk];
-      uint64_t kk[kChunk];
       // A unit well inside the view and within the band needs no tests:
       // every point lands on a pixel of this band (box_inside, box_rows).
       const bool checked = !(unit[4] && unit[2] >= r0 && unit[3] < r1);
       for (int64_t c0 = unit[0]; c0 < unit[1]; c0 += kChunk) {
         const int cn = int(std::min<int64_t>(kChunk, unit[1] - c0));
+        // The points of this thread's next chunk (in this unit or the
+        // next), into the cache while this one is transformed and the
+        // one before scattered (the stream would stall otherwise).
+        {
+          int64_t a0 = c0 + kChunk, a1 = unit[1];
+          if (a0 >= unit[1]) {
+            const bool more = next < units.size();
+            a0 = more ? units[next][0] : 0, a1 = more ? units[next][1] : 0;
+          }
+          a1 = std::min(a1, a0 + kChunk);
+          const char* to = reinterpret_cast<const char*>(pts + a1);
+          for (const char* q = reinterpret_cast<const char*>(pts + a0); q < to; q += 64) __builtin_prefetch(q, 0, 3);
+        }
+        uint32_t* const cp = pix[cur];
+        uint64_t* const ck = kk[cur];
         int valid = 0;
         // Point i's depth and its pixel coordinates (both loops below),
         // made here and captured by value: through references to R and t,
@@ -330,7 +363,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
         };
 #if SSVIS_WIDE
         if (wide) {
-          valid = chunk_wide(pts, c0, cn, checked, pass, pix, kk);
+          valid = chunk_wide(pts, c0, cn, checked, pass, cp, ck, take);
         } else
 #endif
         if (checked) {
@@ -342,8 +375,8 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
             // u < fW in float can still round to W when cast; clamp.
             const int px = std::min(int(ok ? u : 0.0f), W - 1), py = std::min(int(ok ? v : 0.0f), H - 1);
             const bool mine = ok & (float(py) >= band_lo) & (float(py) < band_hi);
-            pix[j] = mine ? uint32_t(py) * uint32_t(W) + uint32_t(px) : dummy + uint32_t(j % kDummySlots);
-            kk[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
+            cp[j] = mine ? uint32_t(py) * uint32_t(W) + uint32_t(px) : dummy + uint32_t(j % kDummySlots);
+            ck[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
             valid += mine;
           }
         } else {
@@ -351,32 +384,17 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
 #pragma omp simd
           for (int j = 0; j < cn; ++j) {
             const auto [z, u, v] = to_pixel(c0 + j);
-            pix[j] = uint32_t(int(v)) * uint32_t(W) + uint32_t(int(u));
-            kk[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
+            cp[j] = uint32_t(int(v)) * uint32_t(W) + uint32_t(int(u));
+            ck[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
           }
           valid = cn;
         }
         landed += size_t(valid);
-        // The points of this thread's next chunk (in this unit or the
-        // next), into the cache while the scatter below runs: it reads no
-        // points, and the stream would stall until the next chunk's loads
-        // (bench path, 10M points: the projection 4.1 -> 3.4 ms).
-        {
-          int64_t a0 = c0 + kChunk, a1 = unit[1];
-          if (a0 >= unit[1]) {
-            const bool more = next < units.size();
-            a0 = more ? units[next][0] : 0, a1 = more ? units[next][1] : 0;
-          }
-          a1 = std::min(a1, a0 + kChunk);
-          const char* to = reinterpret_cast<const char*>(pts + a1);
-          for (const char* q = reinterpret_cast<const char*>(pts + a0); q < to; q += 64) __builtin_prefetch(q, 0, 3);
-        }
-        for (int j = 0; j < cn; ++j) {
-          uint64_t& slot = keys[pix[j]];
-          slot = kk[j] < slot ? kk[j] : slot;
-        }
+        take(kChunk);  // the chunk before (all of it after these loops, or its rest)
+        cur ^= 1, pending = cn, taken = 0;
       }
     }
+    take(kChunk);  // the last chunk
     std::fill(keys + dummy, keys + dummy + kDummySlots, UINT64_MAX);  // the culled points' slots hold no point
     // Resolve the band's keys into depth and index (every pixel written, so
     // the images need no clearing).
