@@ -127,6 +127,43 @@ TEST(Project, BandsAndBatchesChangeNothing) {
   EXPECT_GT(rs.pixels, 3000u);
 }
 
+// The bands follow the time each took per point last frame (band_rate);
+// the keys do not.
+TEST(Project, MeasuredRatesMoveTheBandsNotTheResult) {
+  const PointCloud c = random_cube(120000, -2, 2, 11, true);
+  const PointBatches batches = make_batches(c, 256);
+  const Camera cam = look_at({0.1, 0.2, 0.3}, {1, 0.5, 2}, {0, -1, 0}, 90, 97, 61);
+  set_thread_count(3);
+  PointImage fresh, p;
+  project(c, cam, fresh, nullptr, &batches);  // a first frame: rows unweighted
+  project(c, cam, p, nullptr, &batches);
+  ASSERT_EQ(p.band_rate.size(), 3u);  // measured
+  for (double r : p.band_rate) {
+    EXPECT_GE(r, 0.25);
+    EXPECT_LE(r, 4.0);
+  }
+  ASSERT_EQ(p.band_rows, fresh.band_rows);
+  // The first band's rows 4 times as costly as the others: both
+  // boundaries move up (the first band takes a quarter of its rows' share,
+  // the second band the rest of them), and the last band grows.
+  p.band_rate = {4.0, 1.0, 1.0};
+  project(c, cam, p, nullptr, &batches);
+  EXPECT_LT(p.band_rows[1], fresh.band_rows[1]);
+  EXPECT_LT(p.band_rows[2], fresh.band_rows[2]);
+  EXPECT_EQ(p.key.data, fresh.key.data);
+  EXPECT_EQ(p.depth.data, fresh.depth.data);
+  EXPECT_EQ(p.index.data, fresh.index.data);
+  // Another thread count: the rates start over.
+  set_thread_count(2);
+  PointImage fresh2;
+  project(c, cam, fresh2, nullptr, &batches);
+  p.band_rate = {4.0, 0.25, 1.0};
+  project(c, cam, p, nullptr, &batches);
+  EXPECT_EQ(p.band_rows, fresh2.band_rows);
+  EXPECT_EQ(p.key.data, fresh.key.data);
+  set_thread_count(0);
+}
+
 namespace {
 
 // Sets whether the 16-lane (AVX-512) paths run, and restores the default

@@ -60,11 +60,15 @@ struct PointImage {
   Image<uint64_t> key;
   Image<float> depth;       // view-space z of the winning point, 0 where none
   Image<uint32_t> index;    // its index in the cloud, kNoPoint where none
-  // Scratch: the batches in view (first, end, rows they can reach), points
-  // per row, and each thread's band of rows.
+  // Scratch: the batches in view (first, end, rows they can reach); the
+  // points (each unit's spread over its rows) and their cost, cumulative
+  // over the rows; each thread's band of rows; and each band's measured
+  // time per point, relative to the frame's mean, which the next frame's
+  // bands weigh the rows by (see project()).
   std::vector<std::array<int64_t, 5>> units;
-  std::vector<int64_t> row_points;
+  std::vector<double> row_points, row_cost;
   std::vector<int> band_rows;
+  std::vector<double> band_rate;
 };
 
 struct ProjectStats {

@@ -7,6 +7,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <cmath>
 #if defined(__AVX2__)
@@ -257,19 +258,43 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   // its band and keeps only the points that land in it, so each pixel has
   // one writer (plain loads and stores, no atomics, no per-thread copies
   // of the image to merge) and the nearest point wins whatever the thread
-  // count. Bands hold about equal numbers of points (each unit counted at
-  // its middle row).
+  // count or the bands. Bands take about equal cost: each unit's points
+  // spread evenly over the rows it can reach, each row weighed by the time
+  // a point took in the band it was in last frame (relative to the mean;
+  // 1 on a first frame or when the size or the thread count changed). On
+  // the bench path the threads' times were 2.7 and 3.8 ms with units
+  // counted at their middle rows and no weights.
   const int T = std::max(1, std::min({omp_get_max_threads(), H, kProjectThreads}));
-  std::vector<int64_t>& rows = out.row_points;
-  rows.assign(size_t(H) + 1, 0);
-  for (const auto& unit : units) rows[size_t((unit[2] + unit[3]) / 2) + 1] += unit[1] - unit[0];
-  for (int y = 0; y < H; ++y) rows[size_t(y) + 1] += rows[size_t(y)];
   std::vector<int>& band = out.band_rows;
+  const bool rated = out.band_rate.size() == size_t(T) && band.size() == size_t(T) + 1 && band.back() == H;
+  std::vector<double>& rows = out.row_points;
+  std::vector<double>& cost = out.row_cost;
+  rows.assign(size_t(H) + 1, 0.0);  // first the change of points per row, at each unit's first row and after its last
+  cost.resize(size_t(H) + 1);
+  for (const auto& unit : units) {
+    const double r = double(unit[1] - unit[0]) / double(unit[3] - unit[2] + 1);
+    rows[size_t(unit[2])] += r;
+    rows[size_t(unit[3]) + 1] -= r;
+  }
+  {
+    double per_row = 0, points = 0, weighed = 0;
+    for (int y = 0, k = 0; y < H; ++y) {
+      per_row += rows[size_t(y)];
+      while (rated && y >= band[size_t(k) + 1]) ++k;
+      rows[size_t(y)] = points, cost[size_t(y)] = weighed;  // of the rows above y
+      const double p = std::max(0.0, per_row);
+      points += p;
+      weighed += p * (rated ? out.band_rate[size_t(k)] : 1.0);
+    }
+    rows[size_t(H)] = points, cost[size_t(H)] = weighed;
+  }
   band.assign(size_t(T) + 1, H);
   band[0] = 0;
   for (int k = 1; k < T; ++k)
-    band[size_t(k)] = int(std::lower_bound(rows.begin(), rows.end(), rows.back() * k / T) - rows.begin());
+    band[size_t(k)] = int(std::lower_bound(cost.begin(), cost.end(), cost.back() * k / T) - cost.begin());
   for (int k = 1; k <= T; ++k) band[size_t(k)] = std::max(band[size_t(k)], band[size_t(k) - 1]);
+  std::array<double, kProjectThreads> seconds{};  // each band's, measured below
+  int ran = 0;  // threads that ran
 
   // kDummySlots slots per thread past the image take its culled points.
   out.key.width = W, out.key.height = H;
@@ -291,6 +316,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     if (tid == 0)  // the slots of threads that do not run stay clear too
       std::fill(keys + size_t(W) * size_t(H), keys + out.key.data.size(), UINT64_MAX);
 #pragma omp barrier
+    const double start = omp_get_wtime();
     const float band_lo = float(r0), band_hi = float(r1);
 #if SSVIS_WIDE
     const ChunkPass pass{view, band_lo, band_hi, W, H, dummy};
@@ -407,6 +433,26 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
       found += has;
     }
     pixels += found;
+    seconds[size_t(tid)] = omp_get_wtime() - start;
+    if (tid == 0) ran = nt;
+  }
+
+  // Each band's time per point, relative to the frame's: the next frame's
+  // row weights. Bounded, so that one preempted thread does not starve its
+  // band next frame.
+  out.band_rate.clear();
+  if (ran == T && T > 1) {
+    double all_seconds = 0;
+    for (int k = 0; k < T; ++k) all_seconds += seconds[size_t(k)];
+    const double mean = all_seconds / std::max(1e-300, rows[size_t(H)]);
+    if (mean > 0) {
+      out.band_rate.resize(size_t(T));
+      for (int k = 0; k < T; ++k) {
+        const double points = rows[size_t(band[size_t(k) + 1])] - rows[size_t(band[size_t(k)])];
+        const double rate = points > 0 ? seconds[size_t(k)] / points / mean : 1.0;
+        out.band_rate[size_t(k)] = std::clamp(rate, 0.25, 4.0);
+      }
+    }
   }
 
   if (stats) {
