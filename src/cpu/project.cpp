@@ -48,8 +48,9 @@ struct ChunkPass {
 
 // project()'s first pass over a chunk of cn points from c0, 16 at a time:
 // the same operations in the same order as its loops (no contraction), so
-// the same pixels and keys. `checked` as there. Returns the points that
-// land in the band.
+// the same pixels and keys. `checked` as there. Calls take(16) after each
+// 16 points: 16 minima of the chunk before (see project()). Returns the
+// points that land in the band.
 template <class Take>
 int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPass& c, uint32_t* pix,
                uint64_t* kk, Take& take) {
@@ -112,7 +113,7 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
       else
         _mm512_mask_storeu_epi64(kk + j0 + 8 * h, __mmask8(live >> (8 * h)), key);
     }
-    take(16);  // 16 minima of the chunk before per 16 points (see project())
+    take(16);
   }
   return valid;
 }
@@ -261,7 +262,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   // count or the bands. Bands take about equal cost: each unit's points
   // spread evenly over the rows it can reach, each row weighed by the time
   // a point took in the band it was in last frame (relative to the mean;
-  // 1 on a first frame or when the size or the thread count changed). On
+  // 1 on a first frame or when the height or the thread count changed). On
   // the bench path the threads' times were 2.7 and 3.8 ms with units
   // counted at their middle rows and no weights.
   const int T = std::max(1, std::min({omp_get_max_threads(), H, kProjectThreads}));
@@ -344,13 +345,13 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
       }
       taken = end;
     };
-    auto mine = [&](size_t u) { return !(units[u][3] < r0 || units[u][2] >= r1); };
+    auto reaches_band = [&](size_t u) { return !(units[u][3] < r0 || units[u][2] >= r1); };
     for (size_t u = 0; u < units.size(); ++u) {
       const auto& unit = units[u];
-      if (!mine(u)) continue;
+      if (!reaches_band(u)) continue;
       // The next unit this thread takes (for the prefetch below).
       size_t next = u + 1;
-      while (next < units.size() && !mine(next)) ++next;
+      while (next < units.size() && !reaches_band(next)) ++next;
       // A unit well inside the view and within the band needs no tests:
       // every point lands on a pixel of this band (box_inside, box_rows).
       const bool checked = !(unit[4] && unit[2] >= r0 && unit[3] < r1);
