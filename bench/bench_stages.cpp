@@ -1,5 +1,7 @@
 // Micro-benchmarks of each stage (Google Benchmark), on the built-in room at
-// 1M points, 1024x1024, view A:
+// 1M points, 1024x1024, view A (and the projection at 10M points too, whose
+// 120 MB of positions do not fit a cache, as `ssvis bench` sees it; that
+// cloud is made only when BM_Project10M runs, in about 5 s):
 //
 //   build/bench/ssvis_bench_stages --benchmark_min_time=0.5
 //
@@ -27,9 +29,9 @@ struct Setup {
   PixelAlbedo albedo;  // as the Renderer holds it
   FillScratch scratch;
   FilledImage filled;
-  Setup() {
+  explicit Setup(size_t count) {
     ScanOptions so;
-    so.points = 1'000'000;
+    so.points = count;
     cloud = scan_scene(make_indoor_scene(), so);
     sort_morton(cloud);
     batches = make_batches(cloud);
@@ -44,7 +46,7 @@ struct Setup {
 };
 
 Setup& setup() {
-  static Setup s;
+  static Setup s(1'000'000);
   return s;
 }
 
@@ -54,6 +56,13 @@ void BM_Project(benchmark::State& st) {
   st.SetItemsProcessed(int64_t(st.iterations()) * int64_t(s.cloud.size()));
 }
 BENCHMARK(BM_Project)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_Project10M(benchmark::State& st) {
+  static Setup s(10'000'000);
+  for (auto _ : st) project(s.cloud, s.cam, s.points, nullptr, &s.batches);
+  st.SetItemsProcessed(int64_t(st.iterations()) * int64_t(s.cloud.size()));
+}
+BENCHMARK(BM_Project10M)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_Pyramid(benchmark::State& st) {
   Setup& s = setup();
