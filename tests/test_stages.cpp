@@ -1230,7 +1230,7 @@ TEST(Shade, EdlFunctionsAreWithinTheirBounds) {
 TEST(Shade, EdlRingMatchesADirectComputation) {
   std::mt19937 rng(4);
   std::uniform_real_distribution<float> z(0.5f, 6.0f), u(0, 1);
-  for (int width : {53, 203}) {
+  for (int width : {12, 53, 203}) {  // 12: too narrow for a vector between the row ends
     FilledImage f;
     f.depth.resize(width, 37);
     f.weight.resize(width, 37, 1.0f);
