@@ -66,11 +66,15 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
       const M valid = S::gt(S::lt(active, zq, inf), d2, zero);
       sector[s] = S::min_where(sector[s], valid, open);
     };
+    // The sector loops below are unrolled (left to itself, GCC kept them as
+    // loops, with the 8 sectors in memory and the offsets loaded from
+    // tables: BM_Occlusion/2 4.3 -> 3.55 ms at 16 lanes, 7.8 -> 6.2 at 8).
     for (int k = 0; k <= lmax; ++k) {
       const M active = S::both(tested, S::ge(l, S::set1i(k)));
       const Image<float>& zk = pyr.z[size_t(k)];
       const size_t w = size_t(zk.width);
       if (k == 0) {  // the neighbours' pixels: 8 loads, sources from the coordinates
+#pragma GCC unroll 8
         for (int s = 0; s < 8; ++s) {
           const F zq = S::load(zk.data.data() + size_t(y + kDy[s]) * w + size_t(x0 + kDx[s]));
           close(s, zq, S::add(xf, S::set1(float(kDx[s]))), S::set1(float(y + kDy[s])), active);
@@ -91,6 +95,7 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
         zr[r] = S::load(zk.data.data() + o, span);
         sr[r] = S::load(sk + o, span);
       }
+#pragma GCC unroll 8
       for (int s = 0; s < 8; ++s) {
         const I pick = S::addi(col, S::set1i(kDx[s] + 1));
         const F zq = S::permute(zr[kDy[s] + 1], pick);
