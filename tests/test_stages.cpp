@@ -799,13 +799,18 @@ void expect_plain_rule(int width, int height, int pyramid_levels, int max_level,
   std::mt19937 rng(seed);
   for (auto& l : lm.level.data) l = uint8_t(rng() % uint32_t(max_level + 1));
   OcclusionMask m;
+  m.code.resize(cam.width, cam.height, kMaskRemoved);  // stale codes from an earlier frame
   estimate_occlusion(pyr, lm, 0.2, m);
   const int dx8[8] = {-1, 0, 1, 1, 1, 0, -1, -1}, dy8[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
-  size_t removed = 0;
+  size_t removed = 0, background = 0, background_groups = 0;
   for (int y = 0; y < cam.height; ++y)
     for (int x = 0; x < cam.width; ++x) {
+      if (x % 16 == 0 && x + 16 <= cam.width &&
+          std::all_of(&pyr.z[0].at(x, y), &pyr.z[0].at(x, y) + 16, [](float z) { return !(z < INFINITY); }))
+        ++background_groups;  // a vector of background, which the kernels skip
       if (!(pyr.z[0].at(x, y) < INFINITY)) {
-        ASSERT_EQ(m.code.at(x, y), kMaskEmpty);
+        ASSERT_EQ(m.code.at(x, y), kMaskEmpty) << "pixel " << x << ", " << y;
+        ++background;
         continue;
       }
       const Vec3f p = pyr.position(0, x, y);
@@ -830,6 +835,8 @@ void expect_plain_rule(int width, int height, int pyramid_levels, int max_level,
       ASSERT_EQ(m.code.at(x, y), want) << "pixel " << x << ", " << y;
     }
   EXPECT_EQ(m.removed, removed);
+  EXPECT_GT(background, 0u);
+  EXPECT_GT(background_groups, 0u);
   // Both outcomes common (about a third and a fifth of the pixels).
   EXPECT_GT(removed, size_t(width) * size_t(height) / 20);
   EXPECT_GT(m.kept, size_t(width) * size_t(height) / 10);

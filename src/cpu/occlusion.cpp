@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstring>
 #if defined(__AVX2__)
 #include <immintrin.h>
 #endif
@@ -171,7 +172,7 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
                         OcclusionMask& out) {
   const Image<float>& z0 = pyr.z[0];
   const int W = z0.width, H = z0.height;
-  out.code.resize(W, H, kMaskEmpty);
+  out.code.reshape(W, H);  // every pixel written below (a serial fill of it cost the other thread's time)
   const Test t{pyr, levels, z0, pyr.levels() - 1, float(threshold * 8.0),
                pyr.cx - 0.5f, pyr.cy - 0.5f, pyr.inv_fx, pyr.inv_fy};
   size_t removed = 0, kept = 0;
@@ -192,7 +193,10 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
     const float* z = &z0.at(0, y);
     uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address
     for (int x = 0; x < W; ++x)
-      if (z[x] < INFINITY) test_pixel(t, x, y, code[x], removed, kept);  // background: not tested
+      if (z[x] < INFINITY)
+        test_pixel(t, x, y, code[x], removed, kept);
+      else
+        code[x] = kMaskEmpty;  // background: not tested
 #endif
   }
   out.removed = removed;

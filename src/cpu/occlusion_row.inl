@@ -27,7 +27,10 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
     const size_t i0 = size_t(y) * size_t(W) + size_t(x0);
     const F z = S::load(t.z0.data.data() + i0, n);
     const M tested = S::lt(S::first(n), z, inf);  // not background
-    if (!S::bits(tested)) continue;
+    if (!S::bits(tested)) {  // all background
+      std::memset(code.data.data() + i0, kMaskEmpty, size_t(n));
+      continue;
+    }
     const I l = S::mini(S::load_u8(t.levels.level.data.data() + i0, n), S::set1i(t.top));
     const int lmax = S::max_where(tested, l);
     // The group's cells must lie inside every level it reaches (as the
@@ -41,8 +44,13 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
     }
     if (!interior) {
       const unsigned bits = S::bits(tested);
-      for (int j = 0; j < n; ++j)
-        if ((bits >> j) & 1) test_pixel(t, x0 + j, y, code.data[i0 + size_t(j)], removed, kept);
+      for (int j = 0; j < n; ++j) {
+        uint8_t& c = code.data[i0 + size_t(j)];
+        if ((bits >> j) & 1)
+          test_pixel(t, x0 + j, y, c, removed, kept);
+        else
+          c = kMaskEmpty;
+      }
       continue;
     }
     // Each lane's point and direction toward the eye.
