@@ -1120,6 +1120,11 @@ TEST(Fill, EveryPathGivesThePixelByPixelBits) {
                      std::to_string(levels));
         PixelAlbedo albedo;
         pixel_albedo(c, img, source, 0, 1, albedo);
+        // The words of pixels without a point are unspecified: garbage
+        // there must not reach the fill.
+        if (source != AlbedoSource::Gray)
+          for (size_t i = 0; i < img.index.size(); ++i)
+            if (img.index.data[i] == kNoPoint) albedo.word.data[i] = 0x7fc0dead;
         Image<Vec3f> colors;
         pixel_albedo(c, img, source, 0, 1, colors);
         FillOptions o;

@@ -311,7 +311,8 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
 // The same albedo in one word a pixel (4 bytes instead of 12; what the
 // Renderer uses): the point's packed color (Color), the bits of its gray
 // value (Intensity), or none at all (Gray: 0.8; `word` is left as it was).
-// Decoded to exactly pixel_albedo's floats.
+// Decoded to exactly pixel_albedo's floats. The words of pixels without a
+// point are unspecified (the fill never reads them).
 struct PixelAlbedo {
   AlbedoSource source = AlbedoSource::Gray;
   Image<uint32_t> word;

@@ -4,9 +4,10 @@
 
 // pixel_albedo's words for the n pixels from `index`: the colors, or the
 // intensities mapped as there (std::clamp's comparisons, so the same bits),
-// a gather instruction per S::n pixels; 0 for pixels with no point (never
-// read). The whole loop in here: called once per 16 pixels from the AVX2
-// code, the 16-lane gather ran at half the speed.
+// a gather instruction per S::n pixels. Pixels with no point are never
+// read: 0, or left as they were where a whole vector has none (sparse
+// scans' background). The whole loop in here: called once per 16 pixels
+// from the AVX2 code, the 16-lane gather ran at half the speed.
 void albedo_words(const uint32_t* index, int64_t n, const void* base, bool color, float imin, float iscale,
                   uint32_t* word) {
 #pragma omp parallel for schedule(static)
@@ -14,6 +15,7 @@ void albedo_words(const uint32_t* index, int64_t n, const void* base, bool color
     const int m = int(std::min<int64_t>(S::n, n - i0));
     const S::I idx = S::load(index + i0, m);
     const S::M has = S::ne(S::first(m), idx, S::set1i(int32_t(kNoPoint)));
+    if (!S::bits(has)) continue;  // no point: nothing to gather, nothing that is read
     const S::I v = S::gather(base, idx, has);
     if (color) {
       S::store(word + i0, m, v);
