@@ -273,6 +273,70 @@ TEST(Project, UntestedUnitsGiveTheTestedKeys) {
   EXPECT_GE(rs.culled, 2u);
 }
 
+// A batch that crosses the view's edge is split into its finer runs: their
+// bounds hold their points and make up the batch's; the units then include
+// finer runs, some wholly inside (untested) and some skipped; and the keys
+// are those of one thread without batches.
+TEST(Project, EdgeBatchesSplitIntoFinerRuns) {
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<float> u(-4, 4), z(2, 4);
+  PointCloud c;
+  for (int i = 0; i < 80003; ++i) c.positions.push_back({u(rng), u(rng), z(rng)});
+  sort_morton(c);
+  c.positions[5000] = {NAN, 0.0f, 3.0f};
+  const PointBatches batches = make_batches(c, 1000);  // finer runs of 125
+  ASSERT_EQ(batches.fine_size, 125u);
+  ASSERT_EQ(batches.fine_bounds.size(), batches.bounds.size() * kFineRuns);
+  EXPECT_EQ(batches.fine_finite[5000 / 125], 0);
+  EXPECT_EQ(batches.fine_finite[5000 / 125 + 1], 1);
+  for (size_t b = 0; b < batches.bounds.size(); ++b) {
+    std::array<float, 6> all{INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY};
+    for (size_t f = 0; f < kFineRuns; ++f) {
+      const auto& fb = batches.fine_bounds[b * kFineRuns + f];
+      for (int k = 0; k < 3; ++k) all[size_t(k)] = std::min(all[size_t(k)], fb[size_t(k)]), all[size_t(k) + 3] = std::max(all[size_t(k) + 3], fb[size_t(k) + 3]);
+      for (size_t i = b * 1000 + f * 125; i < std::min(c.size(), b * 1000 + (f + 1) * 125); ++i) {
+        const Vec3f p = c.positions[i];
+        if (!std::isfinite(p.x)) continue;
+        ASSERT_TRUE(p.x >= fb[0] && p.y >= fb[1] && p.z >= fb[2] && p.x <= fb[3] && p.y <= fb[4] && p.z <= fb[5])
+            << "point " << i;
+      }
+    }
+    ASSERT_EQ(all, batches.bounds[b]) << "batch " << b;
+  }
+  const Camera cam = axis_camera(90, 70, 60);
+  PointImage ref;
+  ProjectStats rs;
+  set_thread_count(1);
+  project(c, cam, ref, &rs);
+  for (int threads : {1, 2, 3}) {
+    set_thread_count(threads);
+    PointImage p;
+    ProjectStats ps;
+    project(c, cam, p, &ps, &batches);
+    size_t finer = 0, finer_untested = 0, points = 0;
+    for (const auto& unit : p.units) {
+      const bool is_finer = unit[1] - unit[0] <= 125;
+      finer += is_finer;
+      finer_untested += is_finer && unit[4];
+      points += size_t(unit[1] - unit[0]);
+    }
+    EXPECT_GT(finer, 20u) << threads << " threads";
+    EXPECT_GT(finer_untested, 5u) << threads << " threads";
+    EXPECT_EQ(p.key.data, ref.key.data) << threads << " threads";
+    EXPECT_EQ(ps.projected, rs.projected);
+    EXPECT_EQ(ps.culled, rs.culled);
+    if (threads == 1) {  // finer runs out of view are skipped: fewer points than the batches in view hold
+      size_t in_view = 0;
+      for (size_t b = 0; b < batches.bounds.size(); ++b)
+        if (box_in_view(batches.bounds[b], view_transform(c, cam)))
+          in_view += std::min(c.size(), (b + 1) * 1000) - b * 1000;
+      EXPECT_LT(points, in_view);
+    }
+  }
+  set_thread_count(0);
+  EXPECT_GT(rs.projected, 5000u);
+}
+
 // The chunks' first pass 16 points at a time (AVX-512) against 8 or 1 at a
 // time: the same keys and counts, with culled, non-finite, behind-the-eye
 // and border points, chunks that do not divide by 16 (60001 points, batches

@@ -60,12 +60,14 @@ struct PointImage {
   Image<uint64_t> key;
   Image<float> depth;       // view-space z of the winning point, 0 where none
   Image<uint32_t> index;    // its index in the cloud, kNoPoint where none
-  // Scratch: the batches in view (first, end, rows they can reach); the
-  // points (each unit's spread over its rows) and their cost, cumulative
+  // Scratch: the batches and finer runs in view (first, end, rows they can
+  // reach, whether wholly inside), the box tests' results per batch and
+  // per finer run of a split batch (see project()); the points (each unit's spread over its rows) and their cost, cumulative
   // over the rows; each thread's band of rows; and each band's measured
   // time per point, relative to the frame's mean, which the next frame's
   // bands weigh the rows by (see project()).
-  std::vector<std::array<int64_t, 5>> units;
+  std::vector<std::array<int64_t, 5>> units, unit_slots;
+  std::vector<std::array<int32_t, 3>> fine_rows;
   std::vector<double> row_points, row_cost;
   std::vector<int> band_rows;
   std::vector<double> band_rate;
@@ -85,10 +87,19 @@ struct ProjectStats {
 // runs of 4096, 3.8 with 2048 or 1024 (fewer points of runs that straddle
 // the view's or a thread band's edge), 3.9 with 512 (more box tests).
 constexpr size_t kDefaultBatch = 2048;
+// Each run is also cut into kFineRuns finer runs with their own bounds, into
+// which the projection splits a run that crosses the view's edge: the finer
+// runs out of view are skipped, and those wholly inside need no per-point
+// tests (8 by measurement: the projection 4-5% faster with 4, 2% with 16,
+// 7-9% with 8).
+constexpr size_t kFineRuns = 8;
 struct PointBatches {
   size_t size = kDefaultBatch;
   std::vector<std::array<float, 6>> bounds;  // min x y z, max x y z per run (of its finite points)
   std::vector<uint8_t> finite;               // 1 where every point of the run is finite
+  size_t fine_size = 0;                      // points of a finer run: size / kFineRuns, rounded up
+  std::vector<std::array<float, 6>> fine_bounds;  // kFineRuns per run (run b's from b * kFineRuns)
+  std::vector<uint8_t> fine_finite;
 };
 PointBatches make_batches(const PointCloud& cloud, size_t size = kDefaultBatch);
 

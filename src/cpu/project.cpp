@@ -173,20 +173,32 @@ bool box_inside(const std::array<float, 6>& b, const ViewTransform& v) {
 PointBatches make_batches(const PointCloud& cloud, size_t size) {
   PointBatches b;
   b.size = std::max<size_t>(1, size);
+  b.fine_size = (b.size + kFineRuns - 1) / kFineRuns;
   const size_t n = cloud.size(), nb = (n + b.size - 1) / b.size;
   b.bounds.resize(nb);
   b.finite.resize(nb);
+  b.fine_bounds.resize(nb * kFineRuns);
+  b.fine_finite.resize(nb * kFineRuns);
 #pragma omp parallel for schedule(static)
   for (int64_t k = 0; k < int64_t(nb); ++k) {
-    const size_t i0 = size_t(k) * b.size, i1 = std::min(n, i0 + b.size);
+    const size_t end = std::min(n, size_t(k + 1) * b.size);
     std::array<float, 6> bb{INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY};
     bool finite = true;
-    for (size_t i = i0; i < i1; ++i) {
-      const Vec3f p = cloud.positions[i];
-      // std::min and std::max keep the bound when p is NaN.
-      bb[0] = std::min(bb[0], p.x), bb[1] = std::min(bb[1], p.y), bb[2] = std::min(bb[2], p.z);
-      bb[3] = std::max(bb[3], p.x), bb[4] = std::max(bb[4], p.y), bb[5] = std::max(bb[5], p.z);
-      finite &= int(std::isfinite(p.x)) & int(std::isfinite(p.y)) & int(std::isfinite(p.z));
+    for (size_t f = 0; f < kFineRuns; ++f) {
+      const size_t i0 = std::min(end, size_t(k) * b.size + f * b.fine_size), i1 = std::min(end, i0 + b.fine_size);
+      std::array<float, 6> fb{INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY};
+      bool ff = true;
+      for (size_t i = i0; i < i1; ++i) {
+        const Vec3f p = cloud.positions[i];
+        // std::min and std::max keep the bound when p is NaN.
+        fb[0] = std::min(fb[0], p.x), fb[1] = std::min(fb[1], p.y), fb[2] = std::min(fb[2], p.z);
+        fb[3] = std::max(fb[3], p.x), fb[4] = std::max(fb[4], p.y), fb[5] = std::max(fb[5], p.z);
+        ff &= int(std::isfinite(p.x)) & int(std::isfinite(p.y)) & int(std::isfinite(p.z));
+      }
+      for (int c = 0; c < 3; ++c) bb[c] = std::min(bb[c], fb[c]), bb[c + 3] = std::max(bb[c + 3], fb[c + 3]);
+      finite &= ff;
+      b.fine_bounds[size_t(k) * kFineRuns + f] = fb;
+      b.fine_finite[size_t(k) * kFineRuns + f] = ff ? 1 : 0;
     }
     b.bounds[size_t(k)] = bb;
     b.finite[size_t(k)] = finite ? 1 : 0;
@@ -231,26 +243,61 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   const int64_t n = int64_t(cloud.size());
 
   // Work units: the batches in view with the rows their points can reach
-  // (the box tests in parallel, one slot per batch, then compacted in
-  // order), or without batches all points and all rows.
+  // (the box tests in parallel, slots per batch, then compacted in order),
+  // or without batches all points and all rows. A batch in view that needs
+  // the per-point tests (it crosses the view's edge, or holds a non-finite
+  // point) is split into its finer runs, each tested again: fewer points
+  // tested one by one (1.16M -> 0.54M a frame on the bench path), fewer
+  // transformed (3.17M -> 2.81M; the finer runs out of view are skipped)
+  // and the projection 6-9% faster (`ssvis bench`, alternating runs: 4.09
+  // -> 3.83 ms). Splitting batches that reach across many rows too (fewer
+  // points projected by both threads) was no faster: the finer units cost
+  // about what they saved.
   std::vector<std::array<int64_t, 5>>& units = out.units;  // first, end, row lo, row hi, inside
   units.clear();
   if (batches) {
     const int64_t bs = int64_t(batches->size), nb = int64_t(batches->bounds.size());
-    units.resize(size_t(nb));
+    const int64_t fs = int64_t(batches->fine_size);
+    const bool fine = fs > 0 && batches->fine_bounds.size() == size_t(nb) * kFineRuns;
+    constexpr int64_t F = int64_t(kFineRuns);
+    // Batch b's unit in slot b; a batch split into its finer runs marks its
+    // slot (inside = 2) and puts their rows in fine_rows[b F .. b F + F).
+    std::vector<std::array<int64_t, 5>>& slots = out.unit_slots;
+    std::vector<std::array<int32_t, 3>>& fine_rows = out.fine_rows;  // lo, hi, inside
+    slots.resize(size_t(nb));
+    if (fine) fine_rows.resize(size_t(nb * F));
+    auto rows_of = [&](const std::array<float, 6>& box, bool finite, int& lo, int& hi) {
+      lo = 0, hi = -1;
+      if (box_in_view(box, view)) box_rows(box, view, H, lo, hi);
+      return lo <= hi && finite && box_inside(box, view);
+    };
 #pragma omp parallel for schedule(static)
     for (int64_t b = 0; b < nb; ++b) {
-      const auto& box = batches->bounds[size_t(b)];
-      int lo = 0, hi = -1;
-      if (box_in_view(box, view)) box_rows(box, view, H, lo, hi);
-      const int64_t i0 = b * bs;
-      const bool inside = lo <= hi && batches->finite[size_t(b)] && box_inside(box, view);
-      units[size_t(b)] = {i0, std::min(n, i0 + bs), lo, hi, inside};
+      const int64_t i0 = b * bs, i1 = std::min(n, i0 + bs);
+      int lo, hi;
+      const bool inside = rows_of(batches->bounds[size_t(b)], batches->finite[size_t(b)], lo, hi);
+      slots[size_t(b)] = {i0, i1, lo, hi, inside};
+      if (!fine || lo > hi || inside) continue;  // out of view, or no tests needed
+      slots[size_t(b)] = {i0, i1, 1, 0, 2};     // split
+      for (int64_t f = 0; f < F; ++f) {
+        const size_t k = size_t(b * F + f);
+        int flo, fhi;
+        const bool fin = rows_of(batches->fine_bounds[k], batches->fine_finite[k], flo, fhi);
+        fine_rows[k] = {flo, fhi, fin};
+      }
     }
-    size_t kept = 0;
-    for (const auto& unit : units)
-      if (unit[2] <= unit[3]) units[kept++] = unit;
-    units.resize(kept);
+    for (int64_t b = 0; b < nb; ++b) {
+      const auto& slot = slots[size_t(b)];
+      if (slot[2] <= slot[3]) {
+        units.push_back(slot);
+      } else if (slot[4] == 2) {
+        for (int64_t f = 0; f < F; ++f) {
+          const auto& r = fine_rows[size_t(b * F + f)];
+          const int64_t f0 = std::min(slot[1], slot[0] + f * fs), f1 = std::min(slot[1], f0 + fs);
+          if (r[0] <= r[1] && f0 < f1) units.push_back({f0, f1, r[0], r[1], r[2]});
+        }
+      }
+    }
   } else if (n > 0) {
     units.push_back({0, n, 0, H - 1, 0});
   }
