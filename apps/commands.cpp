@@ -410,6 +410,16 @@ int run_bench(const BenchArgs& a) {
   std::printf("floors: stream the points %.2f ms (%.0f MB, %.1f GB/s); touch the frame buffers %.2f ms (%.0f MB)\n\n",
               f.stream_ms, f.stream_bytes / 1e6, f.stream_bytes / 1e6 / f.stream_ms, f.framebuffer_ms,
               f.framebuffer_bytes / 1e6);
+  if (f.thread_stream_ms.size() > 1) {
+    const auto [lo, hi] = std::minmax_element(f.thread_stream_ms.begin(), f.thread_stream_ms.end());
+    std::printf("threads: each one's share of the stream");
+    for (double ms : f.thread_stream_ms) std::printf(" %.2f", ms);
+    std::printf(" ms (slowest / fastest %.2f)\n", *hi / *lo);
+    if (*hi > 1.25 * *lo)
+      std::printf("warning: the threads run at unequal speeds (another tenant on a core?); stages split\n"
+                  "         evenly wait for the slowest, so compare runs only with like spreads\n");
+    std::printf("\n");
+  }
   std::printf("%-8s %-10s %9s %9s %9s %8s\n", "method", "stage", "median", "p10", "p90", "x floor");
   for (const BenchMethod& m : r.methods) {
     struct Row {
@@ -467,7 +477,8 @@ int run_bench(const BenchArgs& a) {
     j["memory_mib"] = {{"points", r.points_mib}, {"frame_state", r.frame_state_mib}, {"buffers", r.buffers_mib}};
     j["device"] = r.device;
     j["floors"] = {{"stream_ms", f.stream_ms}, {"stream_bytes", f.stream_bytes},
-                   {"framebuffer_ms", f.framebuffer_ms}, {"framebuffer_bytes", f.framebuffer_bytes}};
+                   {"framebuffer_ms", f.framebuffer_ms}, {"framebuffer_bytes", f.framebuffer_bytes},
+                   {"thread_stream_ms", f.thread_stream_ms}};
     auto sp = [](const Spread& s) { return nlohmann::json{{"median", s.median}, {"p10", s.p10}, {"p90", s.p90}}; };
     j["methods"] = nlohmann::json::array();
     for (const BenchMethod& m : r.methods)

@@ -258,6 +258,18 @@ TEST(Cli, BenchRunsAndWritesJson) {
   EXPECT_GT(j["memory_mib"]["frame_state"].get<double>(), 0.0);
   EXPECT_NE(r.out.find("x floor"), std::string::npos);
   EXPECT_NE(r.out.find("frame state <= 64 MiB"), std::string::npos) << r.out;
+  // Each thread's share of the stream, timed inside the stream's wall time.
+  const auto& shares = j["floors"]["thread_stream_ms"];
+  ASSERT_EQ(shares.size(), size_t(j["threads"].get<int>()));
+  for (const auto& ms : shares) {
+    EXPECT_GT(ms.get<double>(), 0.0);
+    EXPECT_LE(ms.get<double>(), j["floors"]["stream_ms"].get<double>());
+  }
+  EXPECT_EQ(r.out.find("threads: each one's share") != std::string::npos, shares.size() > 1) << r.out;
+  r = run("bench --frames 2 --points 20000 --size 64x48 --methods none --threads 1 --json " + o);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(nlohmann::json::parse(read_file(o))["floors"]["thread_stream_ms"].size(), 1u);
+  EXPECT_EQ(r.out.find("threads: each one's share"), std::string::npos) << r.out;
   r = run("bench " + f.cloud + " --frames 2 --size 32x32 --methods depth");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_EQ(run("bench --frames 2 --methods magic").code, 2);
@@ -308,6 +320,7 @@ TEST(Cli, GlBenchRunsAndWritesJson) {
   EXPECT_GT(j["methods"][1]["ms"]["total"]["median"].get<double>(), 0.0);
   EXPECT_GT(j["methods"][1]["ms"]["occlusion"]["median"].get<double>(), 0.0);
   EXPECT_GT(j["floors"]["stream_ms"].get<double>(), 0.0);
+  EXPECT_TRUE(j["floors"]["thread_stream_ms"].empty());  // the GPU's floors: no CPU threads
   EXPECT_NE(r.out.find("density / depth frame time"), std::string::npos);
 }
 #endif

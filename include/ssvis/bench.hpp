@@ -36,6 +36,11 @@ struct BenchFloors {
   double stream_bytes = 0;
   double framebuffer_ms = 0;  // write and read every frame buffer of one frame once
   double framebuffer_bytes = 0;
+  // CPU: each thread's time for its even share of the stream, all running
+  // at once (the best of the runs for each; empty on the GPU). On the 2-core
+  // VM one vCPU was seen at 1.7x the other's time (another tenant on its
+  // core): every evenly split stage then waits for the slower thread.
+  std::vector<double> thread_stream_ms;
 };
 
 struct BenchResult {

@@ -2,6 +2,8 @@
 // statistics are medians and the 10th/90th percentiles.
 #include "ssvis/bench.hpp"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -78,17 +80,36 @@ BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
   const float* p = reinterpret_cast<const float*>(cloud.positions.data());
   const int64_t n = int64_t(cloud.size()) * 3;
   f.stream_bytes = double(n) * sizeof(float);
+  // Each thread's time for its share too (the best of the runs for each):
+  // unequal threads make every evenly split stage wait for the slowest.
   double best = 1e300;
   volatile float sink = 0;
+  const int T = std::max(1, omp_get_max_threads());
+  f.thread_stream_ms.assign(size_t(T), 1e300);
+  std::vector<double> mine(size_t(T), 0.0);
   for (int rep = 0; rep < kFloorRuns; ++rep) {
     Timer t;
     float sum = 0;
-#pragma omp parallel for simd schedule(static) reduction(+ : sum)
-    for (int64_t i = 0; i < n; ++i) sum += p[i];
+    int ran = 0;
+#pragma omp parallel num_threads(T) reduction(+ : sum)
+    {
+      const int k = omp_get_thread_num(), nt = omp_get_num_threads();
+      if (k == 0) ran = nt;
+      const double start = omp_get_wtime();
+      const int64_t i0 = n * k / nt, i1 = n * (k + 1) / nt;
+      float part = 0;
+#pragma omp simd reduction(+ : part)
+      for (int64_t i = i0; i < i1; ++i) part += p[i];
+      sum += part;
+      mine[size_t(k)] = 1e3 * (omp_get_wtime() - start);
+    }
     best = std::min(best, t.ms());
     sink = sink + sum;
+    if (ran == T)
+      for (int k = 0; k < T; ++k) f.thread_stream_ms[size_t(k)] = std::min(f.thread_stream_ms[size_t(k)], mine[size_t(k)]);
   }
   f.stream_ms = best;
+  if (f.thread_stream_ms[0] >= 1e300) f.thread_stream_ms.clear();  // fewer threads than asked each time
   // Frame buffers: the per-pixel state of one frame (key 8, depth 4, index
   // 4, position 12, albedo 12, fill 4 x 4 + 4, mask 1, color 3 bytes),
   // written once and read once.
@@ -162,6 +183,9 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   const BenchFloors again = floors();
   r.floors.stream_ms = std::min(r.floors.stream_ms, again.stream_ms);
   r.floors.framebuffer_ms = std::min(r.floors.framebuffer_ms, again.framebuffer_ms);
+  if (again.thread_stream_ms.size() == r.floors.thread_stream_ms.size())
+    for (size_t k = 0; k < again.thread_stream_ms.size(); ++k)
+      r.floors.thread_stream_ms[k] = std::min(r.floors.thread_stream_ms[k], again.thread_stream_ms[k]);
   return r;
 }
 
