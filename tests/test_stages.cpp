@@ -102,6 +102,31 @@ TEST(Project, SameResultForAnyThreadCount) {
   EXPECT_EQ(a.key.data, b.key.data);
 }
 
+// Projects c with batches on each of `counts` threads and expects the keys
+// and counts of one thread without batches; check(image, threads) after
+// each. Returns the reference's counts.
+template <class Check>
+ProjectStats expect_batched_keys(const PointCloud& c, const PointBatches& batches, const Camera& cam,
+                                 std::initializer_list<int> counts, Check check) {
+  PointImage ref;
+  ProjectStats rs;
+  set_thread_count(1);
+  project(c, cam, ref, &rs);
+  for (int threads : counts) {
+    set_thread_count(threads);
+    PointImage p;
+    ProjectStats ps;
+    project(c, cam, p, &ps, &batches);
+    EXPECT_EQ(p.key.data, ref.key.data) << threads << " threads";
+    EXPECT_EQ(ps.projected, rs.projected);
+    EXPECT_EQ(ps.culled, rs.culled);
+    EXPECT_EQ(ps.pixels, rs.pixels);
+    check(p, threads);
+  }
+  set_thread_count(0);
+  return rs;
+}
+
 // Threads own bands of rows and batches are assigned by the rows their
 // boxes can reach: with the camera inside the cloud (boxes that straddle
 // the eye plane reach every row) and odd thread counts, the keys are those
@@ -110,20 +135,7 @@ TEST(Project, BandsAndBatchesChangeNothing) {
   const PointCloud c = random_cube(120000, -2, 2, 11, true);
   const PointBatches batches = make_batches(c, 256);
   const Camera cam = look_at({0.1, 0.2, 0.3}, {1, 0.5, 2}, {0, -1, 0}, 90, 97, 61);
-  PointImage ref;
-  ProjectStats rs;
-  set_thread_count(1);
-  project(c, cam, ref, &rs);
-  for (int threads : {1, 2, 3, 5}) {
-    set_thread_count(threads);
-    PointImage p;
-    ProjectStats ps;
-    project(c, cam, p, &ps, &batches);
-    EXPECT_EQ(p.key.data, ref.key.data) << threads << " threads";
-    EXPECT_EQ(ps.projected, rs.projected);
-    EXPECT_EQ(ps.pixels, rs.pixels);
-  }
-  set_thread_count(0);
+  const ProjectStats rs = expect_batched_keys(c, batches, cam, {1, 2, 3, 5}, [](const PointImage&, int) {});
   EXPECT_GT(rs.pixels, 3000u);
 }
 
@@ -235,16 +247,22 @@ TEST(Project, BoxInsideHoldsOnlyBoxesWhosePointsAllLand) {
   EXPECT_GT(inside, 30);
 }
 
+// n points uniform in x, y in [-half, half] and z in [2, 4], in Morton order.
+PointCloud morton_slab(int n, float half, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-half, half), z(2, 4);
+  PointCloud c;
+  for (int i = 0; i < n; ++i) c.positions.push_back({u(rng), u(rng), z(rng)});
+  sort_morton(c);
+  return c;
+}
+
 // Units wholly inside the view and a thread's band skip the per-point tests;
 // a batch that holds a non-finite point never does. With many such units,
 // non-finite points among them and several thread counts, the keys are
 // those of one thread without batches.
 TEST(Project, UntestedUnitsGiveTheTestedKeys) {
-  std::mt19937 rng(8);
-  std::uniform_real_distribution<float> u(-1, 1), z(2, 4);
-  PointCloud c;
-  for (int i = 0; i < 60000; ++i) c.positions.push_back({u(rng), u(rng), z(rng)});
-  sort_morton(c);
+  PointCloud c = morton_slab(60000, 1, 8);
   c.positions[777] = {NAN, 0.1f, 3.0f};  // inside a batch that is otherwise in view
   c.positions[20000] = {0.2f, INFINITY, 3.0f};
   c.positions[31000].z = -1.0f;  // behind the eye: that batch is tested
@@ -252,24 +270,12 @@ TEST(Project, UntestedUnitsGiveTheTestedKeys) {
   EXPECT_EQ(batches.finite[777 / 256], 0);
   EXPECT_EQ(batches.finite[20000 / 256], 0);
   EXPECT_EQ(batches.finite[0], 1);
-  const Camera cam = axis_camera(90, 70, 60);
-  PointImage ref;
-  ProjectStats rs;
-  set_thread_count(1);
-  project(c, cam, ref, &rs);
-  for (int threads : {1, 2, 3}) {
-    set_thread_count(threads);
-    PointImage p;
-    ProjectStats ps;
-    project(c, cam, p, &ps, &batches);
+  auto many_untested = [](const PointImage& p, int threads) {
     size_t untested = 0;
     for (const auto& unit : p.units) untested += size_t(unit[4]);
     EXPECT_GT(untested, p.units.size() / 4) << threads << " threads";
-    EXPECT_EQ(p.key.data, ref.key.data) << threads << " threads";
-    EXPECT_EQ(ps.projected, rs.projected);
-    EXPECT_EQ(ps.culled, rs.culled);
-  }
-  set_thread_count(0);
+  };
+  const ProjectStats rs = expect_batched_keys(c, batches, axis_camera(90, 70, 60), {1, 2, 3}, many_untested);
   EXPECT_GE(rs.culled, 2u);
 }
 
@@ -278,11 +284,7 @@ TEST(Project, UntestedUnitsGiveTheTestedKeys) {
 // finer runs, some wholly inside (untested) and some skipped; and the keys
 // are those of one thread without batches.
 TEST(Project, EdgeBatchesSplitIntoFinerRuns) {
-  std::mt19937 rng(9);
-  std::uniform_real_distribution<float> u(-4, 4), z(2, 4);
-  PointCloud c;
-  for (int i = 0; i < 80003; ++i) c.positions.push_back({u(rng), u(rng), z(rng)});
-  sort_morton(c);
+  PointCloud c = morton_slab(80003, 4, 9);
   c.positions[5000] = {NAN, 0.0f, 3.0f};
   const PointBatches batches = make_batches(c, 1000);  // finer runs of 125
   ASSERT_EQ(batches.fine_size, 125u);
@@ -293,7 +295,10 @@ TEST(Project, EdgeBatchesSplitIntoFinerRuns) {
     std::array<float, 6> all{INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY};
     for (size_t f = 0; f < kFineRuns; ++f) {
       const auto& fb = batches.fine_bounds[b * kFineRuns + f];
-      for (int k = 0; k < 3; ++k) all[size_t(k)] = std::min(all[size_t(k)], fb[size_t(k)]), all[size_t(k) + 3] = std::max(all[size_t(k) + 3], fb[size_t(k) + 3]);
+      for (size_t k = 0; k < 3; ++k) {
+        all[k] = std::min(all[k], fb[k]);
+        all[k + 3] = std::max(all[k + 3], fb[k + 3]);
+      }
       for (size_t i = b * 1000 + f * 125; i < std::min(c.size(), b * 1000 + (f + 1) * 125); ++i) {
         const Vec3f p = c.positions[i];
         if (!std::isfinite(p.x)) continue;
@@ -304,15 +309,7 @@ TEST(Project, EdgeBatchesSplitIntoFinerRuns) {
     ASSERT_EQ(all, batches.bounds[b]) << "batch " << b;
   }
   const Camera cam = axis_camera(90, 70, 60);
-  PointImage ref;
-  ProjectStats rs;
-  set_thread_count(1);
-  project(c, cam, ref, &rs);
-  for (int threads : {1, 2, 3}) {
-    set_thread_count(threads);
-    PointImage p;
-    ProjectStats ps;
-    project(c, cam, p, &ps, &batches);
+  const ProjectStats rs = expect_batched_keys(c, batches, cam, {1, 2, 3}, [&](const PointImage& p, int threads) {
     size_t finer = 0, finer_untested = 0, points = 0;
     for (const auto& unit : p.units) {
       const bool is_finer = unit[1] - unit[0] <= 125;
@@ -322,9 +319,6 @@ TEST(Project, EdgeBatchesSplitIntoFinerRuns) {
     }
     EXPECT_GT(finer, 20u) << threads << " threads";
     EXPECT_GT(finer_untested, 5u) << threads << " threads";
-    EXPECT_EQ(p.key.data, ref.key.data) << threads << " threads";
-    EXPECT_EQ(ps.projected, rs.projected);
-    EXPECT_EQ(ps.culled, rs.culled);
     if (threads == 1) {  // finer runs out of view are skipped: fewer points than the batches in view hold
       size_t in_view = 0;
       for (size_t b = 0; b < batches.bounds.size(); ++b)
@@ -332,8 +326,7 @@ TEST(Project, EdgeBatchesSplitIntoFinerRuns) {
           in_view += std::min(c.size(), (b + 1) * 1000) - b * 1000;
       EXPECT_LT(points, in_view);
     }
-  }
-  set_thread_count(0);
+  });
   EXPECT_GT(rs.projected, 5000u);
 }
 
