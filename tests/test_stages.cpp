@@ -1,10 +1,16 @@
 // Per-stage tests on tiny inputs with answers computed by hand.
 #include <gtest/gtest.h>
 
+#include <omp.h>
+
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <set>
+#include <thread>
 
+#include "cpu/steal.hpp"
 #include "helpers.hpp"
 #include "ssvis/error.hpp"
 #include "ssvis/render.hpp"
@@ -1468,6 +1474,91 @@ TEST(Renderer, SameFrameForOneAndTwoThreads) {
     EXPECT_EQ(a.depth.data, b.depth.data) << method_name(m);
     EXPECT_EQ(a.mask.data, b.mask.data) << method_name(m);
   }
+}
+
+// Rows taken from a slow thread's segment (thread 0 sleeps before each of
+// its own chunks, so the other takes most of them from the back) give the
+// same frames as one thread: every method, with colors, intensity, and
+// eye-dome lighting (whose ring of log depths restarts on a taken range).
+TEST(Renderer, SameFramesWhenRowsAreTaken) {
+  PointCloud c = random_cube(30000, -1, 1, 6, true);
+  PointCloud colored = c, gray = c;
+  std::mt19937 rng(3);
+  for (size_t i = 0; i < c.size(); ++i) {
+    colored.colors.push_back(uint32_t(rng()) & 0xffffffu);
+    c.intensity.push_back(float(rng() % 500));
+  }
+  const Camera cam = look_at({0.3, -2.5, 0.4}, {0, 0, 0}, {0, 0, 1}, 60, 131, 97);
+  for (const PointCloud* cloud : {&c, &colored, &gray})
+    for (Method m : {Method::None, Method::Fixed, Method::Depth, Method::Density}) {
+      SCOPED_TRACE(std::string(method_name(m)) + (cloud->has_color() ? ", color" : cloud->has_intensity() ? ", intensity" : ", gray"));
+      RenderOptions o;
+      o.method = m;
+      Renderer r(*cloud);
+      set_thread_count(1);
+      const Frame a = r.render(cam, o);
+      set_thread_count(2);
+      g_steal_test_delay_us = 300;
+      const Frame b = r.render(cam, o);
+      g_steal_test_delay_us = 0;
+      set_thread_count(0);
+      EXPECT_EQ(a.color.data, b.color.data);
+      EXPECT_EQ(a.depth.data, b.depth.data);
+      EXPECT_EQ(a.mask.data, b.mask.data);
+    }
+}
+
+// Every iteration once, for any thread count, range and chunk; thread
+// counts no more than the chunks.
+TEST(Steal, EveryIterationOnce) {
+  for (int threads : {1, 2, 3, 5})
+    for (int64_t n : {0, 1, 7, 8, 9, 100, 1001})
+      for (int64_t chunk : {1, 3, 8}) {
+        set_thread_count(threads);
+        std::vector<std::atomic<int>> seen(static_cast<size_t>(n));
+        StealSegments steal(n, chunk);
+        EXPECT_LE(steal.threads(), std::max<int64_t>(1, (n + chunk - 1) / chunk));
+        EXPECT_LE(steal.threads(), threads);
+#pragma omp parallel num_threads(steal.threads())
+        for (StealRange r(steal); r.next();) {
+          EXPECT_LE(r.end - r.begin, chunk);
+          for (int64_t i = r.begin; i < r.end; ++i) seen[size_t(i)]++;
+        }
+        for (int64_t i = 0; i < n; ++i)
+          ASSERT_EQ(seen[size_t(i)], 1) << i << " of " << n << ", chunk " << chunk << ", " << threads << " threads";
+      }
+  set_thread_count(0);
+}
+
+// A thread done with its own segment takes chunks from the back of the
+// slow one's: thread 0 keeps a prefix of its segment, the rest goes to
+// thread 1 (from the front, the two would alternate).
+TEST(Steal, TheFasterThreadTakesFromTheBack) {
+  set_thread_count(2);
+  g_steal_test_delay_us = 2000;  // thread 0: 2.5 ms an item, thread 1: 0.5 ms
+  std::vector<int> by(64, -1);
+  StealSegments steal(64, 1);
+  ASSERT_EQ(steal.threads(), 2);
+  int ran = 0;
+#pragma omp parallel num_threads(steal.threads())
+  {
+#pragma omp single
+    ran = omp_get_num_threads();
+    for (StealRange r(steal); r.next();)
+      for (int64_t i = r.begin; i < r.end; ++i) {
+        std::this_thread::sleep_for(std::chrono::microseconds(500));
+        by[size_t(i)] = omp_get_thread_num();
+      }
+  }
+  g_steal_test_delay_us = 0;
+  set_thread_count(0);
+  if (ran < 2) GTEST_SKIP() << "one thread only";
+  for (int i = 32; i < 64; ++i) EXPECT_EQ(by[size_t(i)], 1) << i;  // its own segment
+  int first_taken = 32;
+  while (first_taken > 0 && by[size_t(first_taken) - 1] == 1) --first_taken;
+  EXPECT_LT(first_taken, 32) << "thread 1 took some of thread 0's";
+  EXPECT_GT(first_taken, 0) << "thread 0 kept the front of its own";
+  for (int i = 0; i < first_taken; ++i) EXPECT_EQ(by[size_t(i)], 0) << i;
 }
 
 // Whole frames with the 16-lane paths and without, at sizes smaller than,

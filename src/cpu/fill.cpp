@@ -10,6 +10,7 @@
 #endif
 
 #include "ssvis/stages.hpp"
+#include "steal.hpp"
 #include "lanes.hpp"
 
 namespace ssvis {
@@ -56,18 +57,20 @@ void pull_level(int cw, int ch, Image<float>& pw, Image<V4>& pv, Child child) {
   const int w = (cw + 1) / 2, h = (ch + 1) / 2;
   pw.reshape(w, h);
   pv.reshape(w, h);
-#pragma omp parallel for schedule(static)
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      float sw = 0;
-      V4 acc{0, 0, 0, 0};
-      for (int dy = 0; dy < 2 && 2 * y + dy < ch; ++dy)
-        for (int dx = 0; dx < 2 && 2 * x + dx < cw; ++dx) child(2 * x + dx, 2 * y + dy, acc, sw);
-      if (sw > 0)
-        for (int c = 0; c < 4; ++c) acc[c] /= sw;
-      pw.at(x, y) = std::min(1.0f, sw);
-      pv.at(x, y) = acc;
-    }
+  StealSegments steal(h, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+  for (StealRange r(steal); r.next();)
+    for (int y = int(r.begin); y < int(r.end); ++y)
+      for (int x = 0; x < w; ++x) {
+        float sw = 0;
+        V4 acc{0, 0, 0, 0};
+        for (int dy = 0; dy < 2 && 2 * y + dy < ch; ++dy)
+          for (int dx = 0; dx < 2 && 2 * x + dx < cw; ++dx) child(2 * x + dx, 2 * y + dy, acc, sw);
+        if (sw > 0)
+          for (int c = 0; c < 4; ++c) acc[c] /= sw;
+        pw.at(x, y) = std::min(1.0f, sw);
+        pv.at(x, y) = acc;
+      }
 }
 
 // The albedo as the vector passes read it: one word a pixel (see
@@ -139,15 +142,19 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     Image<V4>& pv = s.v[1];
     pw.reshape((W + 1) / 2, (H + 1) / 2);
     pv.reshape(pw.width, pw.height);
-#pragma omp parallel for schedule(static)
-    for (int y = 0; y < pw.height; ++y) {
+    {
+      StealSegments steal(pw.height, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+      for (StealRange r(steal); r.next();)
+        for (int y = int(r.begin); y < int(r.end); ++y) {
 #if SSVIS_WIDE
-      if (lanes16) {
-        at16::pull1_row(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
-        continue;
-      }
+          if (lanes16) {
+            at16::pull1_row(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+            continue;
+          }
 #endif
-      at8::pull1_row(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+          at8::pull1_row(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+        }
     }
   } else
 #endif
@@ -168,17 +175,21 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       Image<V4>& pv = s.v[size_t(k)];
       pw.reshape((cw.width + 1) / 2, (cw.height + 1) / 2);
       pv.reshape(pw.width, pw.height);
-#pragma omp parallel for schedule(static)
-      for (int y = 0; y < pw.height; ++y) {
+      {
+        StealSegments steal(pw.height, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+        for (StealRange r(steal); r.next();)
+          for (int y = int(r.begin); y < int(r.end); ++y) {
 #if SSVIS_WIDE
-        if (lanes16) {
-          at16::pull_row(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
-                           pv.data.data()->data());
-          continue;
-        }
+            if (lanes16) {
+              at16::pull_row(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+                               pv.data.data()->data());
+              continue;
+            }
 #endif
-        at8::pull_row(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
-                        pv.data.data()->data());
+            at8::pull_row(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+                            pv.data.data()->data());
+          }
       }
       continue;
     }
@@ -217,18 +228,22 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       const Image<uint8_t>& c = k == 1 ? mask.code : s.occupied[size_t(k - 1)];
       Image<uint8_t>& p = s.occupied[size_t(k)];
       p.reshape((c.width + 1) / 2, (c.height + 1) / 2);
-#pragma omp parallel for schedule(static)
-      for (int y = 0; y < p.height; ++y) {
-        // Row pointers: through the images, each byte store (which may
-        // alias any memory) would reload their addresses.
-        const uint8_t* r0 = &c.at(0, 2 * y);
-        const uint8_t* r1 = &c.at(0, std::min(2 * y + 1, c.height - 1));
-        uint8_t* out_row = &p.at(0, y);
-        const int pw = p.width, last = c.width - 1;
-        for (int x = 0; x < pw; ++x) {
-          const int x1 = std::min(2 * x + 1, last);
-          out_row[x] = (r0[2 * x] | r0[x1] | r1[2 * x] | r1[x1]) != 0;
-        }
+      {
+        StealSegments steal(p.height, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+        for (StealRange r(steal); r.next();)
+          for (int y = int(r.begin); y < int(r.end); ++y) {
+            // Row pointers: through the images, each byte store (which may
+            // alias any memory) would reload their addresses.
+            const uint8_t* r0 = &c.at(0, 2 * y);
+            const uint8_t* r1 = &c.at(0, std::min(2 * y + 1, c.height - 1));
+            uint8_t* out_row = &p.at(0, y);
+            const int pw = p.width, last = c.width - 1;
+            for (int x = 0; x < pw; ++x) {
+              const int x1 = std::min(2 * x + 1, last);
+              out_row[x] = (r0[2 * x] | r0[x1] | r1[2 * x] | r1[x1]) != 0;
+            }
+          }
       }
     }
     for (int k = 0; k <= top; ++k) {
@@ -245,25 +260,29 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
         }
         nb.at(x, y) = bits;
       };
-#pragma omp parallel for schedule(static)
-      for (int y = 0; y < oh; ++y) {
-        if (y == 0 || y == oh - 1 || ow < 3) {
-          for (int x = 0; x < ow; ++x) edge_cell(x, y);
-          continue;
-        }
-        edge_cell(0, y);
-        edge_cell(ow - 1, y);
-        // Inside: the 8 neighbours' 0/1 bytes shifted into place (bit d =
-        // sector d: (-1,-1) (0,-1) (1,-1) (1,0) (1,1) (0,1) (-1,1) (-1,0)).
-        const uint8_t* up = &o.at(0, y - 1);
-        const uint8_t* mid = &o.at(0, y);
-        const uint8_t* dn = &o.at(0, y + 1);
-        uint8_t* out = &nb.at(0, y);
+      {
+        StealSegments steal(oh, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+        for (StealRange r(steal); r.next();)
+          for (int y = int(r.begin); y < int(r.end); ++y) {
+            if (y == 0 || y == oh - 1 || ow < 3) {
+              for (int x = 0; x < ow; ++x) edge_cell(x, y);
+              continue;
+            }
+            edge_cell(0, y);
+            edge_cell(ow - 1, y);
+            // Inside: the 8 neighbours' 0/1 bytes shifted into place (bit d =
+            // sector d: (-1,-1) (0,-1) (1,-1) (1,0) (1,1) (0,1) (-1,1) (-1,0)).
+            const uint8_t* up = &o.at(0, y - 1);
+            const uint8_t* mid = &o.at(0, y);
+            const uint8_t* dn = &o.at(0, y + 1);
+            uint8_t* out = &nb.at(0, y);
 #pragma omp simd
-        for (int x = 1; x < ow - 1; ++x)
-          out[x] = uint8_t((up[x - 1] != 0) | (up[x] != 0) << 1 | (up[x + 1] != 0) << 2 |
-                           (mid[x + 1] != 0) << 3 | (dn[x + 1] != 0) << 4 | (dn[x] != 0) << 5 |
-                           (dn[x - 1] != 0) << 6 | (mid[x - 1] != 0) << 7);
+            for (int x = 1; x < ow - 1; ++x)
+              out[x] = uint8_t((up[x - 1] != 0) | (up[x] != 0) << 1 | (up[x + 1] != 0) << 2 |
+                               (mid[x + 1] != 0) << 3 | (dn[x + 1] != 0) << 4 | (dn[x] != 0) << 5 |
+                               (dn[x - 1] != 0) << 6 | (mid[x - 1] != 0) << 7);
+          }
       }
     }
     // OR each level's bits into the level below, from the top down: cell
@@ -272,12 +291,16 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     for (int k = top - 1; k >= 1; --k) {
       Image<uint8_t>& nb = s.neighbours[size_t(k)];
       const Image<uint8_t>& up = s.neighbours[size_t(k + 1)];
-#pragma omp parallel for schedule(static)
-      for (int y = 0; y < nb.height; ++y) {
-        uint8_t* row = &nb.at(0, y);  // row pointers, as above
-        const uint8_t* above = &up.at(0, y >> 1);
-        const int w = nb.width;
-        for (int x = 0; x < w; ++x) row[x] |= above[x >> 1];
+      {
+        StealSegments steal(nb.height, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+        for (StealRange r(steal); r.next();)
+          for (int y = int(r.begin); y < int(r.end); ++y) {
+            uint8_t* row = &nb.at(0, y);  // row pointers, as above
+            const uint8_t* above = &up.at(0, y >> 1);
+            const int w = nb.width;
+            for (int x = 0; x < w; ++x) row[x] |= above[x >> 1];
+          }
       }
     }
     // The decision for each closed byte, per border case (bit 0 left, 1
@@ -326,24 +349,28 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       for (int ch = 0; ch < 4; ++ch) v[ch] = (w0 * v[ch] + (1.0f - w0) * acc[ch] / sb) / total;
       wd[i] = total;
     };
-#pragma omp parallel for schedule(static)
-    for (int y = 0; y < cw.height; ++y) {
+    {
+      StealSegments steal(cw.height, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+      for (StealRange r(steal); r.next();)
+        for (int y = int(r.begin); y < int(r.end); ++y) {
 #if SSVIS_WIDE
-      if (lanes16) {
-        at16::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
-                         cv.data.data()->data(), cw.width, y, texel);
-        continue;
-      }
+          if (lanes16) {
+            at16::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+                             cv.data.data()->data(), cw.width, y, texel);
+            continue;
+          }
 #endif
 #if defined(__AVX2__)
-      if (lanes) {
-        at8::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
-                        cv.data.data()->data(), cw.width, y, texel);
-        continue;
-      }
+          if (lanes) {
+            at8::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+                            cv.data.data()->data(), cw.width, y, texel);
+            continue;
+          }
 #endif
-      auto one_texel = texel;
-      for (int x = 0; x < cww; ++x) one_texel(x, y);
+          auto one_texel = texel;
+          for (int x = 0; x < cww; ++x) one_texel(x, y);
+        }
     }
   }
 
@@ -463,26 +490,30 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     l0.background = obg;
   }
 #endif
-#pragma omp parallel for schedule(static)
-  for (int y = 0; y < H; ++y) {
-    const int ty = y >> top;
-    const int fy = (ty == 0 ? 4 : 0) | (ty == top_h - 1 ? 8 : 0);
-    const uint8_t* n1 = nb1 ? nb1 + size_t(y >> 1) * size_t(nb1_width) : nullptr;
+  {
+    StealSegments steal(H, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+    for (StealRange r(steal); r.next();)
+      for (int y = int(r.begin); y < int(r.end); ++y) {
+        const int ty = y >> top;
+        const int fy = (ty == 0 ? 4 : 0) | (ty == top_h - 1 ? 8 : 0);
+        const uint8_t* n1 = nb1 ? nb1 + size_t(y >> 1) * size_t(nb1_width) : nullptr;
 #if defined(__AVX2__)
-    if (use_lanes) {
-      auto one = [&](int x, int yy) { pixel(x, yy, fy, n1); };
+        if (use_lanes) {
+          auto one = [&](int x, int yy) { pixel(x, yy, fy, n1); };
 #if SSVIS_WIDE
-      if (lanes16) {
-        at16::fill_row(l0, y, fy, one);
-        continue;
+          if (lanes16) {
+            at16::fill_row(l0, y, fy, one);
+            continue;
+          }
+#endif
+          at8::fill_row(l0, y, fy, one);
+          continue;
+        }
+#endif
+        auto one_pixel = pixel;
+        for (int x = 0; x < W; ++x) one_pixel(x, y, fy, n1);
       }
-#endif
-      at8::fill_row(l0, y, fy, one);
-      continue;
-    }
-#endif
-    auto one_pixel = pixel;
-    for (int x = 0; x < W; ++x) one_pixel(x, y, fy, n1);
   }
 }
 

@@ -11,6 +11,7 @@
 #include <limits>
 
 #include "ssvis/stages.hpp"
+#include "steal.hpp"
 #include "lanes.hpp"
 
 namespace ssvis {
@@ -85,18 +86,22 @@ void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, doub
   // level_from_side(p / z) as comparisons with the bounds (no log per pixel).
   const std::array<float, kMaxLevels> bound = depth_level_bounds(p, max_level);
   const int nl = std::min(max_level, kMaxLevels);
-#pragma omp parallel for schedule(static)
-  for (int y = 0; y < H; ++y) {
-    // Raw row pointers (see level_map_fixed); the level of each block of
-    // 2^k pixels once.
-    const uint32_t* index = &points.index.at(0, y);
-    const float* z = &zs.at(0, y >> k);
-    uint8_t* level = &out.level.at(0, y);
-    for (int bx = 0, x0 = 0; x0 < W; ++bx, x0 += 1 << k) {
-      int l = 0;  // z finite for a block with a point; only those are read
-      for (int j = 0; j < nl; ++j) l += z[bx] <= bound[size_t(j)];
-      for (int x = x0; x < std::min(W, x0 + (1 << k)); ++x) level[x] = index[x] != kNoPoint ? uint8_t(l) : uint8_t(0);
-    }
+  {
+    StealSegments steal(H, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+    for (StealRange r(steal); r.next();)
+      for (int y = int(r.begin); y < int(r.end); ++y) {
+        // Raw row pointers (see level_map_fixed); the level of each block of
+        // 2^k pixels once.
+        const uint32_t* index = &points.index.at(0, y);
+        const float* z = &zs.at(0, y >> k);
+        uint8_t* level = &out.level.at(0, y);
+        for (int bx = 0, x0 = 0; x0 < W; ++bx, x0 += 1 << k) {
+          int l = 0;  // z finite for a block with a point; only those are read
+          for (int j = 0; j < nl; ++j) l += z[bx] <= bound[size_t(j)];
+          for (int x = x0; x < std::min(W, x0 + (1 << k)); ++x) level[x] = index[x] != kNoPoint ? uint8_t(l) : uint8_t(0);
+        }
+      }
   }
 }
 
@@ -142,51 +147,55 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
   const bool wide = wide_simd();  // each cell's statistics 16 columns at a time (else 8)
 #endif
 
-#pragma omp parallel for schedule(static)
-  for (int cy = 0; cy < gh; ++cy) {
-    const int y0 = cy * c, y1 = std::min(H, y0 + c);
-    // A cell with a point: its nearest depth and count of front points.
-    auto done = [&](int cx, float zmin, uint32_t count) {
-      const int x0 = cx * c, x1 = std::min(W, x0 + c);
-      const float sigma = float(count) / float((x1 - x0) * (y1 - y0));
-      g.zmin.at(cx, cy) = zmin;
-      g.front_count.at(cx, cy) = count;
-      g.sigma.at(cx, cy) = sigma;
-      // count >= 1 (the nearest point itself), so sigma > 0.
-      g.raw_level.at(cx, cy) = int8_t(level_from_side(o.p / std::sqrt(double(sigma)), o.max_level));
-    };
+  {
+    StealSegments steal(gh, 1);
+#pragma omp parallel num_threads(steal.threads())
+    for (StealRange r(steal); r.next();)
+      for (int cy = int(r.begin); cy < int(r.end); ++cy) {
+        const int y0 = cy * c, y1 = std::min(H, y0 + c);
+        // A cell with a point: its nearest depth and count of front points.
+        auto done = [&](int cx, float zmin, uint32_t count) {
+          const int x0 = cx * c, x1 = std::min(W, x0 + c);
+          const float sigma = float(count) / float((x1 - x0) * (y1 - y0));
+          g.zmin.at(cx, cy) = zmin;
+          g.front_count.at(cx, cy) = count;
+          g.sigma.at(cx, cy) = sigma;
+          // count >= 1 (the nearest point itself), so sigma > 0.
+          g.raw_level.at(cx, cy) = int8_t(level_from_side(o.p / std::sqrt(double(sigma)), o.max_level));
+        };
 #if SSVIS_WIDE
-    if (wide) {
-      at16::cell_row(points, c, cy, relative, e_scale, e_fixed, done);
-      continue;
-    }
+        if (wide) {
+          at16::cell_row(points, c, cy, relative, e_scale, e_fixed, done);
+          continue;
+        }
 #endif
 #if defined(__AVX2__)
-    at8::cell_row(points, c, cy, relative, e_scale, e_fixed, done);
+        at8::cell_row(points, c, cy, relative, e_scale, e_fixed, done);
 #else
-    for (int cx = 0; cx < gw; ++cx) {
-      const int x0 = cx * c, x1 = std::min(W, x0 + c);
-      // Branch-free rows (empty pixels count as +inf), so they vectorize.
-      float zmin = inf;
-      for (int y = y0; y < y1; ++y) {
-        const uint32_t* index = &points.index.at(0, y);
-        const float* depth = &points.depth.at(0, y);
-        for (int x = x0; x < x1; ++x) {
-          const float z = index[x] != kNoPoint ? depth[x] : inf;
-          zmin = z < zmin ? z : zmin;
+        for (int cx = 0; cx < gw; ++cx) {
+          const int x0 = cx * c, x1 = std::min(W, x0 + c);
+          // Branch-free rows (empty pixels count as +inf), so they vectorize.
+          float zmin = inf;
+          for (int y = y0; y < y1; ++y) {
+            const uint32_t* index = &points.index.at(0, y);
+            const float* depth = &points.depth.at(0, y);
+            for (int x = x0; x < x1; ++x) {
+              const float z = index[x] != kNoPoint ? depth[x] : inf;
+              zmin = z < zmin ? z : zmin;
+            }
+          }
+          if (zmin == inf) continue;  // empty cell: no level
+          const float e = relative ? e_scale * zmin : e_fixed;
+          uint32_t count = 0;
+          for (int y = y0; y < y1; ++y) {
+            const uint32_t* index = &points.index.at(0, y);
+            const float* depth = &points.depth.at(0, y);
+            for (int x = x0; x < x1; ++x) count += (index[x] != kNoPoint) & (depth[x] - zmin < e);
+          }
+          done(cx, zmin, count);
         }
-      }
-      if (zmin == inf) continue;  // empty cell: no level
-      const float e = relative ? e_scale * zmin : e_fixed;
-      uint32_t count = 0;
-      for (int y = y0; y < y1; ++y) {
-        const uint32_t* index = &points.index.at(0, y);
-        const float* depth = &points.depth.at(0, y);
-        for (int x = x0; x < x1; ++x) count += (index[x] != kNoPoint) & (depth[x] - zmin < e);
-      }
-      done(cx, zmin, count);
-    }
 #endif
+      }
   }
   if (o.median)
     median_filter_levels(g.raw_level, g.cell_level);
@@ -196,16 +205,20 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
   // Each pixel with a point takes its cell's level: cell by cell along each
   // row (no division per pixel); every pixel is written.
   out.level.reshape(W, H);
-#pragma omp parallel for schedule(static)
-  for (int y = 0; y < H; ++y) {
-    const int8_t* cells = &g.cell_level.at(0, y / c);
-    const uint32_t* index = &points.index.at(0, y);
-    uint8_t* level = &out.level.at(0, y);
-    for (int cx = 0; cx < gw; ++cx) {
-      const uint8_t l = uint8_t(std::max<int8_t>(0, cells[cx]));
-      const int x0 = cx * c, x1 = std::min(W, x0 + c);
-      for (int x = x0; x < x1; ++x) level[x] = index[x] != kNoPoint ? l : uint8_t(0);
-    }
+  {
+    StealSegments steal(H, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+    for (StealRange r(steal); r.next();)
+      for (int y = int(r.begin); y < int(r.end); ++y) {
+        const int8_t* cells = &g.cell_level.at(0, y / c);
+        const uint32_t* index = &points.index.at(0, y);
+        uint8_t* level = &out.level.at(0, y);
+        for (int cx = 0; cx < gw; ++cx) {
+          const uint8_t l = uint8_t(std::max<int8_t>(0, cells[cx]));
+          const int x0 = cx * c, x1 = std::min(W, x0 + c);
+          for (int x = x0; x < x1; ++x) level[x] = index[x] != kNoPoint ? l : uint8_t(0);
+        }
+      }
   }
 }
 

@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "ssvis/stages.hpp"
+#include "steal.hpp"
 
 namespace ssvis {
 
@@ -22,12 +23,16 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
   // no stored sources: each pixel's is its own coordinates.
   out.z[0].reshape(W, H);
   out.src[0] = Image<uint32_t>();
-#pragma omp parallel for schedule(static)
-  for (int y = 0; y < H; ++y) {
-    const uint32_t* index = &points.index.at(0, y);
-    const float* depth = &points.depth.at(0, y);
-    float* z = &out.z[0].at(0, y);
-    for (int x = 0; x < W; ++x) z[x] = index[x] != kNoPoint ? depth[x] : inf;
+  {
+    StealSegments steal(H, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+    for (StealRange r(steal); r.next();)
+      for (int y = int(r.begin); y < int(r.end); ++y) {
+        const uint32_t* index = &points.index.at(0, y);
+        const float* depth = &points.depth.at(0, y);
+        float* z = &out.z[0].at(0, y);
+        for (int x = 0; x < W; ++x) z[x] = index[x] != kNoPoint ? depth[x] : inf;
+      }
   }
   for (int k = 1; k < levels; ++k) {
     const Image<float>& cz = out.z[size_t(k - 1)];
@@ -41,63 +46,67 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
     out.src[size_t(k)].reshape(w, h);
     Image<float>& z = out.z[size_t(k)];
     Image<uint32_t>& sr = out.src[size_t(k)];
-#pragma omp parallel for schedule(static)
-    for (int y = 0; y < h; ++y) {
-      // Blocks with all four children inside: the same choice without
-      // branches (a strictly nearer later child replaces the earlier one).
-      const int full_w = 2 * y + 1 < cz.height ? cz.width / 2 : 0;
-      if (full_w > 0) {
-        const float* z0 = &cz.at(0, 2 * y);
-        const float* z1 = &cz.at(0, 2 * y + 1);
-        float* zo = &z.at(0, y);
-        uint32_t* so = &sr.at(0, y);
-        // Which child (0..3 in x, then y order) is nearest.
-        auto pick = [&](int x) {
-          float m = z0[2 * x];
-          int which = 0;
-          const float b = z0[2 * x + 1], c = z1[2 * x], d = z1[2 * x + 1];
-          which = b < m ? 1 : which, m = b < m ? b : m;
-          which = c < m ? 2 : which, m = c < m ? c : m;
-          which = d < m ? 3 : which, m = d < m ? d : m;
-          zo[x] = m;
-          return which;
-        };
-        if (from_pixels) {
-          const uint32_t row = uint32_t(2 * y) << 16;
+    {
+      StealSegments steal(h, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+      for (StealRange r(steal); r.next();)
+        for (int y = int(r.begin); y < int(r.end); ++y) {
+          // Blocks with all four children inside: the same choice without
+          // branches (a strictly nearer later child replaces the earlier one).
+          const int full_w = 2 * y + 1 < cz.height ? cz.width / 2 : 0;
+          if (full_w > 0) {
+            const float* z0 = &cz.at(0, 2 * y);
+            const float* z1 = &cz.at(0, 2 * y + 1);
+            float* zo = &z.at(0, y);
+            uint32_t* so = &sr.at(0, y);
+            // Which child (0..3 in x, then y order) is nearest.
+            auto pick = [&](int x) {
+              float m = z0[2 * x];
+              int which = 0;
+              const float b = z0[2 * x + 1], c = z1[2 * x], d = z1[2 * x + 1];
+              which = b < m ? 1 : which, m = b < m ? b : m;
+              which = c < m ? 2 : which, m = c < m ? c : m;
+              which = d < m ? 3 : which, m = d < m ? d : m;
+              zo[x] = m;
+              return which;
+            };
+            if (from_pixels) {
+              const uint32_t row = uint32_t(2 * y) << 16;
 #pragma omp simd
-          for (int x = 0; x < full_w; ++x) {
-            const int which = pick(x);
-            so[x] = (row + (uint32_t(which >> 1) << 16)) | uint32_t(2 * x + (which & 1));
+              for (int x = 0; x < full_w; ++x) {
+                const int which = pick(x);
+                so[x] = (row + (uint32_t(which >> 1) << 16)) | uint32_t(2 * x + (which & 1));
+              }
+            } else {
+              const uint32_t* s0 = &cs.at(0, 2 * y);
+              const uint32_t* s1 = &cs.at(0, 2 * y + 1);
+#pragma omp simd
+              for (int x = 0; x < full_w; ++x) {
+                const int which = pick(x);
+                const uint32_t* sp = which >> 1 ? s1 : s0;
+                so[x] = sp[2 * x + (which & 1)];
+              }
+            }
           }
-        } else {
-          const uint32_t* s0 = &cs.at(0, 2 * y);
-          const uint32_t* s1 = &cs.at(0, 2 * y + 1);
-#pragma omp simd
-          for (int x = 0; x < full_w; ++x) {
-            const int which = pick(x);
-            const uint32_t* sp = which >> 1 ? s1 : s0;
-            so[x] = sp[2 * x + (which & 1)];
+          for (int x = full_w; x < w; ++x) {
+            float best = inf;
+            uint32_t from = source(2 * x, 2 * y);
+            // Children in a fixed order; ties keep the first, so the result is
+            // deterministic.
+            for (int dy = 0; dy < 2; ++dy) {
+              const int yy = 2 * y + dy;
+              if (yy >= cz.height) break;
+              for (int dx = 0; dx < 2; ++dx) {
+                const int xx = 2 * x + dx;
+                if (xx >= cz.width) break;
+                const float v = cz.at(xx, yy);
+                if (v < best) best = v, from = source(xx, yy);
+              }
+            }
+            z.at(x, y) = best;
+            sr.at(x, y) = from;
           }
         }
-      }
-      for (int x = full_w; x < w; ++x) {
-        float best = inf;
-        uint32_t from = source(2 * x, 2 * y);
-        // Children in a fixed order; ties keep the first, so the result is
-        // deterministic.
-        for (int dy = 0; dy < 2; ++dy) {
-          const int yy = 2 * y + dy;
-          if (yy >= cz.height) break;
-          for (int dx = 0; dx < 2; ++dx) {
-            const int xx = 2 * x + dx;
-            if (xx >= cz.width) break;
-            const float v = cz.at(xx, yy);
-            if (v < best) best = v, from = source(xx, yy);
-          }
-        }
-        z.at(x, y) = best;
-        sr.at(x, y) = from;
-      }
     }
   }
 }

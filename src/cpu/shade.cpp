@@ -10,6 +10,7 @@
 #include <cstdint>
 
 #include "ssvis/stages.hpp"
+#include "steal.hpp"
 #include "lanes.hpp"
 
 namespace ssvis {
@@ -113,17 +114,19 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
 #endif
   at8::albedo_words(index, n, base, source == AlbedoSource::Color, imin, iscale, word);
 #else
-#pragma omp parallel for schedule(static)
-  for (int64_t i = 0; i < n; ++i) {
-    const uint32_t idx = index[i];
-    if (idx == kNoPoint) continue;
-    if (source == AlbedoSource::Color) {
-      word[i] = cloud.colors[idx];
-    } else {
-      const float g = std::clamp((cloud.intensity[idx] - imin) * iscale, 0.0f, 1.0f);
-      word[i] = std::bit_cast<uint32_t>(g);
+  StealSegments steal(n, 16384);
+#pragma omp parallel num_threads(steal.threads())
+  for (StealRange r(steal); r.next();)
+    for (int64_t i = r.begin; i < r.end; ++i) {
+      const uint32_t idx = index[i];
+      if (idx == kNoPoint) continue;
+      if (source == AlbedoSource::Color) {
+        word[i] = cloud.colors[idx];
+      } else {
+        const float g = std::clamp((cloud.intensity[idx] - imin) * iscale, 0.0f, 1.0f);
+        word[i] = std::bit_cast<uint32_t>(g);
+      }
     }
-  }
 #endif
 }
 
@@ -140,11 +143,13 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
   const int r = std::max(1, o.edl_radius);
   const int dx[8] = {-r, 0, r, r, r, 0, -r, -r};
   const int dy[8] = {-r, -r, -r, 0, r, r, r, 0};
-  const float strength = float(o.edl_strength), rate = strength * kShadowRate;
+  const float strength = float(o.edl_strength);
+  [[maybe_unused]] const float rate = strength * kShadowRate;  // the vector kernels' (none in a portable build)
   // Eye-dome lighting takes log2 of each depth once (NaN where unfilled),
   // not once per neighbour, into a ring of the 2r + 1 rows around the row
-  // being shaded: each thread shades a contiguous block of rows with a ring
-  // of its own, so the log depths never take a whole image.
+  // being shaded: each thread shades ranges of rows (its own segment, then
+  // ranges taken from the back of another's, see steal.hpp) with a ring of
+  // its own, so the log depths never take a whole image.
   const int ring_rows = 2 * r + 1;
   const int T = std::max(1, std::min(omp_get_max_threads(), H));
   if (o.edl) log_depth.reshape(W, T * ring_rows);
@@ -164,86 +169,92 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
     if (W - 2 * r >= lanes) xa = r, xb = r + (W - 2 * r) / lanes * lanes;
   }
 #endif
-#pragma omp parallel num_threads(T)
+  StealSegments steal(H, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
   {
-    const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
-    const int y0 = int(int64_t(H) * tid / nt), y1 = int(int64_t(H) * (tid + 1) / nt);
+    const int tid = omp_get_thread_num();
     float* ring = o.edl ? &log_depth.at(0, tid * ring_rows) : nullptr;
     auto log_row = [&](int yy) { return ring + size_t(yy % ring_rows) * size_t(W); };
-    int next = std::max(0, y0 - r);  // the next row to take logs of
-    for (int y = y0; y < y1; ++y) {
-      if (o.edl) {
-        for (; next <= std::min(H - 1, y + r); ++next) {
-          const float* z = &f.depth.at(0, next);
-          float* l = log_row(next);
+    int next = -1;  // the next row to take logs of
+    for (StealRange range(steal); range.next();) {
+      const int y0 = int(range.begin), y1 = int(range.end);
+      // A range that does not continue the last one (taken from the back of
+      // another thread's segment) takes the logs of its rows r above again.
+      if (next != std::min(H, y0 + r)) next = std::max(0, y0 - r);
+      for (int y = y0; y < y1; ++y) {
+        if (o.edl) {
+          for (; next <= std::min(H - 1, y + r); ++next) {
+            const float* z = &f.depth.at(0, next);
+            float* l = log_row(next);
 #if SSVIS_WIDE
-          if (wide) {
-            at16::log2_row(z, W, l);
+            if (wide) {
+              at16::log2_row(z, W, l);
+              continue;
+            }
+#endif
+#if defined(__AVX2__)
+            at8::log2_row(z, W, l);
+#else
+            for (int x = 0; x < W; ++x) l[x] = z[x] > 0 ? edl_log2(z[x]) : NAN;
+#endif
+          }
+        }
+        // The ring's rows y - r .. y + r (those inside the image).
+        const float* lrow[3] = {nullptr, nullptr, nullptr};  // y - r, y, y + r
+        if (o.edl) {
+          lrow[0] = y - r >= 0 ? log_row(y - r) : nullptr;
+          lrow[1] = log_row(y);
+          lrow[2] = y + r < H ? log_row(y + r) : nullptr;
+        }
+        // Raw pointers: the byte stores below may alias any memory, so through
+        // the images the compiler would reload each buffer's address per pixel.
+        const float* weight = &f.weight.at(0, y);
+        const Vec3f* color = &f.color.at(0, y);
+        Rgb8* shaded = &out.at(0, y);
+        const Rgb8 background = o.background;
+#if SSVIS_WIDE
+        if (wide) {
+          if (!o.edl) {
+            at16::shade_row(weight, color, bg, background, W, shaded);
             continue;
           }
+          at16::shade_row_edl(weight, color, lrow, r, rate, bg, background, xa, xb, shaded);
+        } else
 #endif
 #if defined(__AVX2__)
-          at8::log2_row(z, W, l);
-#else
-          for (int x = 0; x < W; ++x) l[x] = z[x] > 0 ? edl_log2(z[x]) : NAN;
-#endif
-        }
-      }
-      // The ring's rows y - r .. y + r (those inside the image).
-      const float* lrow[3] = {nullptr, nullptr, nullptr};  // y - r, y, y + r
-      if (o.edl) {
-        lrow[0] = y - r >= 0 ? log_row(y - r) : nullptr;
-        lrow[1] = log_row(y);
-        lrow[2] = y + r < H ? log_row(y + r) : nullptr;
-      }
-      // Raw pointers: the byte stores below may alias any memory, so through
-      // the images the compiler would reload each buffer's address per pixel.
-      const float* weight = &f.weight.at(0, y);
-      const Vec3f* color = &f.color.at(0, y);
-      Rgb8* shaded = &out.at(0, y);
-      const Rgb8 background = o.background;
-#if SSVIS_WIDE
-      if (wide) {
-        if (!o.edl) {
-          at16::shade_row(weight, color, bg, background, W, shaded);
-          continue;
-        }
-        at16::shade_row_edl(weight, color, lrow, r, rate, bg, background, xa, xb, shaded);
-      } else
-#endif
-#if defined(__AVX2__)
-      {
-        if (!o.edl) {
-          at8::shade_row(weight, color, bg, background, W, shaded);
-          continue;
-        }
-        at8::shade_row_edl(weight, color, lrow, r, rate, bg, background, xa, xb, shaded);
-      }
-#endif
-      for (int x = 0; x < W; ++x) {
-        if (x == xa) x = xb;  // done above
-        if (x >= W) break;
-        const float w = weight[x];
-        if (!(w > 0)) {
-          shaded[x] = background;
-          continue;
-        }
-        float k = 1.0f;
-        if (o.edl) {
-          const float lz = lrow[1][x];
-          float sum = 0;
-          for (int s = 0; s < 8; ++s) {
-            const int xx = x + dx[s], yy = y + dy[s];
-            if (xx < 0 || yy < 0 || xx >= W || yy >= H) continue;
-            // Unfilled neighbours (NaN) are far: no shadow.
-            const float d = lz - lrow[kEdlRow[s]][xx];
-            sum += d > 0 ? d : 0.0f;
+        {
+          if (!o.edl) {
+            at8::shade_row(weight, color, bg, background, W, shaded);
+            continue;
           }
-          k = edl_shadow(sum, strength);
+          at8::shade_row_edl(weight, color, lrow, r, rate, bg, background, xa, xb, shaded);
         }
-        const Vec3f a = color[x];
-        shaded[x] = Rgb8{to8(bg[0] * (1 - w) + a.x * k * w), to8(bg[1] * (1 - w) + a.y * k * w),
-                            to8(bg[2] * (1 - w) + a.z * k * w)};
+#endif
+        for (int x = 0; x < W; ++x) {
+          if (x == xa) x = xb;  // done above
+          if (x >= W) break;
+          const float w = weight[x];
+          if (!(w > 0)) {
+            shaded[x] = background;
+            continue;
+          }
+          float k = 1.0f;
+          if (o.edl) {
+            const float lz = lrow[1][x];
+            float sum = 0;
+            for (int s = 0; s < 8; ++s) {
+              const int xx = x + dx[s], yy = y + dy[s];
+              if (xx < 0 || yy < 0 || xx >= W || yy >= H) continue;
+              // Unfilled neighbours (NaN) are far: no shadow.
+              const float d = lz - lrow[kEdlRow[s]][xx];
+              sum += d > 0 ? d : 0.0f;
+            }
+            k = edl_shadow(sum, strength);
+          }
+          const Vec3f a = color[x];
+          shaded[x] = Rgb8{to8(bg[0] * (1 - w) + a.x * k * w), to8(bg[1] * (1 - w) + a.y * k * w),
+                              to8(bg[2] * (1 - w) + a.z * k * w)};
+        }
       }
     }
   }

@@ -10,24 +10,26 @@
 // from the AVX2 code, the 16-lane gather ran at half the speed.
 void albedo_words(const uint32_t* index, int64_t n, const void* base, bool color, float imin, float iscale,
                   uint32_t* word) {
-#pragma omp parallel for schedule(static)
-  for (int64_t i0 = 0; i0 < n; i0 += S::n) {
-    const int m = int(std::min<int64_t>(S::n, n - i0));
-    const S::I idx = S::load(index + i0, m);
-    const S::M has = S::ne(S::first(m), idx, S::set1i(int32_t(kNoPoint)));
-    if (!S::bits(has)) continue;  // no point: nothing to gather, nothing that is read
-    const S::I v = S::gather(base, idx, has);
-    if (color) {
-      S::store(word + i0, m, v);
-      continue;
+  StealSegments steal((n + S::n - 1) / S::n, 1024);  // chunks of 1024 vectors
+#pragma omp parallel num_threads(steal.threads())
+  for (StealRange r(steal); r.next();)
+    for (int64_t i0 = r.begin * S::n; i0 < std::min(n, r.end * S::n); i0 += S::n) {
+      const int m = int(std::min<int64_t>(S::n, n - i0));
+      const S::I idx = S::load(index + i0, m);
+      const S::M has = S::ne(S::first(m), idx, S::set1i(int32_t(kNoPoint)));
+      if (!S::bits(has)) continue;  // no point: nothing to gather, nothing that is read
+      const S::I v = S::gather(base, idx, has);
+      if (color) {
+        S::store(word + i0, m, v);
+        continue;
+      }
+      const S::F g = S::mul(S::sub(S::as_float(v), S::set1(imin)), S::set1(iscale));
+      const S::F one = S::set1(1.0f), zero = S::set1(0.0f);
+      S::F c = S::select(S::lt(one, g), one, g);        // 1 < g ? 1 : g
+      c = S::select(S::lt(g, zero), zero, c);           // g < 0 ? 0 : that
+      c = S::select(has, c, zero);
+      S::store(reinterpret_cast<float*>(word + i0), m, c);
     }
-    const S::F g = S::mul(S::sub(S::as_float(v), S::set1(imin)), S::set1(iscale));
-    const S::F one = S::set1(1.0f), zero = S::set1(0.0f);
-    S::F c = S::select(S::lt(one, g), one, g);        // 1 < g ? 1 : g
-    c = S::select(S::lt(g, zero), zero, c);           // g < 0 ? 0 : that
-    c = S::select(has, c, zero);
-    S::store(reinterpret_cast<float*>(word + i0), m, c);
-  }
 }
 
 // Pixels x0 .. x0 + n - 1 of a row: to8(bg (1 - w) + a k w) per channel
