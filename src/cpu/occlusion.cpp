@@ -10,6 +10,7 @@
 #endif
 
 #include "ssvis/stages.hpp"
+#include "steal.hpp"
 #include "lanes.hpp"
 
 namespace ssvis {
@@ -179,26 +180,28 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
 #if SSVIS_WIDE
   const bool wide = wide_simd();
 #endif
-#pragma omp parallel for schedule(dynamic, 8) reduction(+ : removed, kept)
-  for (int y = 0; y < H; ++y) {
+  StealSegments steal(H, kStealRows);
+#pragma omp parallel num_threads(steal.threads()) reduction(+ : removed, kept)
+  for (StealRange r(steal); r.next();)
+    for (int y = int(r.begin); y < int(r.end); ++y) {
 #if SSVIS_WIDE
-    if (wide) {
-      at16::occlusion_row(t, y, out.code, removed, kept);
-      continue;
-    }
+      if (wide) {
+        at16::occlusion_row(t, y, out.code, removed, kept);
+        continue;
+      }
 #endif
 #if defined(__AVX2__)
-    at8::occlusion_row(t, y, out.code, removed, kept);
+      at8::occlusion_row(t, y, out.code, removed, kept);
 #else
-    const float* z = &z0.at(0, y);
-    uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address
-    for (int x = 0; x < W; ++x)
-      if (z[x] < INFINITY)
-        test_pixel(t, x, y, code[x], removed, kept);
-      else
-        code[x] = kMaskEmpty;  // background: not tested
+      const float* z = &z0.at(0, y);
+      uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address
+      for (int x = 0; x < W; ++x)
+        if (z[x] < INFINITY)
+          test_pixel(t, x, y, code[x], removed, kept);
+        else
+          code[x] = kMaskEmpty;  // background: not tested
 #endif
-  }
+    }
   out.removed = removed;
   out.kept = kept;
 }

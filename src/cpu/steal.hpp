@@ -20,13 +20,15 @@
 // an iteration (each writes its own outputs; integer counts may be summed
 // in any order), so the results are those of any thread count.
 //
-// Used by the image stages that were schedule(static): the pyramid, the
-// level maps, the albedo words, every pass of the fill, the shading. (The
-// projection balances its bands by measured cost, the occlusion test runs
-// schedule(dynamic, 8).) `ssvis bench`, alternating with the static split
-// while the VM's threads ran 1.13-1.5x apart: the fill 5.79, 5.95, 5.46 ->
-// 5.80, 5.21, 4.72 ms, the pyramid 0.66-0.80 -> 0.63-0.68, the frame 17.7,
-// 18.1, 15.9 -> 17.6, 16.3, 14.8; with equal threads, within noise.
+// Used by every image stage: the pyramid, the level maps, the occlusion
+// test, the albedo words, every pass of the fill, the shading (the
+// projection balances its bands by measured cost). `ssvis bench`,
+// alternating with the static split while the VM's threads ran 1.13-1.5x
+// apart: the fill 5.79, 5.95, 5.46 -> 5.80, 5.21, 4.72 ms, the pyramid
+// 0.66-0.80 -> 0.63-0.68, the frame 17.7, 18.1, 15.9 -> 17.6, 16.3, 14.8;
+// with equal threads, within noise. The occlusion test, which ran
+// schedule(dynamic, 8) (its rows differ most in cost), 4.24, 3.90, 3.69 ->
+// 3.68, 3.58, 3.22 ms: the same balance with each thread's rows contiguous.
 #pragma once
 
 #include <omp.h>
