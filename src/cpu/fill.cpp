@@ -395,7 +395,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   // below calls a copy that nothing else sees: by reference, every byte
   // store made the compiler reload the captured values (4.5 against 3.1 ms).
   const uint8_t(*const decided)[256] = decide;
-  auto pixel = [=](int x, int y, int fy, const uint8_t* n1) {
+  auto pixel = [=](int x, int y, int fy, const uint8_t* n1) __attribute__((always_inline)) {
     const size_t i = size_t(y) * size_t(W) + size_t(x);
     if (code[i] == kMaskKept) {
       ow[i] = 1.0f;
@@ -500,7 +500,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
         const uint8_t* n1 = nb1 ? nb1 + size_t(y >> 1) * size_t(nb1_width) : nullptr;
 #if defined(__AVX2__)
         if (use_lanes) {
-          auto one = [&](int x, int yy) { pixel(x, yy, fy, n1); };
+          auto one = [&](int x, int yy) __attribute__((always_inline)) { pixel(x, yy, fy, n1); };
 #if SSVIS_WIDE
           if (lanes16) {
             at16::fill_row(l0, y, fy, one);

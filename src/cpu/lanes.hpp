@@ -194,7 +194,7 @@ struct Lanes8 {
   }
   // The first `count` (0..n) lanes of c[0..2] (store3) or c[0..3] (store4)
   // interleaved, c[0] c[1] ... per lane, to p.
-  static void store3(float* p, int count, const F c[3]) {
+  [[gnu::always_inline]] static void store3(float* p, int count, const F c[3]) {
     // Output element e (of register e / 8) is lane e / 3's channel e % 3:
     // a permute of each channel and two blends.
     struct Put {
@@ -218,7 +218,7 @@ struct Lanes8 {
       store(p + 8 * k, 3 * count - 8 * k, v);
     }
   }
-  static void store4(float* p, int count, const F c[4]) {
+  [[gnu::always_inline]] static void store4(float* p, int count, const F c[4]) {
     // A 4x4 transpose in each 128-bit half (lanes 0-3 and 4-7), then the
     // halves put in lane order.
     const F t0 = _mm256_unpacklo_ps(c[0], c[1]), t1 = _mm256_unpackhi_ps(c[0], c[1]);
@@ -368,7 +368,7 @@ struct Lanes16 {
   }
   static void load3n(const float* p, int count, F v[3]) { wide::load48(p, count, v); }
   static F pick3n(const F v[3], I idx) { return wide::pick48(v, idx); }
-  static void store3(float* p, int count, const F c[3]) {
+  [[gnu::always_inline]] static void store3(float* p, int count, const F c[3]) {
     // Permutes that write 16 lanes' r, g, b as 48 consecutive floats:
     // element e of the output is lane e / 3's channel e % 3. [0]: r or g
     // from (r, g); [1]: b from b, the rest from the first result.
@@ -388,7 +388,7 @@ struct Lanes16 {
       wide::store_ps(p + 16 * k, 3 * count - 16 * k, v);
     }
   }
-  static void store4(float* p, int count, const F c[4]) {
+  [[gnu::always_inline]] static void store4(float* p, int count, const F c[4]) {
     // A 4x4 transpose in each 128-bit lane, then the lanes put in order.
     const __m512 t0 = _mm512_unpacklo_ps(c[0], c[1]), t1 = _mm512_unpackhi_ps(c[0], c[1]);
     const __m512 t2 = _mm512_unpacklo_ps(c[2], c[3]), t3 = _mm512_unpackhi_ps(c[2], c[3]);
