@@ -336,6 +336,30 @@ TEST(Project, EdgeBatchesSplitIntoFinerRuns) {
   EXPECT_GT(rs.projected, 5000u);
 }
 
+// Batches made without their finer runs (as the GL backend makes them) are
+// projected whole: more points tested one by one, the same keys.
+TEST(Project, BatchesWithoutFinerRunsGiveTheSameKeys) {
+  PointCloud c = morton_slab(80003, 4, 9);
+  const PointBatches whole = make_batches(c, 1000, false), split = make_batches(c, 1000);
+  EXPECT_TRUE(whole.fine_bounds.empty());
+  EXPECT_EQ(whole.bounds, split.bounds);
+  EXPECT_EQ(whole.finite, split.finite);
+  const Camera cam = axis_camera(90, 70, 60);
+  auto tested = [](const PointImage& p) {
+    size_t n = 0;
+    for (const auto& unit : p.units) n += unit[4] ? 0 : size_t(unit[1] - unit[0]);
+    return n;
+  };
+  size_t tested_whole = 0;
+  expect_batched_keys(c, whole, cam, {1, 2}, [&](const PointImage& p, int threads) {
+    for (const auto& unit : p.units) EXPECT_EQ(unit[0] % 1000, 0) << "a whole batch, " << threads << " threads";
+    tested_whole = tested(p);
+  });
+  PointImage p;
+  project(c, cam, p, nullptr, &split);
+  EXPECT_LT(tested(p), tested_whole);
+}
+
 // The chunks' first pass 16 points at a time (AVX-512) against 8 or 1 at a
 // time: the same keys and counts, with culled, non-finite, behind-the-eye
 // and border points, chunks that do not divide by 16 (60001 points, batches

@@ -101,7 +101,9 @@ struct PointBatches {
   std::vector<std::array<float, 6>> fine_bounds;  // kFineRuns per run (run b's from b * kFineRuns)
   std::vector<uint8_t> fine_finite;
 };
-PointBatches make_batches(const PointCloud& cloud, size_t size = kDefaultBatch);
+// `fine`: the finer runs' bounds too (the CPU projection splits batches by
+// them; without, it projects whole batches).
+PointBatches make_batches(const PointCloud& cloud, size_t size = kDefaultBatch, bool fine = true);
 
 // The camera folded with the cloud's offset (in double, then rounded to
 // float): camera-space p = R x + t for a position x relative to the offset;

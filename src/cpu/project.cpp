@@ -170,15 +170,17 @@ bool box_inside(const std::array<float, 6>& b, const ViewTransform& v) {
   return inside;
 }
 
-PointBatches make_batches(const PointCloud& cloud, size_t size) {
+PointBatches make_batches(const PointCloud& cloud, size_t size, bool fine) {
   PointBatches b;
   b.size = std::max<size_t>(1, size);
   b.fine_size = (b.size + kFineRuns - 1) / kFineRuns;
   const size_t n = cloud.size(), nb = (n + b.size - 1) / b.size;
   b.bounds.resize(nb);
   b.finite.resize(nb);
-  b.fine_bounds.resize(nb * kFineRuns);
-  b.fine_finite.resize(nb * kFineRuns);
+  if (fine) {
+    b.fine_bounds.resize(nb * kFineRuns);
+    b.fine_finite.resize(nb * kFineRuns);
+  }
 #pragma omp parallel for schedule(static)
   for (int64_t k = 0; k < int64_t(nb); ++k) {
     const size_t end = std::min(n, size_t(k + 1) * b.size);
@@ -197,8 +199,10 @@ PointBatches make_batches(const PointCloud& cloud, size_t size) {
       }
       for (int c = 0; c < 3; ++c) bb[c] = std::min(bb[c], fb[c]), bb[c + 3] = std::max(bb[c + 3], fb[c + 3]);
       finite &= ff;
-      b.fine_bounds[size_t(k) * kFineRuns + f] = fb;
-      b.fine_finite[size_t(k) * kFineRuns + f] = ff ? 1 : 0;
+      if (fine) {
+        b.fine_bounds[size_t(k) * kFineRuns + f] = fb;
+        b.fine_finite[size_t(k) * kFineRuns + f] = ff ? 1 : 0;
+      }
     }
     b.bounds[size_t(k)] = bb;
     b.finite[size_t(k)] = finite ? 1 : 0;

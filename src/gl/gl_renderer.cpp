@@ -182,7 +182,7 @@ void GlRenderer::Impl::upload_cloud(size_t chunk_points) {
       c.intensity.upload(cloud.intensity.data() + first, c.count * 4);
     }
   }
-  batches = make_batches(cloud, SSVIS_BATCH);
+  batches = make_batches(cloud, SSVIS_BATCH, false);  // whole batches only: the shaders cull by them
   visible.assign(batches.bounds.size(), 1u);
   visible_buf.ensure(visible.size() * 4, "batch flags");
   counters.ensure(C_COUNT * 4, "counters");
