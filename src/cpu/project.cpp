@@ -170,6 +170,14 @@ bool box_inside(const std::array<float, 6>& b, const ViewTransform& v) {
   return inside;
 }
 
+namespace {
+// Finer run f of the batch [first, end): its first point and its end.
+std::array<int64_t, 2> fine_run(int64_t first, int64_t end, int64_t fine_size, int64_t f) {
+  const int64_t a = std::min(end, first + f * fine_size);
+  return {a, std::min(end, a + fine_size)};
+}
+}  // namespace
+
 PointBatches make_batches(const PointCloud& cloud, size_t size, bool fine) {
   PointBatches b;
   b.size = std::max<size_t>(1, size);
@@ -187,10 +195,10 @@ PointBatches make_batches(const PointCloud& cloud, size_t size, bool fine) {
     std::array<float, 6> bb{INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY};
     bool finite = true;
     for (size_t f = 0; f < kFineRuns; ++f) {
-      const size_t i0 = std::min(end, size_t(k) * b.size + f * b.fine_size), i1 = std::min(end, i0 + b.fine_size);
+      const auto [i0, i1] = fine_run(k * int64_t(b.size), int64_t(end), int64_t(b.fine_size), int64_t(f));
       std::array<float, 6> fb{INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY};
       bool ff = true;
-      for (size_t i = i0; i < i1; ++i) {
+      for (size_t i = size_t(i0); i < size_t(i1); ++i) {
         const Vec3f p = cloud.positions[i];
         // std::min and std::max keep the bound when p is NaN.
         fb[0] = std::min(fb[0], p.x), fb[1] = std::min(fb[1], p.y), fb[2] = std::min(fb[2], p.z);
@@ -264,8 +272,8 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     const int64_t fs = int64_t(batches->fine_size);
     const bool fine = fs > 0 && batches->fine_bounds.size() == size_t(nb) * kFineRuns;
     constexpr int64_t F = int64_t(kFineRuns);
-    // Batch b's unit in slot b; a batch split into its finer runs marks its
-    // slot (inside = 2) and puts their rows in fine_rows[b F .. b F + F).
+    // Batch b's box tests in slot b; a batch in view that is not wholly
+    // inside is split: its finer runs' tests in fine_rows[b F .. b F + F).
     std::vector<std::array<int64_t, 5>>& slots = out.unit_slots;
     std::vector<std::array<int32_t, 3>>& fine_rows = out.fine_rows;  // lo, hi, inside
     slots.resize(size_t(nb));
@@ -282,7 +290,6 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
       const bool inside = rows_of(batches->bounds[size_t(b)], batches->finite[size_t(b)], lo, hi);
       slots[size_t(b)] = {i0, i1, lo, hi, inside};
       if (!fine || lo > hi || inside) continue;  // out of view, or no tests needed
-      slots[size_t(b)] = {i0, i1, 1, 0, 2};     // split
       for (int64_t f = 0; f < F; ++f) {
         const size_t k = size_t(b * F + f);
         int flo, fhi;
@@ -292,14 +299,15 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     }
     for (int64_t b = 0; b < nb; ++b) {
       const auto& slot = slots[size_t(b)];
-      if (slot[2] <= slot[3]) {
+      if (slot[2] > slot[3]) continue;  // out of view
+      if (!fine || slot[4]) {
         units.push_back(slot);
-      } else if (slot[4] == 2) {
-        for (int64_t f = 0; f < F; ++f) {
-          const auto& r = fine_rows[size_t(b * F + f)];
-          const int64_t f0 = std::min(slot[1], slot[0] + f * fs), f1 = std::min(slot[1], f0 + fs);
-          if (r[0] <= r[1] && f0 < f1) units.push_back({f0, f1, r[0], r[1], r[2]});
-        }
+        continue;
+      }
+      for (int64_t f = 0; f < F; ++f) {
+        const auto& r = fine_rows[size_t(b * F + f)];
+        const auto [f0, f1] = fine_run(slot[0], slot[1], fs, f);
+        if (r[0] <= r[1] && f0 < f1) units.push_back({f0, f1, r[0], r[1], r[2]});
       }
     }
   } else if (n > 0) {

@@ -151,8 +151,8 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
   // ranges taken from the back of another's, see steal.hpp) with a ring of
   // its own, so the log depths never take a whole image.
   const int ring_rows = 2 * r + 1;
-  const int T = std::max(1, std::min(omp_get_max_threads(), H));
-  if (o.edl) log_depth.reshape(W, T * ring_rows);
+  StealSegments steal(H, kStealRows);
+  if (o.edl) log_depth.reshape(W, steal.threads() * ring_rows);  // a ring per thread that takes rows
 #if SSVIS_WIDE
   const bool wide = wide_simd();  // 16 pixels at a time (else 8)
 #endif
@@ -169,7 +169,6 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
     if (W - 2 * r >= lanes) xa = r, xb = r + (W - 2 * r) / lanes * lanes;
   }
 #endif
-  StealSegments steal(H, kStealRows);
 #pragma omp parallel num_threads(steal.threads())
   {
     const int tid = omp_get_thread_num();
