@@ -109,6 +109,7 @@ nlohmann::json stats_json(const RenderStats& s, const RenderOptions& o, const Ca
   j["ms"] = {{"project", s.ms_project}, {"pyramid", s.ms_pyramid},     {"levels", s.ms_levels},
              {"occlusion", s.ms_occlusion}, {"fill", s.ms_fill},       {"shade", s.ms_shade},
              {"total", s.ms_total}};
+  j["shaded_in_fill"] = s.shaded_in_fill;  // ms.fill is fill and shade then, ms.shade 0
   return j;
 }
 
@@ -427,13 +428,19 @@ int run_bench(const BenchArgs& a) {
       const Spread* s;
       double floor;
     };
-    const Row rows[] = {{"project", &m.project, f.stream_ms},     {"pyramid", &m.pyramid, f.framebuffer_ms},
-                        {"levels", &m.levels, f.framebuffer_ms},  {"occlusion", &m.occlusion, f.framebuffer_ms},
-                        {"fill", &m.fill, f.framebuffer_ms},      {"shade", &m.shade, f.framebuffer_ms},
+    // Shaded row by row within the fill: one row for both stages.
+    const bool one = m.shaded_in_fill;
+    const Row rows[] = {{"project", &m.project, f.stream_ms},
+                        {"pyramid", &m.pyramid, f.framebuffer_ms},
+                        {"levels", &m.levels, f.framebuffer_ms},
+                        {"occlusion", &m.occlusion, f.framebuffer_ms},
+                        {one ? "fill+shade" : "fill", &m.fill, f.framebuffer_ms},
+                        {one ? nullptr : "shade", &m.shade, f.framebuffer_ms},
                         {"frame", &m.total, f.stream_ms}};
     for (const Row& row : rows)
-      std::printf("%-8s %-10s %9.2f %9.2f %9.2f %8.2f\n", method_name(m.method), row.name, row.s->median, row.s->p10,
-                  row.s->p90, row.s->median / row.floor);
+      if (row.name)
+        std::printf("%-8s %-10s %9.2f %9.2f %9.2f %8.2f\n", method_name(m.method), row.name, row.s->median,
+                    row.s->p10, row.s->p90, row.s->median / row.floor);
     std::printf("%-8s %.1f frames/s, %.0f Mpoints/s\n\n", method_name(m.method), m.fps, m.points_per_s / 1e6);
   }
   std::printf("x floor: project and frame against streaming the points once; image stages against\n"
@@ -489,6 +496,7 @@ int run_bench(const BenchArgs& a) {
                                {{"total", sp(m.total)}, {"project", sp(m.project)}, {"pyramid", sp(m.pyramid)},
                                 {"levels", sp(m.levels)}, {"occlusion", sp(m.occlusion)}, {"fill", sp(m.fill)},
                                 {"shade", sp(m.shade)}}},
+                              {"shaded_in_fill", m.shaded_in_fill},
                               {"project_over_floor", m.project.median / f.stream_ms},
                               {"frame_over_projection_floor", m.total.median / f.stream_ms}});
     ensure_parent(a.json);

@@ -107,6 +107,26 @@ void BM_Shade(benchmark::State& st) {
 }
 BENCHMARK(BM_Shade)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// Fill and shade without lighting (the background test on, as rendered):
+// /0 the two stages one after the other, /1 in one pass (fill_and_shade).
+void BM_FillShade(benchmark::State& st) {
+  Setup& s = setup();
+  FilledImage filled;
+  Image<Rgb8> out;
+  Image<float> log_depth;
+  const ShadeOptions o;
+  const FillOptions fo;
+  for (auto _ : st) {
+    if (st.range(0) == 0) {
+      fill(s.points, s.mask, s.albedo, fo, s.scratch, filled);
+      shade(filled, o, log_depth, out);
+    } else {
+      fill_and_shade(s.points, s.mask, s.albedo, fo, o, s.scratch, log_depth, filled, out);
+    }
+  }
+}
+BENCHMARK(BM_FillShade)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 void BM_Floors(benchmark::State& st) {
   Setup& s = setup();
   BenchFloors f;

@@ -175,6 +175,7 @@ size_t Renderer::memory_bytes() const {
          bytes(grid_.front_count) + bytes(grid_.sigma) + bytes(grid_.raw_level) +
          bytes(grid_.cell_level) + bytes(mask_.code) + bytes(albedo_.word) + bytes(f.w) +
          bytes(f.v) + bytes(f.occupied) + bytes(f.neighbours) + bytes(f.background) +
+         bytes(f.rows_weight) + bytes(f.rows_color) +
          bytes(filled_.depth) + bytes(filled_.weight) + bytes(filled_.color) + bytes(log_depth_) +
          bytes(frame_.color) + bytes(frame_.depth) + bytes(frame_.point_depth) + bytes(frame_.mask);
 }
@@ -251,17 +252,14 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   st.kept = mask_.kept;
 
   // 5. Fill: pull-push of depth and albedo from the kept points.
+  // 6. Shade: without eye-dome lighting, each row as soon as it is filled.
   t = Timer();
   pixel_albedo(cloud_, points_, source, intensity_min_, intensity_max_, albedo_);
-  fill(points_, mask_, albedo_, o.fill, fill_scratch_, filled_);
-  st.ms_fill = t.ms();
-
-  // 6. Shade.
-  t = Timer();
   ShadeOptions so = o.shading;
   so.edl = edl;
-  shade(filled_, so, log_depth_, frame_.color);
-  st.ms_shade = t.ms();
+  fill_and_shade(points_, mask_, albedo_, o.fill, so, fill_scratch_, log_depth_, filled_, frame_.color);
+  st.ms_fill = t.ms();
+  st.shaded_in_fill = !edl;
 
   // Move the results the frame reports into it.
   std::swap(points_.depth, frame_.point_depth);

@@ -258,6 +258,12 @@ TEST(Cli, BenchRunsAndWritesJson) {
   EXPECT_GT(j["memory_mib"]["frame_state"].get<double>(), 0.0);
   EXPECT_NE(r.out.find("x floor"), std::string::npos);
   EXPECT_NE(r.out.find("frame state <= 64 MiB"), std::string::npos) << r.out;
+  // The room has colors (no eye-dome lighting): each row is shaded as it is
+  // filled, one stage in the table and the JSON.
+  EXPECT_TRUE(j["methods"][1]["shaded_in_fill"].get<bool>());
+  EXPECT_EQ(j["methods"][1]["ms"]["shade"]["median"].get<double>(), 0.0);
+  EXPECT_NE(r.out.find("density  fill+shade"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("density  shade"), std::string::npos) << r.out;
   // Each thread's share of the stream, timed inside the stream's wall time.
   const auto& shares = j["floors"]["thread_stream_ms"];
   ASSERT_EQ(shares.size(), size_t(j["threads"].get<int>()));

@@ -148,7 +148,20 @@ void expect_same(const PointCloud& cloud, GlRenderer& gl, const Camera& cam, con
 
   FilledImage flg;
   gl.read_filled(flg);
-  const FilledImage& flc = cpu.filled();
+  // The CPU's filled weight and color (without eye-dome lighting, its rows
+  // are shaded as they are filled and not kept): fill() on its inputs.
+  PointImage pc;
+  pc.depth = fc.point_depth;
+  pc.index = cpu.points().index;
+  OcclusionMask mc;
+  mc.code = fc.mask;
+  FillScratch scratch;
+  FilledImage flc;
+  fill(pc, mc, cpu.albedo(), o.fill, scratch, flc);
+  EXPECT_EQ(diff_float(flc.depth, fc.depth, "fill depth, again", 0), "");
+  if (!cpu.filled().weight.data.empty()) {
+    EXPECT_EQ(diff_float(flc.weight, cpu.filled().weight, "fill weight, again", 0), "");
+  }
   EXPECT_EQ(diff_float(flc.weight, flg.weight, "fill weight"), "");
   EXPECT_EQ(diff_float(fc.depth, flg.depth, "fill depth"), "");  // the CPU's, moved into the frame
   for (int c = 0; c < 3; ++c)

@@ -1269,6 +1269,79 @@ TEST(Fill, EveryPathGivesThePixelByPixelBits) {
   }
 }
 
+// Filled and shaded in one pass: shade()'s bytes from fill()'s output and
+// fill()'s depth, the filled weight and color not kept (their storage
+// released), on 1 and 2 threads, and on 2 with thread 0 slowed so that the
+// other takes its rows (each thread shades from a row of its own: one row
+// for both fails this); with eye-dome lighting, fill() and shade() as they
+// are.
+TEST(Fill, AndShadeInOnePassGiveFillThenShade) {
+  size_t partial = 0;  // pixels of weight strictly between 0 and 1 (the background mixed in)
+  for (int per : {2, 24})
+  for (const auto& [w, h] : std::vector<std::pair<int, int>>{{131, 97}, {256, 160}}) {
+    PointCloud c = random_cube(size_t(w) * size_t(h) / size_t(per), -1, 1, 5, true);
+    std::mt19937 rng(11);
+    for (size_t i = 0; i < c.size(); ++i) {
+      c.colors.push_back(pack_rgb(uint8_t(rng()), uint8_t(rng()), uint8_t(rng())));
+      c.intensity.push_back(float(rng() % 1000) / 999.0f);
+    }
+    const Camera cam = look_at({0.2, -2.2, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, w, h);
+    PointImage img;
+    project(c, cam, img);
+    DepthPyramid pyr;
+    build_depth_pyramid(img, cam, 4, pyr);
+    LevelMap lm;
+    level_map_fixed(img, 1, lm);
+    OcclusionMask mask;
+    estimate_occlusion(pyr, lm, kDefaultThreshold, mask);
+    for (AlbedoSource source : {AlbedoSource::Color, AlbedoSource::Intensity, AlbedoSource::Gray})
+      for (int levels : {FillOptions{}.levels, 2})
+      for (bool edl : {false, true})
+        for (int threads : {1, 2, -2}) {  // -2: two threads, thread 0 slowed
+          SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h) + ", 1/" + std::to_string(per) +
+                       " point a pixel, source " + std::to_string(int(source)) + ", levels " + std::to_string(levels) +
+                       (edl ? ", lighting, " : ", ") + std::to_string(std::abs(threads)) + " threads" +
+                       (threads < 0 ? ", thread 0 slowed" : ""));
+          PixelAlbedo albedo;
+          pixel_albedo(c, img, source, 0, 1, albedo);
+          FillOptions fo;
+          fo.levels = levels;
+          fo.background_sectors = levels == 2 ? 0 : fo.background_sectors;
+          ShadeOptions so;
+          so.edl = edl;
+          so.background = Rgb8{20, 200, 90};  // mixed into the partly filled pixels
+          FillScratch sa, sb;
+          FilledImage a;
+          Image<float> la, lb;
+          Image<Rgb8> want, got;
+          fill(img, mask, albedo, fo, sa, a);
+          shade(a, so, la, want);
+          FilledImage b;
+          b.weight.resize(w, h, 0.5f);  // storage that the one pass must release
+          b.color.resize(w, h, Vec3f{0.5f, 0.5f, 0.5f});
+          got.resize(w, h, Rgb8{1, 2, 3});
+          set_thread_count(std::abs(threads));
+          g_steal_test_delay_us = threads < 0 ? 200 : 0;
+          fill_and_shade(img, mask, albedo, fo, so, sb, lb, b, got);
+          g_steal_test_delay_us = 0;
+          set_thread_count(0);
+          ASSERT_EQ(got.width, w);
+          ASSERT_EQ(got.height, h);
+          EXPECT_EQ(got.data, want.data);
+          EXPECT_EQ(std::memcmp(a.depth.data.data(), b.depth.data.data(), a.depth.size() * sizeof(float)), 0);
+          EXPECT_EQ(sa.background.data, sb.background.data);
+          if (edl) {
+            EXPECT_EQ(a.weight.data, b.weight.data);
+          } else {
+            EXPECT_EQ(b.weight.data.capacity(), 0u);
+            EXPECT_EQ(b.color.data.capacity(), 0u);
+          }
+          for (float v : a.weight.data) partial += v > 0 && v < 1;
+        }
+  }
+  EXPECT_GT(partial, size_t(1000));
+}
+
 // ---- shade
 
 TEST(Shade, EdlDarkensTheFarSideOfAStepOnly) {
@@ -1692,6 +1765,45 @@ TEST(Renderer, FrameStateFitsIn64MiB) {
   const double mib = double(r.memory_bytes()) / (1 << 20);
   EXPECT_LE(mib, 64.0);
   EXPECT_GT(mib, 40.0);  // it counts the frame buffers at all
+}
+
+// Without eye-dome lighting the renderer shades each row as it fills it:
+// the stats say so, and the filled weight and color images (16 bytes a
+// pixel) are neither kept nor counted; with lighting, both stages as before.
+TEST(Renderer, ShadesInTheFillWithoutLighting) {
+  const Camera cam = axis_camera(96, 64, 64);
+  Planes pl = plane_behind_plane(cam, 3);
+  std::mt19937 rng(5);
+  for (size_t i = 0; i < pl.cloud.size(); ++i) pl.cloud.colors.push_back(uint32_t(rng()) & 0xffffffu);
+  Renderer r(pl.cloud);
+  RenderOptions lit;
+  lit.shade = ShadeMode::Edl;
+  r.render(cam, lit);
+  EXPECT_FALSE(r.stats().shaded_in_fill);
+  EXPECT_EQ(r.filled().weight.size(), size_t(96 * 64));
+  EXPECT_EQ(r.filled().color.size(), size_t(96 * 64));
+  const size_t with_images = r.memory_bytes();
+  const Frame plain = r.render(cam, RenderOptions{});  // colors: no lighting
+  EXPECT_TRUE(r.stats().shaded_in_fill);
+  EXPECT_EQ(r.stats().ms_shade, 0.0);
+  EXPECT_GT(r.stats().ms_fill, 0.0);
+  EXPECT_TRUE(r.filled().weight.data.empty());
+  EXPECT_TRUE(r.filled().color.data.empty());
+  // (less the row of each thread, 16 bytes a pixel too: at most 8 here)
+  EXPECT_LE(r.memory_bytes() + size_t(96 * (64 - 8) * 16), with_images);
+  // The frame is fill() then shade() on the renderer's own inputs.
+  PointImage p;
+  p.depth = plain.point_depth;
+  p.index = r.points().index;
+  OcclusionMask m;
+  m.code = plain.mask;
+  FillScratch scratch;
+  FilledImage f;
+  fill(p, m, r.albedo(), RenderOptions{}.fill, scratch, f);
+  Image<Rgb8> color;
+  shade(f, ShadeOptions{}, color);
+  EXPECT_EQ(color.data, plain.color.data);
+  EXPECT_EQ(f.depth.data, plain.depth.data);
 }
 
 // ---- point order and batches

@@ -71,6 +71,9 @@ struct RenderStats {
   // milliseconds per stage
   double ms_project = 0, ms_pyramid = 0, ms_levels = 0, ms_occlusion = 0, ms_fill = 0,
          ms_shade = 0, ms_total = 0;
+  // The CPU without eye-dome lighting shades each row as it fills it
+  // (fill_and_shade): ms_fill is both stages then, and ms_shade 0.
+  bool shaded_in_fill = false;
 };
 
 struct Frame {
@@ -152,12 +155,16 @@ class Renderer final : public FrameRenderer {
   // Intermediate results of the last render, for tests and debugging. The
   // point depth, the mask codes and the filled depth are moved into the
   // frame (points().depth, occlusion().code and filled().depth are empty
-  // after a render: read frame.point_depth, frame.mask, frame.depth).
+  // after a render: read frame.point_depth, frame.mask, frame.depth). The
+  // filled weight and color are kept only with eye-dome lighting (without
+  // it each row is shaded as it is filled: fill_and_shade); fill() on the
+  // point image, the mask and albedo() gives them.
   const PointImage& points() const { return points_; }
   const DepthPyramid& pyramid() const { return pyramid_; }
   const LevelMap& levels() const { return levels_; }
   const DensityGrid& density_grid() const { return grid_; }
   const OcclusionMask& occlusion() const { return mask_; }
+  const PixelAlbedo& albedo() const { return albedo_; }
   const FilledImage& filled() const { return filled_; }
 
  private:

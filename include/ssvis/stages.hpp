@@ -8,10 +8,12 @@
 //   fill      PointImage + OcclusionMask -> FilledImage
 //   shade     FilledImage                -> Image<Rgb8>
 //
-// Renderer (render.hpp) calls them in that order. Outputs are passed by
-// reference and reuse their storage across frames: no stage allocates once
-// the image size is stable. Every stage gives the same result for any number
-// of threads.
+// Renderer (render.hpp) calls them in that order; without eye-dome
+// lighting it runs fill and shade as one pass over the rows
+// (fill_and_shade), which keeps the filled color and weight a row at a
+// time. Outputs are passed by reference and reuse their storage across
+// frames: no stage allocates once the image size is stable. Every stage
+// gives the same result for any number of threads.
 #pragma once
 #include <array>
 #include <bit>
@@ -303,6 +305,9 @@ struct FillScratch {
   std::vector<Image<uint8_t>> occupied;           // any projected point, per level from 1 (0: the mask)
   std::vector<Image<uint8_t>> neighbours;         // per level: bit d = neighbour d occupied
   Image<uint8_t> background;                      // 1 where an empty pixel is background
+  // fill_and_shade's rows of the filled weight and color, one per thread.
+  Image<float> rows_weight;
+  Image<Vec3f> rows_color;
 };
 
 // `albedo` holds the 0..1 RGB color of each pixel's point (see
@@ -373,5 +378,16 @@ void shade(const FilledImage& filled, const ShadeOptions& options, Image<float>&
            Image<Rgb8>& out);
 // The same with a scratch of its own (allocates).
 void shade(const FilledImage& filled, const ShadeOptions& options, Image<Rgb8>& out);
+
+// Stages 5 and 6 in one pass over the rows where the shading needs no
+// neighbours (shading.edl false): each row is filled into a row of the
+// thread's own (scratch.rows_*), then shaded, so the filled weight and
+// color (16 bytes a pixel) are never written out and read back. `color`
+// gets the bytes shade() writes from fill()'s output, out.depth is
+// fill()'s, and out.weight and out.color are left empty (their storage
+// released). With eye-dome lighting, fill() then shade().
+void fill_and_shade(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
+                    const FillOptions& fill_options, const ShadeOptions& shading, FillScratch& scratch,
+                    Image<float>& log_depth, FilledImage& out, Image<Rgb8>& color);
 
 }  // namespace ssvis

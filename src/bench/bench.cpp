@@ -159,9 +159,11 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
     // Frames are drawn, not read back: what a viewer pays per frame.
     renderer->draw(path[0], ro);  // warm up
     std::vector<double> tot, pr, py, lv, oc, fi, sh;
+    bool shaded_in_fill = true;
     for (int i = 0; i < o.frames; ++i) {
       renderer->draw(path[size_t(i)], ro);
       const RenderStats& s = renderer->stats();
+      shaded_in_fill &= s.shaded_in_fill;
       tot.push_back(s.ms_total), pr.push_back(s.ms_project), py.push_back(s.ms_pyramid);
       lv.push_back(s.ms_levels), oc.push_back(s.ms_occlusion), fi.push_back(s.ms_fill), sh.push_back(s.ms_shade);
     }
@@ -169,6 +171,7 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
     b.method = m;
     b.total = spread(tot), b.project = spread(pr), b.pyramid = spread(py), b.levels = spread(lv);
     b.occlusion = spread(oc), b.fill = spread(fi), b.shade = spread(sh);
+    b.shaded_in_fill = shaded_in_fill && o.frames > 0;
     b.fps = 1000.0 / b.total.median;
     b.points_per_s = double(cloud.size()) / (b.total.median / 1000.0);
     r.methods.push_back(b);

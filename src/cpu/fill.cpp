@@ -10,8 +10,9 @@
 #endif
 
 #include "ssvis/stages.hpp"
-#include "steal.hpp"
 #include "lanes.hpp"
+#include "shade_row.hpp"
+#include "steal.hpp"
 
 namespace ssvis {
 
@@ -96,10 +97,8 @@ struct Level0 {
   const float* pw;               // level 1's weights
   const float* pv;               // level 1's values, r g b z per texel
   int pw_width, pw_height;
-  float* weight;
   float* depth_out;
-  float* color;                  // r g b per pixel
-  uint8_t* background;
+  uint8_t* background;           // (the weight and the color: rows passed with each row)
 };
 
 #endif  // __AVX2__
@@ -112,9 +111,13 @@ struct Level0 {
 // (albedo, depth), any other weight 0, so the first pull reads the point
 // image directly and the last push writes the output. `albedo(i)` gives
 // pixel i's albedo.
+// With `shading` (no eye-dome lighting), each row's weight and color go
+// into a row of this thread's in s.rows_*, which is then shaded into
+// `shaded`; out.weight and out.color are left empty.
 template <class Albedo>
 void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albedo, [[maybe_unused]] const WideAlbedo& wide,
-               const FillOptions& options, FillScratch& s, FilledImage& out) {
+               const FillOptions& options, FillScratch& s, FilledImage& out, const ShadeOptions* shading = nullptr,
+               Image<Rgb8>* shaded = nullptr) {
   const int W = points.depth.width, H = points.depth.height;
   // Levels: 0 is the image; stop at 1x1 or at options.levels.
   int levels = 1;
@@ -378,35 +381,42 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   // push from level 1 (w0 = 0: v = (up(v) / sb) / total, total = up(w)),
   // unless the background test says background. Written as the output.
   out.depth.reshape(W, H);
-  out.weight.reshape(W, H);
-  out.color.reshape(W, H);
+  const bool rows_only = shading != nullptr;
+  if (rows_only) {
+    // Their storage too: the frame state without them is 16 bytes a pixel smaller.
+    out.weight = Image<float>{};
+    out.color = Image<Vec3f>{};
+    shaded->reshape(W, H);
+  } else {
+    out.weight.reshape(W, H);
+    out.color.reshape(W, H);
+  }
   const bool has_parent = levels > 1;
   const Image<float>* pw1 = has_parent ? &s.w[1] : nullptr;
   const Image<V4>* pv1 = has_parent ? &s.v[1] : nullptr;
   // Raw pointers: the byte stores below may alias any memory, so through
   // the images the compiler would reload each buffer's address per pixel.
-  float* const ow = out.weight.data.data();
   float* const od = out.depth.data.data();
-  Vec3f* const oc = out.color.data.data();
   uint8_t* const obg = s.background.data.data();
   // One pixel, anywhere (fy: the row's border bits for the background
-  // test; n1: its row of level 1's closed sectors).
+  // test; n1: its row of level 1's closed sectors; ow, oc: its row of the
+  // weight and the color, from column 0).
   // Captured by value (decide by a pointer), and the pixel-by-pixel loop
   // below calls a copy that nothing else sees: by reference, every byte
   // store made the compiler reload the captured values (4.5 against 3.1 ms).
   const uint8_t(*const decided)[256] = decide;
-  auto pixel = [=](int x, int y, int fy, const uint8_t* n1) __attribute__((always_inline)) {
+  auto pixel = [=](int x, int y, int fy, const uint8_t* n1, float* ow, Vec3f* oc) __attribute__((always_inline)) {
     const size_t i = size_t(y) * size_t(W) + size_t(x);
     if (code[i] == kMaskKept) {
-      ow[i] = 1.0f;
+      ow[x] = 1.0f;
       od[i] = depth[i];
-      oc[i] = albedo(i);
+      oc[x] = albedo(i);
       obg[i] = 0;
       return;
     }
-    ow[i] = 0.0f;
+    ow[x] = 0.0f;
     od[i] = 0.0f;
-    oc[i] = Vec3f{};
+    oc[x] = Vec3f{};
     // The background test, for a pixel with no point at all.
     uint8_t background = 0;
     if (test_background && code[i] == kMaskEmpty) {
@@ -452,9 +462,9 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
         r[ch] = a / swb;  // (a / sb) / total with sb = 1, total = swb
       }
 #endif
-      ow[i] = std::min(1.0f, swb);
+      ow[x] = std::min(1.0f, swb);
       od[i] = r[3];
-      oc[i] = Vec3f{r[0], r[1], r[2]};
+      oc[x] = Vec3f{r[0], r[1], r[2]};
       return;
     }
     const Up u = gather_parents(pw, pv, x, y);
@@ -462,9 +472,9 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     const V4& acc = u.acc;
     const float total = swb / sb;  // 0 + (1 - 0) x up(w)
     if (!(swb > 0) || !(total > 0)) return;
-    ow[i] = std::min(1.0f, total);
+    ow[x] = std::min(1.0f, total);
     od[i] = acc[3] / sb / total;
-    oc[i] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
+    oc[x] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
   };
 #if defined(__AVX2__)
   Level0 l0{};  // for fill_row
@@ -484,36 +494,47 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     l0.pv = pv1->data.data()->data();
     l0.pw_width = pw1->width;
     l0.pw_height = pw1->height;
-    l0.weight = ow;
     l0.depth_out = od;
-    l0.color = &oc->x;
     l0.background = obg;
   }
 #endif
   {
     StealSegments steal(H, kStealRows);
+    if (rows_only) {
+      s.rows_weight.reshape(W, steal.threads());
+      s.rows_color.reshape(W, steal.threads());
+    }
 #pragma omp parallel num_threads(steal.threads())
-    for (StealRange r(steal); r.next();)
-      for (int y = int(r.begin); y < int(r.end); ++y) {
-        const int ty = y >> top;
-        const int fy = (ty == 0 ? 4 : 0) | (ty == top_h - 1 ? 8 : 0);
-        const uint8_t* n1 = nb1 ? nb1 + size_t(y >> 1) * size_t(nb1_width) : nullptr;
+    {
+      // This thread's rows of the weight and the color, when only rows are kept.
+      const int tid = omp_get_thread_num();
+      float* const row_w = rows_only ? &s.rows_weight.at(0, tid) : nullptr;
+      Vec3f* const row_c = rows_only ? &s.rows_color.at(0, tid) : nullptr;
+      for (StealRange r(steal); r.next();)
+        for (int y = int(r.begin); y < int(r.end); ++y) {
+          const int ty = y >> top;
+          const int fy = (ty == 0 ? 4 : 0) | (ty == top_h - 1 ? 8 : 0);
+          const uint8_t* n1 = nb1 ? nb1 + size_t(y >> 1) * size_t(nb1_width) : nullptr;
+          float* const ow = rows_only ? row_w : &out.weight.at(0, y);
+          Vec3f* const oc = rows_only ? row_c : &out.color.at(0, y);
 #if defined(__AVX2__)
-        if (use_lanes) {
-          auto one = [&](int x, int yy) __attribute__((always_inline)) { pixel(x, yy, fy, n1); };
+          if (use_lanes) {
+            auto one = [&](int x, int yy) __attribute__((always_inline)) { pixel(x, yy, fy, n1, ow, oc); };
 #if SSVIS_WIDE
-          if (lanes16) {
-            at16::fill_row(l0, y, fy, one);
-            continue;
+            if (lanes16)
+              at16::fill_row(l0, y, fy, ow, &oc->x, one);
+            else
+#endif
+              at8::fill_row(l0, y, fy, ow, &oc->x, one);
+          } else
+#endif
+          {
+            auto one_pixel = pixel;
+            for (int x = 0; x < W; ++x) one_pixel(x, y, fy, n1, ow, oc);
           }
-#endif
-          at8::fill_row(l0, y, fy, one);
-          continue;
+          if (rows_only) shade_plain_row(ow, oc, *shading, W, &shaded->at(0, y));
         }
-#endif
-        auto one_pixel = pixel;
-        for (int x = 0; x < W; ++x) one_pixel(x, y, fy, n1);
-      }
+    }
   }
 }
 
@@ -524,8 +545,13 @@ void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f
   fill_impl(points, mask, [&](size_t i) { return albedo.data[i]; }, WideAlbedo{}, options, scratch, out);
 }
 
-void fill(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
-          const FillOptions& options, FillScratch& scratch, FilledImage& out) {
+namespace {
+
+// The fill from albedo words, shading each row as it is filled when
+// `shading` is given.
+void fill_words(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
+                const FillOptions& options, FillScratch& scratch, FilledImage& out, const ShadeOptions* shading,
+                Image<Rgb8>* shaded) {
   const uint32_t* word = albedo.word.data.data();
   switch (albedo.source) {
     case AlbedoSource::Color: {
@@ -541,18 +567,36 @@ void fill(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo
             const uint32_t c = word[i];
             return Vec3f{unit[red(c)], unit[green(c)], unit[blue(c)]};
           },
-          WideAlbedo{WideAlbedo::Color, word}, options, scratch, out);
+          WideAlbedo{WideAlbedo::Color, word}, options, scratch, out, shading, shaded);
       break;
     }
     case AlbedoSource::Intensity:
       fill_impl(points, mask, [&](size_t i) { return decode_gray(word[i]); },
-                WideAlbedo{WideAlbedo::Intensity, word}, options, scratch, out);
+                WideAlbedo{WideAlbedo::Intensity, word}, options, scratch, out, shading, shaded);
       break;
     case AlbedoSource::Gray:
       fill_impl(points, mask, [](size_t) { return Vec3f{0.8f, 0.8f, 0.8f}; },
-                WideAlbedo{WideAlbedo::Gray, nullptr}, options, scratch, out);
+                WideAlbedo{WideAlbedo::Gray, nullptr}, options, scratch, out, shading, shaded);
       break;
   }
+}
+
+}  // namespace
+
+void fill(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
+          const FillOptions& options, FillScratch& scratch, FilledImage& out) {
+  fill_words(points, mask, albedo, options, scratch, out, nullptr, nullptr);
+}
+
+void fill_and_shade(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
+                    const FillOptions& fill_options, const ShadeOptions& shading, FillScratch& scratch,
+                    Image<float>& log_depth, FilledImage& out, Image<Rgb8>& color) {
+  if (shading.edl) {  // the lighting reads the filled depths around each pixel: a pass of its own
+    fill(points, mask, albedo, fill_options, scratch, out);
+    shade(out, shading, log_depth, color);
+    return;
+  }
+  fill_words(points, mask, albedo, fill_options, scratch, out, &shading, &color);
 }
 
 }  // namespace ssvis

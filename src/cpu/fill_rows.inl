@@ -174,7 +174,7 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
 // are not all away from the borders (four parents inside level 1; the
 // background test's cells not on its top level's first or last row or
 // column): those go pixel by pixel.
-[[gnu::always_inline]] inline bool fill_group(const Level0& c, int x0, int y, int fy) {
+[[gnu::always_inline]] inline bool fill_group(const Level0& c, int x0, int y, int fy, float* weight, float* color) {
   using F = S::F;
   using I = S::I;
   using M = S::M;
@@ -233,11 +233,11 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   if (!S::bits(kept) && !S::bits(pushed)) {
     // Nothing kept and nothing pushed (background, or no parent with
     // weight): the zeros the selects below would give.
-    S::store(c.weight + i0, n, zero);
+    S::store(weight + x0, n, zero);
     S::store(c.depth_out + i0, n, zero);
     S::store_u8(c.background + i0, n, background, background, 1, 0);
     const F none[3] = {zero, zero, zero};
-    S::store3(c.color + 3 * i0, n, none);
+    S::store3(color + 3 * size_t(x0), n, none);
     return true;
   }
   auto channel = [&](const F v[3], I col, int ch) { return S::pick3n(v, S::addi(S::slli(col, 2), S::set1i(ch))); };
@@ -259,12 +259,12 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   F albedo[3];
   decode_albedo(c.albedo.kind, c.albedo.word ? S::load(c.albedo.word + i0, n) : S::set1i(0), albedo);
 
-  S::store(c.weight + i0, n, S::select(kept, one, S::select(pushed, S::min(swb, one), zero)));
+  S::store(weight + x0, n, S::select(kept, one, S::select(pushed, S::min(swb, one), zero)));
   S::store(c.depth_out + i0, n, S::select(kept, z, r[3]));
   S::store_u8(c.background + i0, n, background, background, 1, 0);
   F rgb[3];
   for (int ch = 0; ch < 3; ++ch) rgb[ch] = S::select(kept, albedo[ch], r[ch]);
-  S::store3(c.color + 3 * i0, n, rgb);
+  S::store3(color + 3 * size_t(x0), n, rgb);
   return true;
 }
 
@@ -272,8 +272,8 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
 // for the others. A row a call: called once per group from the AVX2 code,
 // the 16-lane code ran slower (see albedo_words).
 template <class Pixel>
-void fill_row(const Level0& c, int y, int fy, Pixel& pixel) {
+void fill_row(const Level0& c, int y, int fy, float* weight, float* color, Pixel& pixel) {
   for (int x0 = 0; x0 < c.W; x0 += S::n)
-    if (!fill_group(c, x0, y, fy))
+    if (!fill_group(c, x0, y, fy, weight, color))
       for (int x = x0; x < std::min(c.W, x0 + S::n); ++x) pixel(x, y);
 }

@@ -10,8 +10,9 @@
 #include <cstdint>
 
 #include "ssvis/stages.hpp"
-#include "steal.hpp"
 #include "lanes.hpp"
+#include "shade_row.hpp"
+#include "steal.hpp"
 
 namespace ssvis {
 
@@ -134,12 +135,40 @@ namespace {
 
 uint8_t to8(float v) { return uint8_t(std::clamp(v * 255.0f + 0.5f, 0.0f, 255.0f)); }
 
+// The background's channels as 0..1.
+struct Background {
+  float c[3];
+  explicit Background(Rgb8 b) : c{b.r / 255.0f, b.g / 255.0f, b.b / 255.0f} {}
+};
+
+// A filled pixel's color: the background mixed with albedo x k by weight w.
+Rgb8 mix(const float bg[3], float w, Vec3f a, float k) {
+  return Rgb8{to8(bg[0] * (1 - w) + a.x * k * w), to8(bg[1] * (1 - w) + a.y * k * w),
+              to8(bg[2] * (1 - w) + a.z * k * w)};
+}
+
 }  // namespace
+
+void shade_plain_row(const float* weight, const Vec3f* color, const ShadeOptions& o, int W, Rgb8* out) {
+  const Background bg(o.background);
+#if SSVIS_WIDE
+  if (wide_simd()) {
+    at16::shade_row(weight, color, bg.c, o.background, W, out);
+    return;
+  }
+#endif
+#if defined(__AVX2__)
+  at8::shade_row(weight, color, bg.c, o.background, W, out);
+#else
+  for (int x = 0; x < W; ++x) out[x] = weight[x] > 0 ? mix(bg.c, weight[x], color[x], 1.0f) : o.background;
+#endif
+}
 
 void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth, Image<Rgb8>& out) {
   const int W = f.depth.width, H = f.depth.height;
   out.reshape(W, H);
-  const float bg[3] = {o.background.r / 255.0f, o.background.g / 255.0f, o.background.b / 255.0f};
+  const Background background_c(o.background);
+  const float* const bg = background_c.c;
   const int r = std::max(1, o.edl_radius);
   const int dx[8] = {-r, 0, r, r, r, 0, -r, -r};
   const int dy[8] = {-r, -r, -r, 0, r, r, r, 0};
@@ -211,23 +240,17 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
         const Vec3f* color = &f.color.at(0, y);
         Rgb8* shaded = &out.at(0, y);
         const Rgb8 background = o.background;
+        if (!o.edl) {
+          shade_plain_row(weight, color, o, W, shaded);
+          continue;
+        }
 #if SSVIS_WIDE
-        if (wide) {
-          if (!o.edl) {
-            at16::shade_row(weight, color, bg, background, W, shaded);
-            continue;
-          }
+        if (wide)
           at16::shade_row_edl(weight, color, lrow, r, rate, bg, background, xa, xb, shaded);
-        } else
+        else
 #endif
 #if defined(__AVX2__)
-        {
-          if (!o.edl) {
-            at8::shade_row(weight, color, bg, background, W, shaded);
-            continue;
-          }
           at8::shade_row_edl(weight, color, lrow, r, rate, bg, background, xa, xb, shaded);
-        }
 #endif
         for (int x = 0; x < W; ++x) {
           if (x == xa) x = xb;  // done above
@@ -237,22 +260,16 @@ void shade(const FilledImage& f, const ShadeOptions& o, Image<float>& log_depth,
             shaded[x] = background;
             continue;
           }
-          float k = 1.0f;
-          if (o.edl) {
-            const float lz = lrow[1][x];
-            float sum = 0;
-            for (int s = 0; s < 8; ++s) {
-              const int xx = x + dx[s], yy = y + dy[s];
-              if (xx < 0 || yy < 0 || xx >= W || yy >= H) continue;
-              // Unfilled neighbours (NaN) are far: no shadow.
-              const float d = lz - lrow[kEdlRow[s]][xx];
-              sum += d > 0 ? d : 0.0f;
-            }
-            k = edl_shadow(sum, strength);
+          const float lz = lrow[1][x];
+          float sum = 0;
+          for (int s = 0; s < 8; ++s) {
+            const int xx = x + dx[s], yy = y + dy[s];
+            if (xx < 0 || yy < 0 || xx >= W || yy >= H) continue;
+            // Unfilled neighbours (NaN) are far: no shadow.
+            const float d = lz - lrow[kEdlRow[s]][xx];
+            sum += d > 0 ? d : 0.0f;
           }
-          const Vec3f a = color[x];
-          shaded[x] = Rgb8{to8(bg[0] * (1 - w) + a.x * k * w), to8(bg[1] * (1 - w) + a.y * k * w),
-                              to8(bg[2] * (1 - w) + a.z * k * w)};
+          shaded[x] = mix(bg, w, color[x], edl_shadow(sum, strength));
         }
       }
     }
