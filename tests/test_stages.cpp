@@ -1791,15 +1791,23 @@ TEST(Renderer, ShadesInTheFillWithoutLighting) {
   EXPECT_TRUE(r.filled().color.data.empty());
   // (less the row of each thread, 16 bytes a pixel too: at most 8 here)
   EXPECT_LE(r.memory_bytes() + size_t(96 * (64 - 8) * 16), with_images);
-  // The frame is fill() then shade() on the renderer's own inputs.
+  // The frame is fill() then shade() on the renderer's point image and mask.
   PointImage p;
   p.depth = plain.point_depth;
   p.index = r.points().index;
   OcclusionMask m;
   m.code = plain.mask;
+  PixelAlbedo words;
+  pixel_albedo(pl.cloud, p, AlbedoSource::Color, 0, 1, words);
+  ASSERT_EQ(r.albedo().word.size(), p.index.size());
+  for (size_t i = 0; i < p.index.size(); ++i) {  // (words without a point are unspecified)
+    if (p.index.data[i] != kNoPoint) {
+      ASSERT_EQ(words.word.data[i], r.albedo().word.data[i]) << i;
+    }
+  }
   FillScratch scratch;
   FilledImage f;
-  fill(p, m, r.albedo(), RenderOptions{}.fill, scratch, f);
+  fill(p, m, words, RenderOptions{}.fill, scratch, f);
   Image<Rgb8> color;
   shade(f, ShadeOptions{}, color);
   EXPECT_EQ(color.data, plain.color.data);
