@@ -314,6 +314,7 @@ int run_demo(const DemoArgs& a) {
     for (Method m : methods) {
       RenderOptions o;
       o.method = m;
+      o.winners = true;  // scored point by point below
       const Frame& f = renderer->render(cam, o);
       const RenderStats& st = renderer->stats();
       const std::string base = a.out + "/" + view + "_" + method_name(m);

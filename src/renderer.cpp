@@ -77,6 +77,10 @@ Backend parse_backend(const std::string& s) {
   fail_usage("unknown backend '" + s + "' (expected cpu or gl)");
 }
 
+Payload frame_payload(const RenderOptions& o, AlbedoSource source) {
+  return !o.winners && source == AlbedoSource::Color ? Payload::Color : Payload::Index;
+}
+
 ShadingChoice choose_shading(const PointCloud& cloud, ShadeMode mode) {
   ShadingChoice c;
   c.source = cloud.has_color()       ? AlbedoSource::Color
@@ -180,6 +184,13 @@ size_t Renderer::memory_bytes() const {
          bytes(frame_.color) + bytes(frame_.depth) + bytes(frame_.point_depth) + bytes(frame_.mask);
 }
 
+void Renderer::read_winners(Image<uint32_t>& out) const {
+  if (points_.payload != Payload::Index)
+    fail_usage("read_winners: the last frame kept its points' colors, not its winners; "
+               "render with RenderOptions::winners");
+  out = points_.index;
+}
+
 std::string Renderer::describe() const {
   const int t = thread_count();
   return "cpu, " + std::to_string(t) + (t == 1 ? " thread" : " threads") +
@@ -206,7 +217,10 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
 
   // 1. Project: one pixel per point, nearest wins.
   Timer t;
-  project(cloud_, camera, points_, &st.project, &batches_);
+  // The keys carry the winners' colors where those are the albedo, unless
+  // the winners themselves are asked for.
+  const Payload payload = frame_payload(o, source);
+  project(cloud_, camera, points_, &st.project, &batches_, payload);
   st.ms_project = t.ms();
 
   if (o.method == Method::None) {
@@ -254,10 +268,19 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   // 5. Fill: pull-push of depth and albedo from the kept points.
   // 6. Shade: without eye-dome lighting, each row as soon as it is filled.
   t = Timer();
-  pixel_albedo(cloud_, points_, source, intensity_min_, intensity_max_, albedo_);
+  // With colors in the keys, the point image's words are the albedo: lent
+  // to the fill, not copied.
+  const bool lent = payload == Payload::Color;
+  if (lent) {
+    albedo_.source = AlbedoSource::Color;
+    std::swap(albedo_.word, points_.index);
+  } else {
+    pixel_albedo(cloud_, points_, source, intensity_min_, intensity_max_, albedo_);
+  }
   ShadeOptions so = o.shading;
   so.edl = edl;
   fill_and_shade(points_, mask_, albedo_, o.fill, so, fill_scratch_, log_depth_, filled_, frame_.color);
+  if (lent) std::swap(albedo_.word, points_.index);
   st.ms_fill = t.ms();
   st.shaded_in_fill = !edl;
 

@@ -101,9 +101,35 @@ int color_error(const Image<Rgb8>& a, const Image<Rgb8>& b, std::string* where) 
 void expect_same(const PointCloud& cloud, GlRenderer& gl, const Camera& cam, const RenderOptions& o,
                  int color_tol = 0) {
   SCOPED_TRACE(std::string("method ") + method_name(o.method));
+  {
+    // With the keys carrying the winners' colors (the default where the
+    // albedo is the colors): the same frames and the same colors at the
+    // pixels on both backends, neither keeping the winners.
+    Renderer carried(cloud);
+    RenderOptions oc = o;
+    oc.winners = false;
+    const Frame& f = carried.render(cam, oc);
+    const Frame g = gl.render(cam, oc);
+    PointImage pc, pg;
+    gl.read_points(pg);
+    EXPECT_EQ(carried.points().payload, pg.payload);
+    EXPECT_EQ(diff_exact(carried.points().index, pg.index, "winner index or color"), "");
+    EXPECT_EQ(diff_exact(f.mask, g.mask, "frame mask, carried"), "");
+    EXPECT_EQ(diff_float(f.depth, g.depth, "frame depth, carried"), "");
+    std::string where;
+    EXPECT_LE(color_error(f.color, g.color, &where), color_tol) << "carried: largest color error at " << where;
+    Image<uint32_t> w;
+    if (carried.points().payload == Payload::Color) {
+      EXPECT_THROW(carried.read_winners(w), Error);
+      EXPECT_THROW(gl.read_winners(w), Error);
+    }
+  }
+  // Stage by stage with the winners kept (their indices in the keys).
   Renderer cpu(cloud);
-  const Frame& fc = cpu.render(cam, o);
-  const Frame fg = gl.render(cam, o);  // a copy: read_* below do not touch it
+  RenderOptions ow = o;
+  ow.winners = true;
+  const Frame& fc = cpu.render(cam, ow);
+  const Frame fg = gl.render(cam, ow);  // a copy: read_* below do not touch it
 
   PointImage pg;
   gl.read_points(pg);
@@ -157,7 +183,7 @@ void expect_same(const PointCloud& cloud, GlRenderer& gl, const Camera& cam, con
   mc.code = fc.mask;
   FillScratch scratch;
   FilledImage flc;
-  fill(pc, mc, cpu.albedo(), o.fill, scratch, flc);
+  fill(pc, mc, cpu.albedo(), ow.fill, scratch, flc);
   EXPECT_EQ(diff_float(flc.depth, fc.depth, "fill depth, again", 0), "");
   if (!cpu.filled().weight.data.empty()) {
     EXPECT_EQ(diff_float(flc.weight, cpu.filled().weight, "fill weight, again", 0), "");
@@ -210,25 +236,41 @@ TEST(Gl, TwoPlanesHaveTheKnownWinners) {
   const size_t front0 = cloud.size();
   test::add_plane(cloud, cam, 1.0, 1, 6, 6, 10, 10, pack_rgb(255, 0, 0));
   const size_t tie = cloud.size();
-  test::add_plane(cloud, cam, 1.0, 1, 6, 6, 7, 7, pack_rgb(0, 255, 0));  // same as pixel (6, 6)
+  // At the same depth as pixel (6, 6)'s red point, with a lower color word
+  // (1 against 255) and a higher index: the two rules differ there.
+  test::add_plane(cloud, cam, 1.0, 1, 6, 6, 7, 7, pack_rgb(1, 0, 0));
   auto gl = make_gl(cloud);
   ASSERT_TRUE(gl);
   RenderOptions o;
   o.method = Method::None;
-  const Frame& f = gl->render(cam, o);
-  PointImage p;
-  gl->read_points(p);
-  for (int y = 0; y < 16; ++y)
-    for (int x = 0; x < 16; ++x) {
-      const bool front = x >= 6 && x < 10 && y >= 6 && y < 10;
-      const uint32_t want = front ? uint32_t(front0 + size_t(y - 6) * 4 + size_t(x - 6))
-                                  : uint32_t(y * 16 + x);
-      ASSERT_EQ(p.index.at(x, y), want) << "pixel " << x << ", " << y;
-      ASSERT_EQ(p.depth.at(x, y), front ? 1.0f : 3.0f);
+  for (bool winners : {true, false}) {
+    SCOPED_TRACE(winners ? "winners kept" : "colors carried");
+    o.winners = winners;
+    const Frame& f = gl->render(cam, o);
+    PointImage p;
+    gl->read_points(p);
+    EXPECT_EQ(p.payload, winners ? Payload::Index : Payload::Color);
+    for (int y = 0; y < 16; ++y)
+      for (int x = 0; x < 16; ++x) {
+        const bool front = x >= 6 && x < 10 && y >= 6 && y < 10;
+        uint32_t want = front ? uint32_t(front0 + size_t(y - 6) * 4 + size_t(x - 6)) : uint32_t(y * 16 + x);
+        if (!winners) want = x == 6 && y == 6 ? pack_rgb(1, 0, 0) : cloud.colors[want];
+        ASSERT_EQ(p.index.at(x, y), want) << "pixel " << x << ", " << y;
+        ASSERT_EQ(p.depth.at(x, y), front ? 1.0f : 3.0f);
+      }
+    if (winners) {
+      EXPECT_NE(p.index.at(6, 6), uint32_t(tie));  // the tie goes to the lower index
     }
-  EXPECT_NE(p.index.at(6, 6), uint32_t(tie));  // the tie goes to the lower index
-  EXPECT_EQ(f.color.at(6, 6), (Rgb8{255, 0, 0}));
-  EXPECT_EQ(f.color.at(0, 0), (Rgb8{0, 0, 255}));
+    EXPECT_EQ(f.color.at(6, 6), winners ? (Rgb8{255, 0, 0}) : (Rgb8{1, 0, 0}));  // or to the lower color
+    EXPECT_EQ(f.color.at(7, 6), (Rgb8{255, 0, 0}));
+    EXPECT_EQ(f.color.at(0, 0), (Rgb8{0, 0, 255}));
+    // The CPU backend alike.
+    Renderer cpu(cloud);
+    const Frame& fc = cpu.render(cam, o);
+    EXPECT_EQ(fc.color.data, f.color.data);
+    EXPECT_EQ(cpu.points().index.data, p.index.data);
+  }
+  o.winners = false;
   EXPECT_EQ(gl->stats().project.pixels, 256u);
   EXPECT_EQ(gl->stats().project.culled, 0u);
   // The back plane behind the square is what occlusion removes; the CPU agrees.

@@ -105,6 +105,7 @@ TEST(Scene, RulesRemoveMostSeeThroughPoints) {
     for (Method m : {Method::None, Method::Fixed, Method::Depth, Method::Density}) {
       RenderOptions o;
       o.method = m;
+      o.winners = true;  // scored point by point
       const Frame& f = r.render(cam, o);
       size_t occluded = 0, see_through = 0, visible = 0, wrong = 0;
       const auto& idx = r.points().index.data;

@@ -400,6 +400,73 @@ TEST(Project, WidePathGivesTheSameKeys) {
   set_thread_count(0);
 }
 
+// With Payload::Color the keys carry each point's color (its low 24 bits):
+// a pixel holds its nearest point's color and, among points at exactly the
+// same depth, the lowest color word, where Payload::Index holds the lowest
+// index; the depths are the same. Every path: per point and 16 lanes, with
+// and without batches (finer runs, units tested or not), 1 and 2 threads.
+TEST(Project, ColorPayloadCarriesTheNearestColor) {
+  const Camera cam = axis_camera(64, 48, 50);
+  PointCloud c;
+  std::vector<int> pixel;  // each point's pixel, as add_plane lays them out
+  auto plane = [&](double depth, int x0, int y0, int x1, int y1) {
+    add_plane(c, cam, depth, 1, x0, y0, x1, y1);
+    for (int y = y0; y < y1; ++y)
+      for (int x = x0; x < x1; ++x) pixel.push_back(y * 64 + x);
+  };
+  for (int layer = 0; layer < 4; ++layer) plane(3.0, 0, 0, 64, 48);  // ties at every pixel
+  plane(2.0, 10, 8, 30, 20);                                        // nearer, over part
+  plane(5.0, 0, 0, 64, 48);                                         // farther
+  std::mt19937 rng(21);
+  for (uint32_t& col : c.colors) col = uint32_t(rng());  // the top byte too: the keys leave it out
+  const std::vector<uint32_t> order = sort_morton(c);
+  std::vector<int> pix(order.size());
+  for (size_t i = 0; i < order.size(); ++i) pix[i] = pixel[order[i]];
+  // The rules written out.
+  std::vector<float> zmin(64 * 48, INFINITY);
+  for (size_t i = 0; i < c.size(); ++i) zmin[size_t(pix[i])] = std::min(zmin[size_t(pix[i])], c.positions[i].z);
+  std::vector<uint32_t> lowest_index(64 * 48, kNoPoint), lowest_color(64 * 48, kNoPoint);
+  for (size_t i = 0; i < c.size(); ++i) {
+    const size_t k = size_t(pix[i]);
+    if (c.positions[i].z != zmin[k]) continue;
+    lowest_index[k] = std::min(lowest_index[k], uint32_t(i));
+    lowest_color[k] = std::min(lowest_color[k], c.colors[i] & kColorBits);
+  }
+  size_t differ = 0;  // pixels where the two rules pick different points
+  for (size_t k = 0; k < lowest_index.size(); ++k) differ += (c.colors[lowest_index[k]] & kColorBits) != lowest_color[k];
+  EXPECT_GT(differ, size_t(64 * 48 / 2));
+  const PointBatches batches = make_batches(c, 256);
+  for (int threads : {1, 2})
+    for (bool wide : {false, true})
+      for (const PointBatches* b : {static_cast<const PointBatches*>(nullptr), &batches}) {
+        if (wide && !wide_simd_supported()) continue;
+        SCOPED_TRACE(std::to_string(threads) + " threads" + (wide ? ", 16 lanes" : "") + (b ? ", batches" : ""));
+        set_thread_count(threads);
+        const WideSimd mode(wide);
+        PointImage ic, ii;
+        project(c, cam, ic, nullptr, b, Payload::Color);
+        project(c, cam, ii, nullptr, b, Payload::Index);
+        EXPECT_EQ(ic.payload, Payload::Color);
+        EXPECT_EQ(ii.payload, Payload::Index);
+        EXPECT_EQ(ic.index.data, lowest_color);
+        EXPECT_EQ(ii.index.data, lowest_index);
+        EXPECT_EQ(ic.depth.data, ii.depth.data);
+        for (size_t k = 0; k < zmin.size(); ++k) ASSERT_EQ(ic.depth.data[k], zmin[k]) << k;
+      }
+  set_thread_count(0);
+  // A cloud without colors has none to carry.
+  PointCloud gray;
+  gray.positions = {{0, 0, 2}};
+  PointImage img;
+  try {
+    project(gray, cam, img, nullptr, nullptr, Payload::Color);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Usage);
+    EXPECT_NE(std::string(e.what()).find("colors"), std::string::npos) << e.what();
+  }
+}
+
 // One PointImage through frames of changing size, view and thread count
 // (its per-thread buffers are cleared by the merge and reused): every frame
 // equals a fresh projection.
@@ -745,6 +812,7 @@ TEST_P(OcclusionByMethod, BackPlaneThroughSparseFrontPlaneIsRemoved) {
     Renderer r(pl.cloud);
     RenderOptions o;
     o.method = GetParam();
+    o.winners = true;  // the winners read below
     // The depth rule's p depends on the setup: here L must reach ~2 steps.
     if (o.method == Method::Depth) o.param = 2.0 * 3 * step * 2;
     if (o.method == Method::Fixed) o.param = step <= 2 ? 1 : 2;
@@ -1791,20 +1859,18 @@ TEST(Renderer, ShadesInTheFillWithoutLighting) {
   EXPECT_TRUE(r.filled().color.data.empty());
   // (less the row of each thread, 16 bytes a pixel too: at most 8 here)
   EXPECT_LE(r.memory_bytes() + size_t(96 * (64 - 8) * 16), with_images);
-  // The frame is fill() then shade() on the renderer's point image and mask.
+  // The frame is fill() then shade() on the renderer's point image (whose
+  // keys carried the colors) and mask.
   PointImage p;
   p.depth = plain.point_depth;
   p.index = r.points().index;
+  p.payload = r.points().payload;
+  EXPECT_EQ(p.payload, Payload::Color);
   OcclusionMask m;
   m.code = plain.mask;
   PixelAlbedo words;
   pixel_albedo(pl.cloud, p, AlbedoSource::Color, 0, 1, words);
-  ASSERT_EQ(r.albedo().word.size(), p.index.size());
-  for (size_t i = 0; i < p.index.size(); ++i) {  // (words without a point are unspecified)
-    if (p.index.data[i] != kNoPoint) {
-      ASSERT_EQ(words.word.data[i], r.albedo().word.data[i]) << i;
-    }
-  }
+  EXPECT_EQ(words.word.data, p.index.data);
   FillScratch scratch;
   FilledImage f;
   fill(p, m, words, RenderOptions{}.fill, scratch, f);
@@ -1812,6 +1878,55 @@ TEST(Renderer, ShadesInTheFillWithoutLighting) {
   shade(f, ShadeOptions{}, color);
   EXPECT_EQ(color.data, plain.color.data);
   EXPECT_EQ(f.depth.data, plain.depth.data);
+}
+
+// The winners are kept when asked for; otherwise a colored cloud's keys
+// carry the colors and read_winners says what to do. Without ties (random
+// points) both give the same frame.
+TEST(Renderer, KeepsTheWinnersWhenAsked) {
+  PointCloud c = random_cube(20000, -1, 1, 8, true);
+  std::mt19937 rng(9);
+  for (size_t i = 0; i < c.size(); ++i) {
+    c.colors.push_back(uint32_t(rng()) & 0xffffffu);
+    c.intensity.push_back(float(rng() % 100));
+  }
+  const Camera cam = look_at({0.3, -2.5, 0.4}, {0, 0, 0}, {0, 0, 1}, 60, 80, 60);
+  Renderer r(c);
+  RenderOptions o;
+  const Frame carried = r.render(cam, o);
+  EXPECT_EQ(r.points().payload, Payload::Color);
+  Image<uint32_t> w;
+  try {
+    r.read_winners(w);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Usage);
+    EXPECT_NE(std::string(e.what()).find("RenderOptions::winners"), std::string::npos) << e.what();
+  }
+  // Intensity from a point image that holds colors cannot be looked up.
+  PixelAlbedo words;
+  EXPECT_THROW(pixel_albedo(c, r.points(), AlbedoSource::Intensity, 0, 1, words), Error);
+  o.winners = true;
+  const Frame kept = r.render(cam, o);
+  EXPECT_EQ(r.points().payload, Payload::Index);
+  r.read_winners(w);
+  size_t points = 0;
+  for (size_t i = 0; i < w.size(); ++i) {
+    if (w.data[i] == kNoPoint) continue;
+    ++points;
+    ASSERT_LT(w.data[i], c.size());
+    ASSERT_EQ(carried.point_depth.data[i], kept.point_depth.data[i]);
+  }
+  EXPECT_GT(points, size_t(1000));
+  EXPECT_EQ(carried.color.data, kept.color.data);
+  EXPECT_EQ(carried.depth.data, kept.depth.data);
+  EXPECT_EQ(carried.mask.data, kept.mask.data);
+  // Shaded by intensity, the keys carry the indices.
+  o.winners = false;
+  o.shade = ShadeMode::Intensity;
+  r.render(cam, o);
+  EXPECT_EQ(r.points().payload, Payload::Index);
+  r.read_winners(w);
 }
 
 // ---- point order and batches

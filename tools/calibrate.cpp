@@ -85,6 +85,7 @@ int main(int argc, char** argv) {
             o.method = sw.m;
             o.param = p;
             o.threshold = thr;
+            o.winners = true;  // scored point by point
             const Frame& f = r.render(cam, o);
             const Score s = score(r, f, truth);
             std::printf("%9zu %4c %6.3f %8s %8g %7.1f%% %7.2f%% %8.4f\n", n, view, thr,

@@ -46,7 +46,8 @@ struct PointCloud {
 // memory: the projection's writes then hit the cache. Returns, for each new
 // position, the point's old index, to reorder other per-point arrays with.
 // Rendering a reordered cloud gives the same image except where two points
-// have exactly the same depth on one pixel (the lower index wins).
+// have exactly the same depth on one pixel (the lower index wins, where the
+// keys carry indices: see Payload).
 std::vector<uint32_t> sort_morton(PointCloud& cloud);
 
 }  // namespace ssvis

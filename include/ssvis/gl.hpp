@@ -59,7 +59,7 @@ class GlRenderer final : public FrameRenderer {
   BenchFloors measure_floors(int width, int height);
 
   // The last frame's intermediate results, read back (for tests; slow).
-  void read_points(PointImage& out) const;       // depth and index (no keys)
+  void read_points(PointImage& out) const;       // depth and index (no keys; out.payload says what index holds)
   void read_pyramid(DepthPyramid& out) const;
   void read_levels(LevelMap& out) const;
   void read_density_grid(DensityGrid& out) const;  // density rule only

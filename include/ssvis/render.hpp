@@ -53,6 +53,13 @@ struct RenderOptions {
   FillOptions fill;
   ShadeMode shade = ShadeMode::Auto;
   ShadeOptions shading;                 // edl flag is set from `shade`
+  // Keep each pixel's winning point (its index in the cloud) for
+  // read_winners(). Without it the CPU backend carries the winners' colors
+  // through the projection instead, when the albedo is the points' colors
+  // (Payload::Color; the fill's gather of them saved: about 1.2 ms a frame
+  // at 1024x1024), and then at exactly equal depths the point with the
+  // lower color word wins a pixel, where with it the lower index does.
+  bool winners = false;
 };
 
 // Throws Error(Usage) naming the option when a value is out of range.
@@ -105,7 +112,9 @@ class FrameRenderer {
   virtual void draw(const Camera& camera, const RenderOptions& options) = 0;
   virtual const RenderStats& stats() const = 0;
   // Each pixel's winning point of the last frame (its index in the cloud,
-  // kNoPoint where none): what scoring against a ground truth needs.
+  // kNoPoint where none): what scoring against a ground truth needs. The
+  // CPU backend keeps them only for a frame rendered with
+  // RenderOptions::winners (Error(Usage) otherwise); the GL backend always.
   virtual void read_winners(Image<uint32_t>& out) const = 0;
   virtual Backend backend() const = 0;
   // A line naming what renders (e.g. "cpu, 2 threads", "gl: llvmpipe ...").
@@ -127,6 +136,10 @@ struct ShadingChoice {
   bool edl = true;
 };
 ShadingChoice choose_shading(const PointCloud& cloud, ShadeMode mode);
+// ... what the projection's keys carry: the winners' colors where they are
+// the albedo and the winners are not asked for (RenderOptions::winners),
+// else their indices ...
+Payload frame_payload(const RenderOptions& options, AlbedoSource source);
 // ... the parameter the rule uses (NaN for None) ...
 double resolved_param(const RenderOptions& options);
 // ... the stats a frame starts from (resolved options, zero counts) ...
@@ -146,7 +159,8 @@ class Renderer final : public FrameRenderer {
   const Frame& render(const Camera& camera, const RenderOptions& options) override;
   void draw(const Camera& camera, const RenderOptions& options) override { render(camera, options); }
   const RenderStats& stats() const override { return stats_; }
-  void read_winners(Image<uint32_t>& out) const override { out = points_.index; }
+  // Error(Usage) when the last frame did not keep them (RenderOptions::winners).
+  void read_winners(Image<uint32_t>& out) const override;
   Backend backend() const override { return Backend::Cpu; }
   std::string describe() const override;
   // Bytes the renderer holds for its frames (every buffer's capacity): the
@@ -164,6 +178,7 @@ class Renderer final : public FrameRenderer {
   const LevelMap& levels() const { return levels_; }
   const DensityGrid& density_grid() const { return grid_; }
   const OcclusionMask& occlusion() const { return mask_; }
+  // (empty after a frame whose point image held the colors: Payload::Color)
   const PixelAlbedo& albedo() const { return albedo_; }
   const FilledImage& filled() const { return filled_; }
 

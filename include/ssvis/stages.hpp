@@ -50,18 +50,33 @@ const char* simd_name();
 // ---- 1. project (src/cpu/project.cpp) --------------------------------------
 
 constexpr uint32_t kNoPoint = 0xffffffffu;
+// The bits of a packed color (pack_rgb) that a Payload::Color key carries.
+constexpr uint32_t kColorBits = 0x00ffffffu;
 constexpr int kProjectThreads = 256;  // most threads the projection uses
 
-// One pixel per point: the nearest point wins, ties go to the lowest index.
+// One pixel per point: the nearest point wins, ties go to the lowest index
+// (or the lowest color word: Payload).
+// What the projection's keys carry below the depth, and so what
+// PointImage::index holds: each winner's index in the cloud, or its packed
+// color (the low 24 bits of PointCloud::colors; for a cloud with colors).
+// The color is what the fill needs from the winner: carried through the
+// projection, which streams the points anyway, it saves the fill's gather of
+// each pixel's color from the cloud (a cache miss a pixel or so).
+enum class Payload { Index, Color };
+
 struct PointImage {
-  // (bits of the float depth) << 32 | point index; UINT64_MAX where no point.
+  // (bits of the float depth) << 32 | payload; UINT64_MAX where no point.
   // Positive floats order like their bits, so the smallest key is the nearest
-  // point, then the lowest index. Holds a few slots per thread (up to
+  // point, then, at exactly the same depth, the lowest index (Index) or the
+  // lowest color word (Color). Holds a few slots per thread (up to
   // kProjectThreads threads) past the last row, where each thread's culled
   // points go; UINT64_MAX after the stage.
   Image<uint64_t> key;
   Image<float> depth;       // view-space z of the winning point, 0 where none
-  Image<uint32_t> index;    // its index in the cloud, kNoPoint where none
+  // Its index in the cloud (payload Index) or its color word (Color, which
+  // never equals kNoPoint); kNoPoint where none.
+  Image<uint32_t> index;
+  Payload payload = Payload::Index;
   // Scratch: the batches and finer runs in view (first, end, rows they can
   // reach, whether wholly inside), the box tests' results per batch and
   // per finer run of a split batch (see project()); the points (each unit's spread over its rows) and their cost, cumulative
@@ -131,9 +146,11 @@ void box_rows(const std::array<float, 6>& box, const ViewTransform& view, int H,
 // its corners'), so the projection needs no per-point tests for it.
 bool box_inside(const std::array<float, 6>& box, const ViewTransform& view);
 
-// `batches`, when given, must come from make_batches(cloud).
+// `batches`, when given, must come from make_batches(cloud). Payload::Color
+// needs a cloud with colors (Error(Usage) otherwise).
 void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
-             ProjectStats* stats = nullptr, const PointBatches* batches = nullptr);
+             ProjectStats* stats = nullptr, const PointBatches* batches = nullptr,
+             Payload payload = Payload::Index);
 
 // ---- 2. depth pyramid (src/cpu/pyramid.cpp) --------------------------------
 
@@ -330,7 +347,9 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
 // Renderer uses): the point's packed color (Color), the bits of its gray
 // value (Intensity), or none at all (Gray: 0.8; `word` is left as it was).
 // Decoded to exactly pixel_albedo's floats. The words of pixels without a
-// point are unspecified (the fill never reads them).
+// point are unspecified (the fill never reads them). From a point image with
+// Payload::Color, the words are its colors (Error(Usage) for Intensity,
+// which needs the indices).
 struct PixelAlbedo {
   AlbedoSource source = AlbedoSource::Gray;
   Image<uint32_t> word;

@@ -76,10 +76,14 @@ BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
   // floor on the 2-core VM ranged from 1.65 to 2.45 ms between runs.
   constexpr int kFloorRuns = 20;
   BenchFloors f;
-  // Stream: read every position once (what the projection must read).
+  // Stream: read every position once (what the projection must read), and
+  // every color of a cloud with colors (the keys carry them at the default
+  // options, which the bench renders with: Payload::Color).
   const float* p = reinterpret_cast<const float*>(cloud.positions.data());
   const int64_t n = int64_t(cloud.size()) * 3;
-  f.stream_bytes = double(n) * sizeof(float);
+  const uint32_t* col = cloud.has_color() ? cloud.colors.data() : nullptr;
+  const int64_t nc = col ? int64_t(cloud.size()) : 0;
+  f.stream_bytes = double(n) * sizeof(float) + double(nc) * sizeof(uint32_t);
   // Each thread's time for its share too (the best of the runs for each):
   // unequal threads make every evenly split stage wait for the slowest.
   double best = 1e300;
@@ -100,7 +104,11 @@ BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
       float part = 0;
 #pragma omp simd reduction(+ : part)
       for (int64_t i = i0; i < i1; ++i) part += p[i];
-      sum += part;
+      uint32_t bits = 0;
+      const int64_t c0 = nc * k / nt, c1 = nc * (k + 1) / nt;
+#pragma omp simd reduction(^ : bits)
+      for (int64_t i = c0; i < c1; ++i) bits ^= col[i];
+      sum += part + float(bits & 1u);
       mine[size_t(k)] = 1e3 * (omp_get_wtime() - start);
     }
     best = std::min(best, t.ms());

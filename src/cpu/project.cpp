@@ -10,9 +10,11 @@
 #include <array>
 #include <bit>
 #include <cmath>
+#include <type_traits>
 #if defined(__AVX2__)
 #include <immintrin.h>
 #endif
+#include "ssvis/error.hpp"
 #include "ssvis/stages.hpp"
 #include "wide.hpp"
 
@@ -44,6 +46,7 @@ struct ChunkPass {
   float band_lo, band_hi;  // the thread's rows, as floats
   int W, H;
   uint32_t dummy;  // this thread's first slot for culled points
+  const uint32_t* colors;  // the keys' payload with Payload::Color (else null: the index)
 };
 
 // project()'s first pass over a chunk of cn points from c0, 16 at a time:
@@ -101,8 +104,9 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
       valid += n;
     }
     wide::store_epi32(pix + j0, n, out);
-    // Keys: depth bits << 32 | point index, 8 to a register.
-    const __m512i index = _mm512_add_epi32(_mm512_set1_epi32(int32_t(uint32_t(c0 + j0))), lane);
+    // Keys: depth bits << 32 | point index or color, 8 to a register.
+    const __m512i index = c.colors ? _mm512_and_si512(wide::load_epi32(c.colors + c0 + j0, n), _mm512_set1_epi32(kColorBits))
+                                   : _mm512_add_epi32(_mm512_set1_epi32(int32_t(uint32_t(c0 + j0))), lane);
     const __m512i zb = _mm512_castps_si512(z);
     for (int h = 0; h < 2; ++h) {
       const __m256i ih = h == 0 ? _mm512_castsi512_si256(index) : _mm512_extracti64x4_epi64(index, 1);
@@ -241,8 +245,14 @@ void box_rows(const std::array<float, 6>& b, const ViewTransform& v, int H, int&
 }
 
 void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
-             ProjectStats* stats, const PointBatches* batches) {
+             ProjectStats* stats, const PointBatches* batches, Payload payload) {
   const int W = camera.width, H = camera.height;
+  if (payload == Payload::Color && !cloud.has_color())
+    fail_usage("project: a color payload needs a cloud with colors (this one has none)");
+  out.payload = payload;
+  // The keys' payload: the point's index, or its color (read with the
+  // positions: the fill then needs no gather of each pixel's color).
+  const uint32_t* colors = payload == Payload::Color ? cloud.colors.data() : nullptr;
 
   const ViewTransform view = view_transform(cloud, camera);
   // Locals, so the loops below keep them in registers.
@@ -379,7 +389,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     const double start = omp_get_wtime();
     const float band_lo = float(r0), band_hi = float(r1);
 #if SSVIS_WIDE
-    const ChunkPass pass{view, band_lo, band_hi, W, H, dummy};
+    const ChunkPass pass{view, band_lo, band_hi, W, H, dummy, colors};
 #endif
     // Chunks of points: a branch-free pass (vectorized) computes each
     // point's pixel, or one of this thread's dummy slots when it is culled
@@ -428,6 +438,10 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
           a1 = std::min(a1, a0 + kChunk);
           const char* to = reinterpret_cast<const char*>(pts + a1);
           for (const char* q = reinterpret_cast<const char*>(pts + a0); q < to; q += 64) __builtin_prefetch(q, 0, 3);
+          if (colors) {  // and their colors, which the keys carry
+            const char* cto = reinterpret_cast<const char*>(colors + a1);
+            for (const char* q = reinterpret_cast<const char*>(colors + a0); q < cto; q += 64) __builtin_prefetch(q, 0, 3);
+          }
         }
         uint32_t* const cp = pix[cur];
         uint64_t* const ck = kk[cur];
@@ -447,34 +461,50 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
           const float inv = 1.0f / z;
           return Zuv{z, fx * x * inv + cx, fy * y * inv + cy};
         };
+        // The chunk's first pass without the 16-lane path, once for each
+        // payload (the key's low word: the index, or the color), so that
+        // each loop is vectorized plainly (with the choice inside the loop,
+        // GCC's AVX2 projection of the indices ran at a fifth of its speed).
+        auto narrow = [&](auto carried) {
+          auto low = [=](int64_t i) {
+            if constexpr (decltype(carried)::value)
+              return uint64_t(colors[i] & kColorBits);
+            else
+              return uint64_t(uint32_t(i));
+          };
+          if (checked) {
+#pragma omp simd reduction(+ : valid)
+            for (int j = 0; j < cn; ++j) {
+              const auto [z, u, v] = to_pixel(c0 + j);
+              // Comparisons are false for NaN, so non-finite points are culled.
+              const bool ok = (z > near) & (u >= 0.0f) & (u < fW) & (v >= 0.0f) & (v < fH);
+              // u < fW in float can still round to W when cast; clamp.
+              const int px = std::min(int(ok ? u : 0.0f), W - 1), py = std::min(int(ok ? v : 0.0f), H - 1);
+              const bool mine = ok & (float(py) >= band_lo) & (float(py) < band_hi);
+              cp[j] = mine ? uint32_t(py) * uint32_t(W) + uint32_t(px) : dummy + uint32_t(j % kDummySlots);
+              ck[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | low(c0 + j);
+              valid += mine;
+            }
+          } else {
+            // The same arithmetic, so the same pixels and keys.
+#pragma omp simd
+            for (int j = 0; j < cn; ++j) {
+              const auto [z, u, v] = to_pixel(c0 + j);
+              cp[j] = uint32_t(int(v)) * uint32_t(W) + uint32_t(int(u));
+              ck[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | low(c0 + j);
+            }
+            valid = cn;
+          }
+        };
 #if SSVIS_WIDE
         if (wide) {
           valid = chunk_wide(pts, c0, cn, checked, pass, cp, ck, take);
         } else
 #endif
-        if (checked) {
-#pragma omp simd reduction(+ : valid)
-          for (int j = 0; j < cn; ++j) {
-            const auto [z, u, v] = to_pixel(c0 + j);
-            // Comparisons are false for NaN, so non-finite points are culled.
-            const bool ok = (z > near) & (u >= 0.0f) & (u < fW) & (v >= 0.0f) & (v < fH);
-            // u < fW in float can still round to W when cast; clamp.
-            const int px = std::min(int(ok ? u : 0.0f), W - 1), py = std::min(int(ok ? v : 0.0f), H - 1);
-            const bool mine = ok & (float(py) >= band_lo) & (float(py) < band_hi);
-            cp[j] = mine ? uint32_t(py) * uint32_t(W) + uint32_t(px) : dummy + uint32_t(j % kDummySlots);
-            ck[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
-            valid += mine;
-          }
-        } else {
-          // The same arithmetic, so the same pixels and keys.
-#pragma omp simd
-          for (int j = 0; j < cn; ++j) {
-            const auto [z, u, v] = to_pixel(c0 + j);
-            cp[j] = uint32_t(int(v)) * uint32_t(W) + uint32_t(int(u));
-            ck[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | uint64_t(uint32_t(c0 + j));
-          }
-          valid = cn;
-        }
+        if (colors)
+          narrow(std::true_type{});
+        else
+          narrow(std::false_type{});
         landed += size_t(valid);
         take(kChunk);  // the chunk before (all of it after these loops, or its rest)
         cur ^= 1, pending = cn, taken = 0;

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdint>
 
+#include "ssvis/error.hpp"
 #include "ssvis/stages.hpp"
 #include "lanes.hpp"
 #include "shade_row.hpp"
@@ -70,8 +71,20 @@ float edl_shadow(float sum, float strength) {
   return p * std::bit_cast<float>(uint32_t(n + 127) << 23);
 }
 
+namespace {
+// A point image whose keys carried colors holds no indices: the intensities
+// cannot be looked up.
+void check_payload(const PointImage& points, AlbedoSource source) {
+  if (points.payload == Payload::Color && source == AlbedoSource::Intensity)
+    fail_usage("pixel_albedo: the point image holds its points' colors, not their indices; "
+               "project with Payload::Index for another albedo source");
+}
+}  // namespace
+
 void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSource source,
                   float imin, float imax, Image<Vec3f>& out) {
+  check_payload(points, source);
+  const bool carried = points.payload == Payload::Color;
   const int W = points.index.width, H = points.index.height;
   out.resize(W, H, Vec3f{});
   const int64_t n = int64_t(W) * H;
@@ -82,7 +95,7 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
     if (idx == kNoPoint) continue;
     Vec3f a{0.8f, 0.8f, 0.8f};
     if (source == AlbedoSource::Color) {
-      const uint32_t c = cloud.colors[idx];
+      const uint32_t c = carried ? idx : cloud.colors[idx];
       a = decode_color(c);
     } else if (source == AlbedoSource::Intensity) {
       const float g = std::clamp((cloud.intensity[idx] - imin) * iscale, 0.0f, 1.0f);
@@ -94,9 +107,14 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
 
 void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSource source,
                   float imin, float imax, PixelAlbedo& out) {
+  check_payload(points, source);
   const int W = points.index.width, H = points.index.height;
   out.source = source;
   if (source == AlbedoSource::Gray) return;  // one gray: no words (nor their memory)
+  if (points.payload == Payload::Color) {  // the words themselves
+    out.word = points.index;
+    return;
+  }
   out.word.reshape(W, H);  // only pixels with a point are read
   const int64_t n = int64_t(W) * H;
   const float iscale = imax > imin ? 1.0f / (imax - imin) : 0.0f;

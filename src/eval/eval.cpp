@@ -256,6 +256,7 @@ EvalResult run_eval(const EvalOptions& opt) {
       o.fill = fo;
       o.e = opt.e;
       o.e_cells = opt.e_cells;
+      o.winners = true;  // scored point by point (truth_of_pixels)
       return r.render(v.cam, o);
     };
     // The truth for the point on each pixel of the last render.

@@ -79,6 +79,7 @@ struct GlRenderer::Impl {
 
   const PointCloud& cloud;
   std::unique_ptr<gl::Context> context;  // null: the caller's
+  Payload payload = Payload::Index;      // what the index buffer holds (frame_payload)
   void current() const {
     if (context) context->make_current();
   }
@@ -268,6 +269,8 @@ void GlRenderer::Impl::stage_project(const Camera& cam) {
   depth_bits.fill_u32(SSVIS_NO_POINT, pixels() * 4);
   index.fill_u32(SSVIS_NO_POINT, pixels() * 4);
 
+  const bool carried = payload == Payload::Color;
+  glProgramUniform1i(project_index.id(), U_FLAGS, carried ? F_CARRIED : 0);
   for (const gl::Program* p : {&project_depth, &project_index}) {
     const GLuint id = p->id();
     glProgramUniform2i(id, U_SIZE, image.w, image.h);
@@ -286,6 +289,7 @@ void GlRenderer::Impl::stage_project(const Camera& cam) {
       glProgramUniform1ui(p->id(), U_COUNT, GLuint(c.count));
       glProgramUniform1ui(p->id(), U_FIRST, GLuint(c.first));
       c.positions.bind(B_POSITIONS);
+      if (carried && p == &project_index) c.colors.bind(B_ATTRIB);
       p->dispatch_1d(c.count);
     }
   point_depth.bind(B_POINT_DEPTH);
@@ -394,11 +398,13 @@ void GlRenderer::Impl::stage_fill(const RenderOptions& o, AlbedoSource source) {
     const GLuint id = albedo.id();
     const float iscale = intensity[1] > intensity[0] ? 1.0f / (intensity[1] - intensity[0]) : 0.0f;
     glProgramUniform2i(id, U_SIZE, W, H);
-    glProgramUniform1i(id, U_FLAGS, source == AlbedoSource::Color ? F_COLOR : 0);
+    const bool carried = payload == Payload::Color;  // the index buffer holds the colors
+    glProgramUniform1i(id, U_FLAGS, (source == AlbedoSource::Color ? F_COLOR : 0) | (carried ? F_CARRIED : 0));
     glProgramUniform2f(id, U_INTENSITY, intensity[0], iscale);
     index.bind(B_INDEX);
     fill_v[0].bind(B_FILL_V_OUT);
     for (const Chunk& c : chunks) {
+      if (carried && &c != &chunks.front()) break;  // one pass for all pixels
       (source == AlbedoSource::Color ? c.colors : c.intensity).bind(B_ATTRIB);
       glProgramUniform1ui(id, U_COUNT, GLuint(c.count));
       glProgramUniform1ui(id, U_FIRST, GLuint(c.first));
@@ -487,6 +493,7 @@ void GlRenderer::Impl::draw(const Camera& cam, const RenderOptions& o) {
   const uint32_t zero[C_COUNT] = {};
   counters.upload(zero, sizeof zero);
 
+  payload = frame_payload(o, shading.source);
   begin(kProject, t);
   stage_project(cam);
   end(t, st.ms_project);
@@ -668,6 +675,9 @@ BenchFloors GlRenderer::measure_floors(int width, int height) {
 
 void GlRenderer::read_winners(Image<uint32_t>& out) const {
   const Impl& m = *impl_;
+  if (m.payload != Payload::Index)
+    fail_usage("read_winners: the last frame kept its points' colors, not its winners; "
+               "render with RenderOptions::winners");
   m.current();
   out.reshape(m.image.w, m.image.h);
   m.index.download(out.data.data(), m.pixels() * 4);
@@ -679,6 +689,7 @@ void GlRenderer::read_points(PointImage& out) const {
   const size_t np = m.pixels();
   out.depth.reshape(m.image.w, m.image.h);
   out.index.reshape(m.image.w, m.image.h);
+  out.payload = m.payload;
   m.point_depth.download(out.depth.data.data(), np * 4);
   m.index.download(out.index.data.data(), np * 4);
 }
