@@ -269,7 +269,7 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   // 6. Shade: without eye-dome lighting, each row as soon as it is filled.
   t = Timer();
   // With colors in the keys, the point image's words are the albedo: lent
-  // to the fill, not copied.
+  // to the fill (which reads only the point image's depths), not copied.
   const bool lent = payload == Payload::Color;
   if (lent) {
     albedo_.source = AlbedoSource::Color;

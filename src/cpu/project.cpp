@@ -33,6 +33,69 @@ Vec3f corner_in_camera(const std::array<float, 6>& b, int c, const ViewTransform
   return Vec3f{R[0] * px + R[1] * py + R[2] * pz + t[0], R[3] * px + R[4] * py + R[5] * pz + t[1],
                R[6] * px + R[7] * py + R[8] * pz + t[2]};
 }
+// project()'s first pass over a chunk of cn points from c0 without the
+// 16-lane path: each point's pixel, or one of the thread's dummy slots when
+// it is culled or lands outside the band, and its key, whose low word is
+// the index or, with Carried, the color. `checked`: the per-point tests
+// (a unit not wholly inside the view and the band). Returns the points
+// that land in the band. A function for each payload: with the choice
+// inside the loops GCC's AVX2 projection of the indices ran at a fifth of
+// its speed, and as a lambda within project() the 16-lane path ran 25%
+// slower (4.0 -> 5.0 ms).
+template <bool Carried>
+int chunk_narrow(const Vec3f* pts, const uint32_t* colors, int64_t c0, int cn, bool checked,
+                 const ViewTransform& view, float band_lo, float band_hi, int W, int H, uint32_t dummy,
+                 uint32_t* cp, uint64_t* ck) {
+  // Locals, captured by value below: through references to R and t, GCC no
+  // longer vectorizes the loops (5.6 ms against 3.8).
+  float R[9], t[3];
+  std::copy(view.R, view.R + 9, R);
+  std::copy(view.t, view.t + 3, t);
+  const float fx = view.fx, fy = view.fy, cx = view.cx, cy = view.cy, near = view.near;
+  const float fW = view.width, fH = view.height;
+  struct Zuv {
+    float z, u, v;
+  };
+  auto to_pixel = [=](int64_t i) {
+    const Vec3f p = pts[i];
+    const float z = R[6] * p.x + R[7] * p.y + R[8] * p.z + t[2];
+    const float x = R[0] * p.x + R[1] * p.y + R[2] * p.z + t[0];
+    const float y = R[3] * p.x + R[4] * p.y + R[5] * p.z + t[1];
+    const float inv = 1.0f / z;
+    return Zuv{z, fx * x * inv + cx, fy * y * inv + cy};
+  };
+  auto low = [=](int64_t i) {
+    if constexpr (Carried)
+      return uint64_t(colors[i] & kColorBits);
+    else
+      return uint64_t(uint32_t(i));
+  };
+  int valid = 0;
+  if (checked) {
+#pragma omp simd reduction(+ : valid)
+    for (int j = 0; j < cn; ++j) {
+      const auto [z, u, v] = to_pixel(c0 + j);
+      // Comparisons are false for NaN, so non-finite points are culled.
+      const bool ok = (z > near) & (u >= 0.0f) & (u < fW) & (v >= 0.0f) & (v < fH);
+      // u < fW in float can still round to W when cast; clamp.
+      const int px = std::min(int(ok ? u : 0.0f), W - 1), py = std::min(int(ok ? v : 0.0f), H - 1);
+      const bool mine = ok & (float(py) >= band_lo) & (float(py) < band_hi);
+      cp[j] = mine ? uint32_t(py) * uint32_t(W) + uint32_t(px) : dummy + uint32_t(j % kDummySlots);
+      ck[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | low(c0 + j);
+      valid += mine;
+    }
+    return valid;
+  }
+  // The same arithmetic, so the same pixels and keys.
+#pragma omp simd
+  for (int j = 0; j < cn; ++j) {
+    const auto [z, u, v] = to_pixel(c0 + j);
+    cp[j] = uint32_t(int(v)) * uint32_t(W) + uint32_t(int(u));
+    ck[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | low(c0 + j);
+  }
+  return cn;
+}
+
 #if SSVIS_WIDE
 SSVIS_WIDE_BEGIN
 
@@ -255,12 +318,6 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   const uint32_t* colors = payload == Payload::Color ? cloud.colors.data() : nullptr;
 
   const ViewTransform view = view_transform(cloud, camera);
-  // Locals, so the loops below keep them in registers.
-  float R[9], t[3];
-  std::copy(view.R, view.R + 9, R);
-  std::copy(view.t, view.t + 3, t);
-  const float fx = view.fx, fy = view.fy, cx = view.cx, cy = view.cy, near = view.near;
-  const float fW = view.width, fH = view.height;
   const Vec3f* pts = cloud.positions.data();
   const int64_t n = int64_t(cloud.size());
 
@@ -438,73 +495,19 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
           a1 = std::min(a1, a0 + kChunk);
           const char* to = reinterpret_cast<const char*>(pts + a1);
           for (const char* q = reinterpret_cast<const char*>(pts + a0); q < to; q += 64) __builtin_prefetch(q, 0, 3);
-          if (colors) {  // and their colors, which the keys carry
-            const char* cto = reinterpret_cast<const char*>(colors + a1);
-            for (const char* q = reinterpret_cast<const char*>(colors + a0); q < cto; q += 64) __builtin_prefetch(q, 0, 3);
-          }
         }
         uint32_t* const cp = pix[cur];
         uint64_t* const ck = kk[cur];
         int valid = 0;
-        // Point i's depth and its pixel coordinates (both loops below),
-        // made here and captured by value: through references to R and t,
-        // GCC no longer vectorizes the loops (5.6 ms against 3.8), and made
-        // once for all units it runs slower too (spilled).
-        struct Zuv {
-          float z, u, v;
-        };
-        auto to_pixel = [=](int64_t i) {
-          const Vec3f p = pts[i];
-          const float z = R[6] * p.x + R[7] * p.y + R[8] * p.z + t[2];
-          const float x = R[0] * p.x + R[1] * p.y + R[2] * p.z + t[0];
-          const float y = R[3] * p.x + R[4] * p.y + R[5] * p.z + t[1];
-          const float inv = 1.0f / z;
-          return Zuv{z, fx * x * inv + cx, fy * y * inv + cy};
-        };
-        // The chunk's first pass without the 16-lane path, once for each
-        // payload (the key's low word: the index, or the color), so that
-        // each loop is vectorized plainly (with the choice inside the loop,
-        // GCC's AVX2 projection of the indices ran at a fifth of its speed).
-        auto narrow = [&](auto carried) {
-          auto low = [=](int64_t i) {
-            if constexpr (decltype(carried)::value)
-              return uint64_t(colors[i] & kColorBits);
-            else
-              return uint64_t(uint32_t(i));
-          };
-          if (checked) {
-#pragma omp simd reduction(+ : valid)
-            for (int j = 0; j < cn; ++j) {
-              const auto [z, u, v] = to_pixel(c0 + j);
-              // Comparisons are false for NaN, so non-finite points are culled.
-              const bool ok = (z > near) & (u >= 0.0f) & (u < fW) & (v >= 0.0f) & (v < fH);
-              // u < fW in float can still round to W when cast; clamp.
-              const int px = std::min(int(ok ? u : 0.0f), W - 1), py = std::min(int(ok ? v : 0.0f), H - 1);
-              const bool mine = ok & (float(py) >= band_lo) & (float(py) < band_hi);
-              cp[j] = mine ? uint32_t(py) * uint32_t(W) + uint32_t(px) : dummy + uint32_t(j % kDummySlots);
-              ck[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | low(c0 + j);
-              valid += mine;
-            }
-          } else {
-            // The same arithmetic, so the same pixels and keys.
-#pragma omp simd
-            for (int j = 0; j < cn; ++j) {
-              const auto [z, u, v] = to_pixel(c0 + j);
-              cp[j] = uint32_t(int(v)) * uint32_t(W) + uint32_t(int(u));
-              ck[j] = (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | low(c0 + j);
-            }
-            valid = cn;
-          }
-        };
 #if SSVIS_WIDE
         if (wide) {
           valid = chunk_wide(pts, c0, cn, checked, pass, cp, ck, take);
         } else
 #endif
         if (colors)
-          narrow(std::true_type{});
+          valid = chunk_narrow<true>(pts, colors, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp, ck);
         else
-          narrow(std::false_type{});
+          valid = chunk_narrow<false>(pts, colors, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp, ck);
         landed += size_t(valid);
         take(kChunk);  // the chunk before (all of it after these loops, or its rest)
         cur ^= 1, pending = cn, taken = 0;
