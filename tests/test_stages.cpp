@@ -1240,6 +1240,34 @@ TEST(Fill, AlbedoWordsAreTheFormulas) {
   }
 }
 
+// A fill's inputs: a random cloud of w h / per points with colors and
+// intensities (from `seed`), projected, tested at level 1.
+namespace {
+struct FillInputs {
+  PointCloud cloud;
+  PointImage img;
+  OcclusionMask mask;
+};
+FillInputs fill_inputs(int w, int h, int per, unsigned seed) {
+  FillInputs in;
+  PointCloud& c = in.cloud;
+  c = random_cube(size_t(w) * size_t(h) / size_t(per), -1, 1, 5, true);
+  std::mt19937 rng(seed);
+  for (size_t i = 0; i < c.size(); ++i) {
+    c.colors.push_back(pack_rgb(uint8_t(rng()), uint8_t(rng()), uint8_t(rng())));
+    c.intensity.push_back(float(rng() % 1000) / 999.0f);
+  }
+  const Camera cam = look_at({0.2, -2.2, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, w, h);
+  project(c, cam, in.img);
+  DepthPyramid pyr;
+  build_depth_pyramid(in.img, cam, 4, pyr);
+  LevelMap lm;
+  level_map_fixed(in.img, 1, lm);
+  estimate_occlusion(pyr, lm, kDefaultThreshold, in.mask);
+  return in;
+}
+}  // namespace
+
 // Level 1 of the pull and the level-0 pass 16 (AVX-512) or 8 (AVX2) pixels
 // at a time, from the albedo words, against pixel by pixel from an albedo
 // image of the same colors (which takes the per-pixel path in every build):
@@ -1252,21 +1280,10 @@ TEST(Fill, EveryPathGivesThePixelByPixelBits) {
   // the levels above 1 (pulled and pushed 4 or 2 texels a register).
   for (int per : {2, 24})
   for (const auto& [w, h] : std::vector<std::pair<int, int>>{{131, 97}, {256, 160}, {203, 120}}) {
-    PointCloud c = random_cube(size_t(w) * size_t(h) / size_t(per), -1, 1, 5, true);
-    std::mt19937 rng(7);
-    for (size_t i = 0; i < c.size(); ++i) {
-      c.colors.push_back(pack_rgb(uint8_t(rng()), uint8_t(rng()), uint8_t(rng())));
-      c.intensity.push_back(float(rng() % 1000) / 999.0f);
-    }
-    const Camera cam = look_at({0.2, -2.2, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, w, h);
-    PointImage img;
-    project(c, cam, img);
-    DepthPyramid pyr;
-    build_depth_pyramid(img, cam, 4, pyr);
-    LevelMap lm;
-    level_map_fixed(img, 1, lm);
-    OcclusionMask mask;
-    estimate_occlusion(pyr, lm, kDefaultThreshold, mask);
+    const FillInputs in = fill_inputs(w, h, per, 7);
+    const PointCloud& c = in.cloud;
+    const PointImage& img = in.img;
+    const OcclusionMask& mask = in.mask;
     for (AlbedoSource source : {AlbedoSource::Color, AlbedoSource::Intensity, AlbedoSource::Gray})
       for (int sectors : {7, 0})
       for (int levels : {FillOptions{}.levels, 2}) {  // 2: pixels whose parents have no weight
@@ -1347,21 +1364,10 @@ TEST(Fill, AndShadeInOnePassGiveFillThenShade) {
   size_t partial = 0;  // pixels of weight strictly between 0 and 1 (the background mixed in)
   for (int per : {2, 24})
   for (const auto& [w, h] : std::vector<std::pair<int, int>>{{131, 97}, {256, 160}}) {
-    PointCloud c = random_cube(size_t(w) * size_t(h) / size_t(per), -1, 1, 5, true);
-    std::mt19937 rng(11);
-    for (size_t i = 0; i < c.size(); ++i) {
-      c.colors.push_back(pack_rgb(uint8_t(rng()), uint8_t(rng()), uint8_t(rng())));
-      c.intensity.push_back(float(rng() % 1000) / 999.0f);
-    }
-    const Camera cam = look_at({0.2, -2.2, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, w, h);
-    PointImage img;
-    project(c, cam, img);
-    DepthPyramid pyr;
-    build_depth_pyramid(img, cam, 4, pyr);
-    LevelMap lm;
-    level_map_fixed(img, 1, lm);
-    OcclusionMask mask;
-    estimate_occlusion(pyr, lm, kDefaultThreshold, mask);
+    const FillInputs in = fill_inputs(w, h, per, 11);
+    const PointCloud& c = in.cloud;
+    const PointImage& img = in.img;
+    const OcclusionMask& mask = in.mask;
     for (AlbedoSource source : {AlbedoSource::Color, AlbedoSource::Intensity, AlbedoSource::Gray})
       for (int levels : {FillOptions{}.levels, 2})
       for (bool edl : {false, true})
