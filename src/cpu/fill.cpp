@@ -98,7 +98,7 @@ struct Level0 {
   const float* pv;               // level 1's values, r g b z per texel
   int pw_width, pw_height;
   float* depth_out;
-  uint8_t* background;           // (the weight and the color: rows passed with each row)
+  uint8_t* background;           // (the weight and the color: row pointers passed to fill_row)
 };
 
 #endif  // __AVX2__

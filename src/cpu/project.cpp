@@ -515,7 +515,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     }
     take(kChunk);  // the last chunk
     std::fill(keys + dummy, keys + dummy + kDummySlots, UINT64_MAX);  // the culled points' slots hold no point
-    // Resolve the band's keys into depth and index (every pixel written, so
+    // Resolve the band's keys into depth and index or color (every pixel written, so
     // the images need no clearing).
     size_t found = 0;
     for (size_t k = size_t(r0) * size_t(W); k < size_t(r1) * size_t(W); ++k) {
