@@ -1,7 +1,7 @@
 // Stage 5a, per chunk of points: the albedo of each pixel whose winner lies
 // in this chunk, from its packed color (F_COLOR) or its intensity mapped to
 // gray, into the rgb of fill level 0 (fill_init adds the depth); with
-// F_CARRIED (and F_COLOR) once for all pixels, from the colors the index
+// F_CARRIED once for all pixels, from the colors or intensities the index
 // buffer holds.
 layout(local_size_x = SSVIS_LOCAL_2D, local_size_y = SSVIS_LOCAL_2D) in;
 layout(std430, binding = B_INDEX) readonly buffer Index { uint index[]; };
@@ -19,7 +19,7 @@ void main() {
   const uint i = uint(p.y) * uint(u_size.x) + uint(p.x);
   const uint idx = index[i];
   if (idx == SSVIS_NO_POINT) return;
-  const bool carried = (u_flags & F_CARRIED) != 0;  // the buffer holds the colors themselves
+  const bool carried = (u_flags & F_CARRIED) != 0;  // the buffer holds the colors or intensities themselves
   if (!carried && idx - u_first >= u_count) return;
   const uint a = carried ? idx : attrib[idx - u_first];
   if ((u_flags & F_COLOR) != 0) {

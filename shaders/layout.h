@@ -82,7 +82,7 @@
 #define F_EDL 4           // shade: eye-dome lighting
 #define F_FIRST 8         // background: the first level (write, not OR)
 #define F_COLOR 16        // albedo: packed colors, else intensity; neither: gray
-#define F_CARRIED 32      // project_index: the winners' colors (B_ATTRIB), not their indices;
-                          // albedo: B_INDEX holds those colors
+#define F_CARRIED 32      // project_index: the winners' colors (with F_COLOR) or intensities'
+                          // bits (B_ATTRIB), not their indices; albedo: B_INDEX holds those
 
 #endif

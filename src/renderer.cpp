@@ -78,7 +78,13 @@ Backend parse_backend(const std::string& s) {
 }
 
 Payload frame_payload(const RenderOptions& o, AlbedoSource source) {
-  return !o.winners && source == AlbedoSource::Color ? Payload::Color : Payload::Index;
+  if (o.winners) return Payload::Index;
+  switch (source) {
+    case AlbedoSource::Color: return Payload::Color;
+    case AlbedoSource::Intensity: return Payload::Intensity;
+    case AlbedoSource::Gray: break;
+  }
+  return Payload::Index;
 }
 
 ShadingChoice choose_shading(const PointCloud& cloud, ShadeMode mode) {

@@ -405,7 +405,7 @@ TEST(Project, WidePathGivesTheSameKeys) {
 // same depth, the lowest color word, where Payload::Index holds the lowest
 // index; the depths are the same. Every path: per point and 16 lanes, with
 // and without batches (finer runs, units tested or not), 1 and 2 threads.
-TEST(Project, ColorPayloadCarriesTheNearestColor) {
+TEST(Project, PayloadCarriesTheNearestColorOrIntensity) {
   const Camera cam = axis_camera(64, 48, 50);
   PointCloud c;
   std::vector<int> pixel;  // each point's pixel, as add_plane lays them out
@@ -453,17 +453,46 @@ TEST(Project, ColorPayloadCarriesTheNearestColor) {
         EXPECT_EQ(ic.depth.data, ii.depth.data);
         for (size_t k = 0; k < zmin.size(); ++k) ASSERT_EQ(ic.depth.data[k], zmin[k]) << k;
       }
+  // The intensities' bits the same way, any NaN as kNaNBits: the nearer
+  // square's point on pixel (10, 8), alone at its depth, has the NaN whose
+  // bits are kNoPoint's, and two more NaNs of other bits are among the rest.
+  std::uniform_real_distribution<float> level(-2, 50);
+  for (size_t i = 0; i < c.size(); ++i) c.intensity.push_back(level(rng));
+  for (size_t i = 0; i < c.size(); ++i)
+    if (pix[i] == 8 * 64 + 10 && c.positions[i].z == 2.0f) c.intensity[i] = std::bit_cast<float>(kNoPoint);
+  c.intensity[7] = std::bit_cast<float>(0xffc01234u);
+  c.intensity[100] = std::bit_cast<float>(0x7f800001u);
+  std::vector<uint32_t> lowest_bits(64 * 48, kNoPoint);
+  for (size_t i = 0; i < c.size(); ++i) {
+    const size_t k = size_t(pix[i]);
+    if (c.positions[i].z == zmin[k]) lowest_bits[k] = std::min(lowest_bits[k], intensity_bits(c.intensity[i]));
+  }
+  ASSERT_EQ(lowest_bits[8 * 64 + 10], kNaNBits);
+  for (int threads : {1, 2})
+    for (bool wide : {false, true}) {
+      if (wide && !wide_simd_supported()) continue;
+      SCOPED_TRACE(std::to_string(threads) + " threads" + (wide ? ", 16 lanes" : "") + ", intensities");
+      set_thread_count(threads);
+      const WideSimd mode(wide);
+      PointImage ib;
+      project(c, cam, ib, nullptr, &batches, Payload::Intensity);
+      EXPECT_EQ(ib.payload, Payload::Intensity);
+      EXPECT_EQ(ib.index.data, lowest_bits);
+    }
   set_thread_count(0);
-  // A cloud without colors has none to carry.
+  // A cloud without colors or intensities has none to carry.
   PointCloud gray;
   gray.positions = {{0, 0, 2}};
   PointImage img;
-  try {
-    project(gray, cam, img, nullptr, nullptr, Payload::Color);
-    ADD_FAILURE() << "no error";
-  } catch (const Error& e) {
-    EXPECT_EQ(e.kind(), ErrorKind::Usage);
-    EXPECT_NE(std::string(e.what()).find("colors"), std::string::npos) << e.what();
+  for (Payload p : {Payload::Color, Payload::Intensity}) {
+    try {
+      project(gray, cam, img, nullptr, nullptr, p);
+      ADD_FAILURE() << "no error";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::Usage);
+      EXPECT_NE(std::string(e.what()).find(p == Payload::Color ? "colors" : "intensities"), std::string::npos)
+          << e.what();
+    }
   }
 }
 
@@ -1927,12 +1956,26 @@ TEST(Renderer, KeepsTheWinnersWhenAsked) {
   EXPECT_EQ(carried.color.data, kept.color.data);
   EXPECT_EQ(carried.depth.data, kept.depth.data);
   EXPECT_EQ(carried.mask.data, kept.mask.data);
-  // Shaded by intensity, the keys carry the indices.
-  o.winners = false;
+  // Shaded by intensity, the keys carry the intensities, and the frame is
+  // the same again.
   o.shade = ShadeMode::Intensity;
-  r.render(cam, o);
-  EXPECT_EQ(r.points().payload, Payload::Index);
-  r.read_winners(w);
+  const Frame by_index = r.render(cam, o);
+  o.winners = false;
+  const Frame by_intensity = r.render(cam, o);
+  EXPECT_EQ(r.points().payload, Payload::Intensity);
+  EXPECT_THROW(r.read_winners(w), Error);
+  EXPECT_THROW(pixel_albedo(c, r.points(), AlbedoSource::Color, 0, 1, words), Error);
+  EXPECT_EQ(by_intensity.color.data, by_index.color.data);
+  EXPECT_EQ(by_intensity.depth.data, by_index.depth.data);
+  // Gray (eye-dome lighting on no albedo): the indices.
+  PointCloud gray = c;
+  gray.colors.clear();
+  gray.intensity.clear();
+  Renderer rg(gray);
+  o.shade = ShadeMode::Auto;
+  rg.render(cam, o);
+  EXPECT_EQ(rg.points().payload, Payload::Index);
+  rg.read_winners(w);
 }
 
 // ---- point order and batches

@@ -33,8 +33,8 @@ struct BenchMethod {
 
 struct BenchFloors {
   // On the backend's device: all CPU threads, or the GPU.
-  double stream_ms = 0;       // read every byte the projection reads (positions; colors too on
-                              // the CPU for a cloud with colors: its keys carry them)
+  double stream_ms = 0;       // read every byte the projection reads (positions; on the CPU
+                              // the colors or intensities too, which the keys carry)
   double stream_bytes = 0;
   double framebuffer_ms = 0;  // write and read every frame buffer of one frame once
   double framebuffer_bytes = 0;

@@ -54,11 +54,12 @@ struct RenderOptions {
   ShadeMode shade = ShadeMode::Auto;
   ShadeOptions shading;                 // edl flag is set from `shade`
   // Keep each pixel's winning point (its index in the cloud) for
-  // read_winners(). Without it the CPU backend carries the winners' colors
-  // through the projection instead, when the albedo is the points' colors
-  // (Payload::Color; the fill's gather of them saved: about 1.2 ms a frame
-  // at 1024x1024), and then at exactly equal depths the point with the
-  // lower color word wins a pixel, where with it the lower index does.
+  // read_winners(). Without it both backends carry the winners' colors (or
+  // intensities) through the projection instead, when those are the albedo
+  // (Payload::Color, Payload::Intensity; the fill's gather of them saved:
+  // about 1.2 ms a frame at 1024x1024), and then at exactly equal depths the
+  // point with the lower color word (or intensity bits) wins a pixel, where
+  // with it the lower index does.
   bool winners = false;
 };
 
@@ -136,9 +137,9 @@ struct ShadingChoice {
   bool edl = true;
 };
 ShadingChoice choose_shading(const PointCloud& cloud, ShadeMode mode);
-// ... what the projection's keys carry: the winners' colors where they are
-// the albedo and the winners are not asked for (RenderOptions::winners),
-// else their indices ...
+// ... what the projection's keys carry: the winners' colors or intensities
+// where those are the albedo and the winners are not asked for
+// (RenderOptions::winners), else their indices ...
 Payload frame_payload(const RenderOptions& options, AlbedoSource source);
 // ... the parameter the rule uses (NaN for None) ...
 double resolved_param(const RenderOptions& options);

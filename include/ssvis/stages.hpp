@@ -52,29 +52,38 @@ const char* simd_name();
 constexpr uint32_t kNoPoint = 0xffffffffu;
 // The bits of a packed color (pack_rgb) that a Payload::Color key carries.
 constexpr uint32_t kColorBits = 0x00ffffffu;
+// The one NaN a Payload::Intensity key carries for any NaN intensity (so
+// that none reads as kNoPoint).
+constexpr uint32_t kNaNBits = 0x7fc00000u;
+inline uint32_t intensity_bits(float v) {
+  const uint32_t b = std::bit_cast<uint32_t>(v);
+  return (b & 0x7fffffffu) > 0x7f800000u ? kNaNBits : b;
+}
 constexpr int kProjectThreads = 256;  // most threads the projection uses
 
 // One pixel per point: the nearest point wins, ties go to the lowest index
 // (or the lowest color word: Payload).
 // What the projection's keys carry below the depth, and so what
-// PointImage::index holds: each winner's index in the cloud, or its packed
-// color (the low 24 bits of PointCloud::colors; for a cloud with colors).
-// The color is what the fill needs from the winner: carried through the
-// projection, which streams the points anyway, it saves the fill's gather of
-// each pixel's color from the cloud (a cache miss a pixel or so).
-enum class Payload { Index, Color };
+// PointImage::index holds: each winner's index in the cloud, its packed
+// color (the low 24 bits of PointCloud::colors), or the bits of its
+// intensity (any NaN as kNaNBits). The color or intensity is what the fill
+// needs from the winner: carried through the projection, which streams the
+// points anyway, it saves the fill's gather of it from the cloud (a cache
+// miss a pixel or so).
+enum class Payload { Index, Color, Intensity };
 
 struct PointImage {
   // (bits of the float depth) << 32 | payload; UINT64_MAX where no point.
   // Positive floats order like their bits, so the smallest key is the nearest
-  // point, then, at exactly the same depth, the lowest index (Index) or the
-  // lowest color word (Color). Holds a few slots per thread (up to
+  // point, then, at exactly the same depth, the lowest index (Index), color
+  // word (Color) or intensity's bits (Intensity). Holds a few slots per thread (up to
   // kProjectThreads threads) past the last row, where each thread's culled
   // points go; UINT64_MAX after the stage.
   Image<uint64_t> key;
   Image<float> depth;       // view-space z of the winning point, 0 where none
-  // Its index in the cloud (payload Index) or its color word (Color, which
-  // never equals kNoPoint); kNoPoint where none.
+  // Its index in the cloud (payload Index), color word (Color) or
+  // intensity's bits (Intensity), which never equal kNoPoint; kNoPoint where
+  // none.
   Image<uint32_t> index;
   Payload payload = Payload::Index;
   // Scratch: the batches and finer runs in view (first, end, rows they can
@@ -147,7 +156,8 @@ void box_rows(const std::array<float, 6>& box, const ViewTransform& view, int H,
 bool box_inside(const std::array<float, 6>& box, const ViewTransform& view);
 
 // `batches`, when given, must come from make_batches(cloud). Payload::Color
-// needs a cloud with colors (Error(Usage) otherwise).
+// and Payload::Intensity need a cloud with colors or intensities
+// (Error(Usage) otherwise).
 void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
              ProjectStats* stats = nullptr, const PointBatches* batches = nullptr,
              Payload payload = Payload::Index);
@@ -348,8 +358,9 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
 // value (Intensity), or none at all (Gray: 0.8; `word` is left as it was).
 // Decoded to exactly pixel_albedo's floats. The words of pixels without a
 // point are unspecified (the fill never reads them). From a point image with
-// Payload::Color, the words are its colors (Error(Usage) for Intensity,
-// which needs the indices).
+// Payload::Color the words are its colors, and from one with
+// Payload::Intensity its intensities mapped; the source must be the one the
+// image holds, or Gray (Error(Usage) otherwise).
 struct PixelAlbedo {
   AlbedoSource source = AlbedoSource::Gray;
   Image<uint32_t> word;

@@ -41,9 +41,9 @@ Vec3f corner_in_camera(const std::array<float, 6>& b, int c, const ViewTransform
 // that land in the band. A function for each payload: with the choice
 // inside the loops GCC's AVX2 projection of the indices ran at a fifth of
 // its speed, and as a lambda within project() the 16-lane path ran 25%
-// slower (4.0 -> 5.0 ms).
-template <bool Carried>
-int chunk_narrow(const Vec3f* pts, const uint32_t* colors, int64_t c0, int cn, bool checked,
+// slower (4.0 -> 5.0 ms). `carried`: the colors or the intensities' bits.
+template <Payload P>
+int chunk_narrow(const Vec3f* pts, const uint32_t* carried, int64_t c0, int cn, bool checked,
                  const ViewTransform& view, float band_lo, float band_hi, int W, int H, uint32_t dummy,
                  uint32_t* cp, uint64_t* ck) {
   // Locals, captured by value below: through references to R and t, GCC no
@@ -65,8 +65,10 @@ int chunk_narrow(const Vec3f* pts, const uint32_t* colors, int64_t c0, int cn, b
     return Zuv{z, fx * x * inv + cx, fy * y * inv + cy};
   };
   auto low = [=](int64_t i) {
-    if constexpr (Carried)
-      return uint64_t(colors[i] & kColorBits);
+    if constexpr (P == Payload::Color)
+      return uint64_t(carried[i] & kColorBits);
+    else if constexpr (P == Payload::Intensity)
+      return uint64_t((carried[i] & 0x7fffffffu) > 0x7f800000u ? kNaNBits : carried[i]);  // intensity_bits
     else
       return uint64_t(uint32_t(i));
   };
@@ -109,7 +111,8 @@ struct ChunkPass {
   float band_lo, band_hi;  // the thread's rows, as floats
   int W, H;
   uint32_t dummy;  // this thread's first slot for culled points
-  const uint32_t* colors;  // the keys' payload with Payload::Color (else null: the index)
+  const uint32_t* carried;  // the keys' payload: the colors or the intensities' bits (null: the index)
+  bool intensity;          // carried holds intensities
 };
 
 // project()'s first pass over a chunk of cn points from c0, 16 at a time:
@@ -168,8 +171,16 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
     }
     wide::store_epi32(pix + j0, n, out);
     // Keys: depth bits << 32 | point index or color, 8 to a register.
-    const __m512i index = c.colors ? _mm512_and_si512(wide::load_epi32(c.colors + c0 + j0, n), _mm512_set1_epi32(kColorBits))
-                                   : _mm512_add_epi32(_mm512_set1_epi32(int32_t(uint32_t(c0 + j0))), lane);
+    __m512i index = _mm512_add_epi32(_mm512_set1_epi32(int32_t(uint32_t(c0 + j0))), lane);
+    if (c.carried) {
+      const __m512i v = wide::load_epi32(c.carried + c0 + j0, n);
+      if (c.intensity) {  // intensity_bits: any NaN as kNaNBits
+        const __mmask16 nan = _mm512_cmp_ps_mask(_mm512_castsi512_ps(v), _mm512_castsi512_ps(v), _CMP_UNORD_Q);
+        index = _mm512_mask_blend_epi32(nan, v, _mm512_set1_epi32(int32_t(kNaNBits)));
+      } else {
+        index = _mm512_and_si512(v, _mm512_set1_epi32(int32_t(kColorBits)));
+      }
+    }
     const __m512i zb = _mm512_castps_si512(z);
     for (int h = 0; h < 2; ++h) {
       const __m256i ih = h == 0 ? _mm512_castsi512_si256(index) : _mm512_extracti64x4_epi64(index, 1);
@@ -312,10 +323,14 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   const int W = camera.width, H = camera.height;
   if (payload == Payload::Color && !cloud.has_color())
     fail_usage("project: a color payload needs a cloud with colors (this one has none)");
+  if (payload == Payload::Intensity && !cloud.has_intensity())
+    fail_usage("project: an intensity payload needs a cloud with intensities (this one has none)");
   out.payload = payload;
-  // The keys' payload: the point's index, or its color (read with the
-  // positions: the fill then needs no gather of each pixel's color).
-  const uint32_t* colors = payload == Payload::Color ? cloud.colors.data() : nullptr;
+  // The keys' payload: the point's index, or its color or intensity (read
+  // with the positions: the fill then needs no gather of them).
+  const uint32_t* carried = payload == Payload::Color       ? cloud.colors.data()
+                            : payload == Payload::Intensity ? reinterpret_cast<const uint32_t*>(cloud.intensity.data())
+                                                            : nullptr;
 
   const ViewTransform view = view_transform(cloud, camera);
   const Vec3f* pts = cloud.positions.data();
@@ -446,7 +461,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     const double start = omp_get_wtime();
     const float band_lo = float(r0), band_hi = float(r1);
 #if SSVIS_WIDE
-    const ChunkPass pass{view, band_lo, band_hi, W, H, dummy, colors};
+    const ChunkPass pass{view, band_lo, band_hi, W, H, dummy, carried, payload == Payload::Intensity};
 #endif
     // Chunks of points: a branch-free pass (vectorized) computes each
     // point's pixel, or one of this thread's dummy slots when it is culled
@@ -504,10 +519,13 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
           valid = chunk_wide(pts, c0, cn, checked, pass, cp, ck, take);
         } else
 #endif
-        if (colors)
-          valid = chunk_narrow<true>(pts, colors, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp, ck);
+        if (payload == Payload::Color)
+          valid = chunk_narrow<Payload::Color>(pts, carried, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp, ck);
+        else if (payload == Payload::Intensity)
+          valid = chunk_narrow<Payload::Intensity>(pts, carried, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp,
+                                                   ck);
         else
-          valid = chunk_narrow<false>(pts, colors, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp, ck);
+          valid = chunk_narrow<Payload::Index>(pts, carried, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp, ck);
         landed += size_t(valid);
         take(kChunk);  // the chunk before (all of it after these loops, or its rest)
         cur ^= 1, pending = cn, taken = 0;

@@ -8,6 +8,7 @@
 #include <cfloat>
 #include <cmath>
 #include <cstdint>
+#include <string>
 
 #include "ssvis/error.hpp"
 #include "ssvis/stages.hpp"
@@ -72,19 +73,20 @@ float edl_shadow(float sum, float strength) {
 }
 
 namespace {
-// A point image whose keys carried colors holds no indices: the intensities
-// cannot be looked up.
+// A point image whose keys carried colors or intensities holds no indices:
+// only what it holds can be the albedo (or the gray that needs nothing).
 void check_payload(const PointImage& points, AlbedoSource source) {
-  if (points.payload == Payload::Color && source == AlbedoSource::Intensity)
-    fail_usage("pixel_albedo: the point image holds its points' colors, not their indices; "
-               "project with Payload::Index for another albedo source");
+  const bool color = points.payload == Payload::Color, intensity = points.payload == Payload::Intensity;
+  if ((color && source == AlbedoSource::Intensity) || (intensity && source == AlbedoSource::Color))
+    fail_usage(std::string("pixel_albedo: the point image holds its points' ") + (color ? "colors" : "intensities") +
+               ", not their indices; project with Payload::Index for another albedo source");
 }
 }  // namespace
 
 void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSource source,
                   float imin, float imax, Image<Vec3f>& out) {
   check_payload(points, source);
-  const bool carried = points.payload == Payload::Color;
+  const bool carried = points.payload != Payload::Index;
   const int W = points.index.width, H = points.index.height;
   out.resize(W, H, Vec3f{});
   const int64_t n = int64_t(W) * H;
@@ -98,7 +100,8 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
       const uint32_t c = carried ? idx : cloud.colors[idx];
       a = decode_color(c);
     } else if (source == AlbedoSource::Intensity) {
-      const float g = std::clamp((cloud.intensity[idx] - imin) * iscale, 0.0f, 1.0f);
+      const float v = carried ? std::bit_cast<float>(idx) : cloud.intensity[idx];
+      const float g = std::clamp((v - imin) * iscale, 0.0f, 1.0f);
       a = Vec3f{g, g, g};
     }
     out.data[i] = a;
@@ -118,6 +121,20 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
   out.word.reshape(W, H);  // only pixels with a point are read
   const int64_t n = int64_t(W) * H;
   const float iscale = imax > imin ? 1.0f / (imax - imin) : 0.0f;
+  if (points.payload == Payload::Intensity) {
+    // The intensities themselves, mapped: no gather. The operations of
+    // albedo_words (std::clamp's comparisons), so the same bits.
+    const uint32_t* bits = points.index.data.data();
+    uint32_t* word = out.word.data.data();
+#pragma omp parallel for simd schedule(static)
+    for (int64_t i = 0; i < n; ++i) {
+      const float g = (std::bit_cast<float>(bits[i]) - imin) * iscale;
+      float c = 1.0f < g ? 1.0f : g;
+      c = g < 0.0f ? 0.0f : c;
+      word[i] = bits[i] == kNoPoint ? 0u : std::bit_cast<uint32_t>(c);
+    }
+    return;
+  }
   const uint32_t* index = points.index.data.data();
   uint32_t* word = out.word.data.data();
 #if defined(__AVX2__)

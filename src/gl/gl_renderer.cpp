@@ -269,8 +269,9 @@ void GlRenderer::Impl::stage_project(const Camera& cam) {
   depth_bits.fill_u32(SSVIS_NO_POINT, pixels() * 4);
   index.fill_u32(SSVIS_NO_POINT, pixels() * 4);
 
-  const bool carried = payload == Payload::Color;
-  glProgramUniform1i(project_index.id(), U_FLAGS, carried ? F_CARRIED : 0);
+  const bool carried = payload != Payload::Index;
+  glProgramUniform1i(project_index.id(), U_FLAGS,
+                     (carried ? F_CARRIED : 0) | (payload == Payload::Color ? F_COLOR : 0));
   for (const gl::Program* p : {&project_depth, &project_index}) {
     const GLuint id = p->id();
     glProgramUniform2i(id, U_SIZE, image.w, image.h);
@@ -289,7 +290,7 @@ void GlRenderer::Impl::stage_project(const Camera& cam) {
       glProgramUniform1ui(p->id(), U_COUNT, GLuint(c.count));
       glProgramUniform1ui(p->id(), U_FIRST, GLuint(c.first));
       c.positions.bind(B_POSITIONS);
-      if (carried && p == &project_index) c.colors.bind(B_ATTRIB);
+      if (carried && p == &project_index) (payload == Payload::Color ? c.colors : c.intensity).bind(B_ATTRIB);
       p->dispatch_1d(c.count);
     }
   point_depth.bind(B_POINT_DEPTH);
@@ -398,7 +399,7 @@ void GlRenderer::Impl::stage_fill(const RenderOptions& o, AlbedoSource source) {
     const GLuint id = albedo.id();
     const float iscale = intensity[1] > intensity[0] ? 1.0f / (intensity[1] - intensity[0]) : 0.0f;
     glProgramUniform2i(id, U_SIZE, W, H);
-    const bool carried = payload == Payload::Color;  // the index buffer holds the colors
+    const bool carried = payload != Payload::Index;  // the index buffer holds the colors or intensities
     glProgramUniform1i(id, U_FLAGS, (source == AlbedoSource::Color ? F_COLOR : 0) | (carried ? F_CARRIED : 0));
     glProgramUniform2f(id, U_INTENSITY, intensity[0], iscale);
     index.bind(B_INDEX);
