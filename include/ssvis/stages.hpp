@@ -53,7 +53,7 @@ constexpr uint32_t kNoPoint = 0xffffffffu;
 // The bits of a packed color (pack_rgb) that a Payload::Color key carries.
 constexpr uint32_t kColorBits = 0x00ffffffu;
 // The one NaN a Payload::Intensity key carries for any NaN intensity (so
-// that none reads as kNoPoint).
+// that none reads as kNoPoint); intensity_bits(v) is what it carries for v.
 constexpr uint32_t kNaNBits = 0x7fc00000u;
 inline uint32_t intensity_bits(float v) {
   const uint32_t b = std::bit_cast<uint32_t>(v);
@@ -62,7 +62,8 @@ inline uint32_t intensity_bits(float v) {
 constexpr int kProjectThreads = 256;  // most threads the projection uses
 
 // One pixel per point: the nearest point wins, ties go to the lowest index
-// (or the lowest color word: Payload).
+// (or the lowest color word or intensity's bits: Payload).
+
 // What the projection's keys carry below the depth, and so what
 // PointImage::index holds: each winner's index in the cloud, its packed
 // color (the low 24 bits of PointCloud::colors), or the bits of its
@@ -76,9 +77,9 @@ struct PointImage {
   // (bits of the float depth) << 32 | payload; UINT64_MAX where no point.
   // Positive floats order like their bits, so the smallest key is the nearest
   // point, then, at exactly the same depth, the lowest index (Index), color
-  // word (Color) or intensity's bits (Intensity). Holds a few slots per thread (up to
-  // kProjectThreads threads) past the last row, where each thread's culled
-  // points go; UINT64_MAX after the stage.
+  // word (Color) or intensity's bits (Intensity). Holds a few slots per
+  // thread (up to kProjectThreads threads) past the last row, where each
+  // thread's culled points go; UINT64_MAX after the stage.
   Image<uint64_t> key;
   Image<float> depth;       // view-space z of the winning point, 0 where none
   // Its index in the cloud (payload Index), color word (Color) or
