@@ -36,12 +36,12 @@ Vec3f corner_in_camera(const std::array<float, 6>& b, int c, const ViewTransform
 // project()'s first pass over a chunk of cn points from c0 without the
 // 16-lane path: each point's pixel, or one of the thread's dummy slots when
 // it is culled or lands outside the band, and its key, whose low word is
-// the index or, with Carried, the color. `checked`: the per-point tests
-// (a unit not wholly inside the view and the band). Returns the points
-// that land in the band. A function for each payload: with the choice
-// inside the loops GCC's AVX2 projection of the indices ran at a fifth of
-// its speed, and as a lambda within project() the 16-lane path ran 25%
-// slower (4.0 -> 5.0 ms). `carried`: the colors or the intensities' bits.
+// the index, the color or the intensity's bits (P; `carried`: the colors or
+// the intensities). `checked`: the per-point tests (a unit not wholly
+// inside the view and the band). Returns the points that land in the band.
+// A function for each payload: with the choice inside the loops GCC's AVX2
+// projection of the indices ran at a fifth of its speed, and as a lambda
+// within project() the 16-lane path ran 25% slower (4.0 -> 5.0 ms).
 template <Payload P>
 int chunk_narrow(const Vec3f* pts, const uint32_t* carried, int64_t c0, int cn, bool checked,
                  const ViewTransform& view, float band_lo, float band_hi, int W, int H, uint32_t dummy,
