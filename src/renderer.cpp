@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <string>
 
 #include "ssvis/timer.hpp"
 #include "ssvis/error.hpp"
@@ -85,6 +86,13 @@ Payload frame_payload(const RenderOptions& o, AlbedoSource source) {
     case AlbedoSource::Gray: break;
   }
   return Payload::Index;
+}
+
+void check_winners_kept(Payload payload) {
+  if (payload != Payload::Index)
+    fail_usage(std::string("read_winners: the last frame kept its points' ") +
+               (payload == Payload::Color ? "colors" : "intensities") +
+               ", not its winners; render with RenderOptions::winners");
 }
 
 ShadingChoice choose_shading(const PointCloud& cloud, ShadeMode mode) {
@@ -191,9 +199,7 @@ size_t Renderer::memory_bytes() const {
 }
 
 void Renderer::read_winners(Image<uint32_t>& out) const {
-  if (points_.payload != Payload::Index)
-    fail_usage("read_winners: the last frame kept its points' colors, not its winners; "
-               "render with RenderOptions::winners");
+  check_winners_kept(points_.payload);
   out = points_.index;
 }
 
@@ -223,8 +229,8 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
 
   // 1. Project: one pixel per point, nearest wins.
   Timer t;
-  // The keys carry the winners' colors where those are the albedo, unless
-  // the winners themselves are asked for.
+  // The keys carry the winners' colors or intensities where those are the
+  // albedo, unless the winners themselves are asked for.
   const Payload payload = frame_payload(o, source);
   project(cloud_, camera, points_, &st.project, &batches_, payload);
   st.ms_project = t.ms();

@@ -53,12 +53,13 @@ constexpr uint32_t kNoPoint = 0xffffffffu;
 // The bits of a packed color (pack_rgb) that a Payload::Color key carries.
 constexpr uint32_t kColorBits = 0x00ffffffu;
 // The one NaN a Payload::Intensity key carries for any NaN intensity (so
-// that none reads as kNoPoint); intensity_bits(v) is what it carries for v.
+// that none reads as kNoPoint): what it carries for an intensity of these
+// bits, and for v.
 constexpr uint32_t kNaNBits = 0x7fc00000u;
-inline uint32_t intensity_bits(float v) {
-  const uint32_t b = std::bit_cast<uint32_t>(v);
-  return (b & 0x7fffffffu) > 0x7f800000u ? kNaNBits : b;
+inline uint32_t carried_intensity_bits(uint32_t bits) {
+  return (bits & 0x7fffffffu) > 0x7f800000u ? kNaNBits : bits;
 }
+inline uint32_t intensity_bits(float v) { return carried_intensity_bits(std::bit_cast<uint32_t>(v)); }
 constexpr int kProjectThreads = 256;  // most threads the projection uses
 
 // One pixel per point: the nearest point wins, ties go to the lowest index

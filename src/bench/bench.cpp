@@ -77,14 +77,14 @@ BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
   constexpr int kFloorRuns = 20;
   BenchFloors f;
   // Stream: read every position once (what the projection must read), and
-  // every color of a cloud with colors, else every intensity of one with
-  // intensities (the keys carry them at the default options, which the
-  // bench renders with: Payload::Color, Payload::Intensity).
+  // the colors or intensities that the keys carry at the default options,
+  // which the bench renders with (frame_payload).
   const float* p = reinterpret_cast<const float*>(cloud.positions.data());
   const int64_t n = int64_t(cloud.size()) * 3;
-  const uint32_t* col = cloud.has_color()       ? cloud.colors.data()
-                        : cloud.has_intensity() ? reinterpret_cast<const uint32_t*>(cloud.intensity.data())
-                                                : nullptr;
+  const Payload carried = frame_payload(RenderOptions{}, choose_shading(cloud, ShadeMode::Auto).source);
+  const uint32_t* col = carried == Payload::Color       ? cloud.colors.data()
+                        : carried == Payload::Intensity ? reinterpret_cast<const uint32_t*>(cloud.intensity.data())
+                                                        : nullptr;
   const int64_t nc = col ? int64_t(cloud.size()) : 0;
   f.stream_bytes = double(n) * sizeof(float) + double(nc) * sizeof(uint32_t);
   // Each thread's time for its share too (the best of the runs for each):

@@ -68,7 +68,7 @@ int chunk_narrow(const Vec3f* pts, const uint32_t* carried, int64_t c0, int cn, 
     if constexpr (P == Payload::Color)
       return uint64_t(carried[i] & kColorBits);
     else if constexpr (P == Payload::Intensity)
-      return uint64_t((carried[i] & 0x7fffffffu) > 0x7f800000u ? kNaNBits : carried[i]);  // intensity_bits
+      return uint64_t(carried_intensity_bits(carried[i]));
     else
       return uint64_t(uint32_t(i));
   };
@@ -174,7 +174,7 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
     __m512i index = _mm512_add_epi32(_mm512_set1_epi32(int32_t(uint32_t(c0 + j0))), lane);
     if (c.carried) {
       const __m512i v = wide::load_epi32(c.carried + c0 + j0, n);
-      if (c.intensity) {  // intensity_bits: any NaN as kNaNBits
+      if (c.intensity) {  // carried_intensity_bits: any NaN as kNaNBits
         const __mmask16 nan = _mm512_cmp_ps_mask(_mm512_castsi512_ps(v), _mm512_castsi512_ps(v), _CMP_UNORD_Q);
         index = _mm512_mask_blend_epi32(nan, v, _mm512_set1_epi32(int32_t(kNaNBits)));
       } else {

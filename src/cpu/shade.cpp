@@ -73,6 +73,10 @@ float edl_shadow(float sum, float strength) {
 }
 
 namespace {
+// An intensity as gray (the vector kernels' albedo_words do the same
+// comparisons lane by lane).
+float gray_of(float v, float imin, float iscale) { return std::clamp((v - imin) * iscale, 0.0f, 1.0f); }
+
 // A point image whose keys carried colors or intensities holds no indices:
 // only what it holds can be the albedo (or the gray that needs nothing).
 void check_payload(const PointImage& points, AlbedoSource source) {
@@ -100,8 +104,7 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
       const uint32_t c = carried ? idx : cloud.colors[idx];
       a = decode_color(c);
     } else if (source == AlbedoSource::Intensity) {
-      const float v = carried ? std::bit_cast<float>(idx) : cloud.intensity[idx];
-      const float g = std::clamp((v - imin) * iscale, 0.0f, 1.0f);
+      const float g = gray_of(carried ? std::bit_cast<float>(idx) : cloud.intensity[idx], imin, iscale);
       a = Vec3f{g, g, g};
     }
     out.data[i] = a;
@@ -122,17 +125,12 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
   const int64_t n = int64_t(W) * H;
   const float iscale = imax > imin ? 1.0f / (imax - imin) : 0.0f;
   if (points.payload == Payload::Intensity) {
-    // The intensities themselves, mapped: no gather. The operations of
-    // albedo_words (std::clamp's comparisons), so the same bits.
+    // The intensities themselves, mapped: no gather.
     const uint32_t* bits = points.index.data.data();
     uint32_t* word = out.word.data.data();
 #pragma omp parallel for simd schedule(static)
-    for (int64_t i = 0; i < n; ++i) {
-      const float g = (std::bit_cast<float>(bits[i]) - imin) * iscale;
-      float c = 1.0f < g ? 1.0f : g;
-      c = g < 0.0f ? 0.0f : c;
-      word[i] = bits[i] == kNoPoint ? 0u : std::bit_cast<uint32_t>(c);
-    }
+    for (int64_t i = 0; i < n; ++i)
+      word[i] = bits[i] == kNoPoint ? 0u : std::bit_cast<uint32_t>(gray_of(std::bit_cast<float>(bits[i]), imin, iscale));
     return;
   }
   const uint32_t* index = points.index.data.data();
@@ -159,8 +157,7 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
       if (source == AlbedoSource::Color) {
         word[i] = cloud.colors[idx];
       } else {
-        const float g = std::clamp((cloud.intensity[idx] - imin) * iscale, 0.0f, 1.0f);
-        word[i] = std::bit_cast<uint32_t>(g);
+        word[i] = std::bit_cast<uint32_t>(gray_of(cloud.intensity[idx], imin, iscale));
       }
     }
 #endif

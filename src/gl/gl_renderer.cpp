@@ -676,9 +676,7 @@ BenchFloors GlRenderer::measure_floors(int width, int height) {
 
 void GlRenderer::read_winners(Image<uint32_t>& out) const {
   const Impl& m = *impl_;
-  if (m.payload != Payload::Index)
-    fail_usage("read_winners: the last frame kept its points' colors, not its winners; "
-               "render with RenderOptions::winners");
+  check_winners_kept(m.payload);
   m.current();
   out.reshape(m.image.w, m.image.h);
   m.index.download(out.data.data(), m.pixels() * 4);
