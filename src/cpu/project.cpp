@@ -10,7 +10,6 @@
 #include <array>
 #include <bit>
 #include <cmath>
-#include <type_traits>
 #if defined(__AVX2__)
 #include <immintrin.h>
 #endif
@@ -170,7 +169,7 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
       valid += n;
     }
     wide::store_epi32(pix + j0, n, out);
-    // Keys: depth bits << 32 | point index or color, 8 to a register.
+    // Keys: depth bits << 32 | point index, color or intensity bits, 8 to a register.
     __m512i index = _mm512_add_epi32(_mm512_set1_epi32(int32_t(uint32_t(c0 + j0))), lane);
     if (c.carried) {
       const __m512i v = wide::load_epi32(c.carried + c0 + j0, n);
