@@ -8,8 +8,14 @@
 
 #include <unistd.h>
 
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
 #include "ssvis/camera.hpp"
 #include "ssvis/cloud.hpp"
+#include "ssvis/stages.hpp"
 
 namespace ssvis::test {
 
@@ -71,6 +77,55 @@ inline void write_file(const std::string& path, const std::string& bytes) {
 inline std::string read_file(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
   return std::string(std::istreambuf_iterator<char>(f), {});
+}
+
+// The occlusion test's sum of sector openness at pixel (x, y) (not
+// background), by the rule of stages.hpp written out plainly, cell by cell
+// with bounds checks.
+inline float plain_occlusion_sum(const DepthPyramid& pyr, const LevelMap& lm, int x, int y) {
+  const int dx8[8] = {-1, 0, 1, 1, 1, 0, -1, -1}, dy8[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
+  const Vec3f p = pyr.position(0, x, y);
+  const float il = 1.0f / std::sqrt(p.x * p.x + p.y * p.y + p.z * p.z);
+  const float ex = -p.x * il, ey = -p.y * il, ez = -p.z * il;
+  float sector[8] = {1, 1, 1, 1, 1, 1, 1, 1};
+  for (int k = 0; k <= std::min(int(lm.level.at(x, y)), pyr.levels() - 1); ++k)
+    for (int s = 0; s < 8; ++s) {
+      const int nx = (x >> k) + dx8[s], ny = (y >> k) + dy8[s];
+      const Image<float>& zk = pyr.z[size_t(k)];
+      if (nx < 0 || ny < 0 || nx >= zk.width || ny >= zk.height || !(zk.at(nx, ny) < INFINITY)) continue;
+      const Vec3f q = pyr.position(k, nx, ny);
+      const float dx = q.x - p.x, dy = q.y - p.y, dz = q.z - p.z;
+      const float d2 = dx * dx + dy * dy + dz * dz;
+      if (!(d2 > 0)) continue;
+      sector[s] = std::min(sector[s], 1.0f - (dx * ex + dy * ey + dz * ez) / std::sqrt(d2));
+    }
+  float sum = 0;
+  for (float v : sector) sum += v;
+  return sum;
+}
+
+// A pixel's sum of sector openness, as the occlusion test's rule gives it.
+struct PixelSum {
+  int x, y;
+  float sum;
+};
+
+// Checks that an occlusion test has exactly these sums: for `count` of them
+// (spread over the list), a mask at threshold sum / 8 keeps the pixel and
+// one at the next float above removes it. `mask_at(threshold)` runs the
+// test and returns its mask codes.
+template <class MaskAt>
+void expect_sums_exactly(const std::vector<PixelSum>& sums, size_t count, MaskAt mask_at) {
+  ASSERT_FALSE(sums.empty());
+  const size_t step = std::max<size_t>(1, sums.size() / count);
+  for (size_t i = step / 2; i < sums.size(); i += step) {
+    const PixelSum& p = sums[i];
+    // threshold x 8, as the test takes it, is then the sum exactly.
+    const Image<uint8_t> at = mask_at(double(p.sum) / 8.0);
+    EXPECT_EQ(at.at(p.x, p.y), kMaskKept) << "pixel " << p.x << ", " << p.y << ": sum " << p.sum;
+    const Image<uint8_t> above = mask_at(double(std::nextafter(p.sum, INFINITY)) / 8.0);
+    EXPECT_EQ(above.at(p.x, p.y), kMaskRemoved) << "pixel " << p.x << ", " << p.y << ": sum " << p.sum;
+  }
 }
 
 }  // namespace ssvis::test

@@ -314,6 +314,33 @@ INSTANTIATE_TEST_SUITE_P(AllRules, GlRoom,
                          ::testing::Values(Method::None, Method::Fixed, Method::Depth, Method::Density),
                          [](const auto& info) { return std::string(method_name(info.param)); });
 
+// The GL occlusion test's sums are the rule's to the last bit, not only on
+// the same side of the default threshold as the CPU's: checked at
+// thresholds of exactly some pixels' sums (see expect_sums_exactly), on the
+// GL backend's own pyramid, at levels 0 to 2.
+TEST(Gl, OcclusionSumsAreTheRulesToTheLastBit) {
+  auto gl = make_gl(room_cloud());
+  ASSERT_TRUE(gl);
+  const Camera cam = demo_view('A', 160, 120);
+  RenderOptions o;
+  o.method = Method::Fixed;
+  o.param = 2;
+  gl->render(cam, o);
+  DepthPyramid pyr;
+  gl->read_pyramid(pyr);
+  LevelMap lm;
+  gl->read_levels(lm);
+  std::vector<test::PixelSum> sums;
+  for (int y = 0; y < cam.height; ++y)
+    for (int x = 0; x < cam.width; ++x)
+      if (pyr.z[0].at(x, y) < INFINITY) sums.push_back({x, y, test::plain_occlusion_sum(pyr, lm, x, y)});
+  ASSERT_GT(sums.size(), size_t(cam.width) * size_t(cam.height) / 2);
+  test::expect_sums_exactly(sums, 48, [&](double threshold) {
+    o.threshold = threshold;
+    return gl->render(cam, o).mask;
+  });
+}
+
 TEST(Gl, OptionsMatchTheCpu) {
   auto gl = make_gl(room_cloud());
   ASSERT_TRUE(gl);

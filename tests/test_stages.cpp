@@ -21,6 +21,9 @@ using namespace ssvis;
 using ssvis::test::add_plane;
 using ssvis::test::axis_camera;
 using ssvis::test::random_cube;
+using ssvis::test::expect_sums_exactly;
+using ssvis::test::PixelSum;
+using ssvis::test::plain_occlusion_sum;
 
 // ---- project
 
@@ -559,6 +562,50 @@ TEST(Pyramid, OddSizesAndEmptyBlocks) {
   EXPECT_TRUE(std::isinf(pyr.z[1].at(0, 0)));
 }
 
+// Levels 1 and up hold the positions of their texels' points, bit for bit
+// (empty blocks included), in the vector loops and at the odd right and
+// bottom edges; derive_positions() (what GlRenderer::read_pyramid uses)
+// gives the same.
+TEST(Pyramid, HoldsThePositionsOfItsPoints) {
+  const PointCloud c = random_cube(20000, -1, 1, 5, false);
+  const Camera cam = look_at({0.1, -2.6, 0.4}, {0, 0, 0}, {0, 0, 1}, 60, 141, 77);
+  PointImage img;
+  project(c, cam, img);
+  DepthPyramid pyr;
+  build_depth_pyramid(img, cam, 6, pyr);
+  ASSERT_EQ(pyr.point_x.size(), 6u);
+  ASSERT_EQ(pyr.point_y.size(), 6u);
+  EXPECT_TRUE(pyr.point_x[0].data.empty() && pyr.point_y[0].data.empty());
+  auto bits = [](const Image<float>& i) {
+    std::vector<uint32_t> b;
+    for (float v : i.data) b.push_back(std::bit_cast<uint32_t>(v));
+    return b;
+  };
+  size_t empty = 0;
+  for (int k = 1; k < pyr.levels(); ++k) {
+    ASSERT_EQ(pyr.point_x[size_t(k)].width, pyr.z[size_t(k)].width);
+    ASSERT_EQ(pyr.point_y[size_t(k)].height, pyr.z[size_t(k)].height);
+    for (int y = 0; y < pyr.z[size_t(k)].height; ++y)
+      for (int x = 0; x < pyr.z[size_t(k)].width; ++x) {
+        const Vec3f p = pyr.position(k, x, y);
+        ASSERT_EQ(std::bit_cast<uint32_t>(pyr.point_x[size_t(k)].at(x, y)), std::bit_cast<uint32_t>(p.x))
+            << "level " << k << " at " << x << ", " << y;
+        ASSERT_EQ(std::bit_cast<uint32_t>(pyr.point_y[size_t(k)].at(x, y)), std::bit_cast<uint32_t>(p.y))
+            << "level " << k << " at " << x << ", " << y;
+        empty += !(pyr.z[size_t(k)].at(x, y) < INFINITY);
+      }
+  }
+  EXPECT_GT(empty, 0u);
+  DepthPyramid derived = pyr;
+  for (auto& i : derived.point_x) std::fill(i.data.begin(), i.data.end(), 0.0f);
+  derived.point_y.clear();
+  derived.derive_positions();
+  for (int k = 1; k < pyr.levels(); ++k) {
+    EXPECT_EQ(bits(derived.point_x[size_t(k)]), bits(pyr.point_x[size_t(k)]));
+    EXPECT_EQ(bits(derived.point_y[size_t(k)]), bits(pyr.point_y[size_t(k)]));
+  }
+}
+
 // ---- level map
 
 TEST(LevelMap, LevelFromSide) {
@@ -964,8 +1011,8 @@ TEST(Occlusion, IsolatedPointBehindACrossIsRemovedOnlyWhenSurrounded) {
 
 namespace {
 
-// The rule of stages.hpp written out plainly, cell by cell with bounds
-// checks: estimate_occlusion (vectorized) gives the same mask, bit for bit,
+// The rule of stages.hpp written out plainly (plain_occlusion_sum):
+// estimate_occlusion (vectorized) gives the same mask, bit for bit,
 // for a random scene at width x height with random levels 0..max_level per
 // pixel and a pyramid of `pyramid_levels` levels.
 void expect_plain_rule(int width, int height, int pyramid_levels, int max_level, uint32_t seed) {
@@ -985,8 +1032,8 @@ void expect_plain_rule(int width, int height, int pyramid_levels, int max_level,
   OcclusionMask m;
   m.code.resize(cam.width, cam.height, kMaskRemoved);  // stale codes from an earlier frame
   estimate_occlusion(pyr, lm, 0.2, m);
-  const int dx8[8] = {-1, 0, 1, 1, 1, 0, -1, -1}, dy8[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
   size_t removed = 0, background = 0, background_groups = 0;
+  std::vector<PixelSum> sums;
   for (int y = 0; y < cam.height; ++y)
     for (int x = 0; x < cam.width; ++x) {
       if (x % 16 == 0 && x + 16 <= cam.width &&
@@ -997,23 +1044,8 @@ void expect_plain_rule(int width, int height, int pyramid_levels, int max_level,
         ++background;
         continue;
       }
-      const Vec3f p = pyr.position(0, x, y);
-      const float il = 1.0f / std::sqrt(p.x * p.x + p.y * p.y + p.z * p.z);
-      const float ex = -p.x * il, ey = -p.y * il, ez = -p.z * il;
-      float sector[8] = {1, 1, 1, 1, 1, 1, 1, 1};
-      for (int k = 0; k <= std::min(int(lm.level.at(x, y)), pyr.levels() - 1); ++k)
-        for (int s = 0; s < 8; ++s) {
-          const int nx = (x >> k) + dx8[s], ny = (y >> k) + dy8[s];
-          const Image<float>& zk = pyr.z[size_t(k)];
-          if (nx < 0 || ny < 0 || nx >= zk.width || ny >= zk.height || !(zk.at(nx, ny) < INFINITY)) continue;
-          const Vec3f q = pyr.position(k, nx, ny);
-          const float ddx = q.x - p.x, ddy = q.y - p.y, ddz = q.z - p.z;
-          const float d2 = ddx * ddx + ddy * ddy + ddz * ddz;
-          if (!(d2 > 0)) continue;
-          sector[s] = std::min(sector[s], 1.0f - (ddx * ex + ddy * ey + ddz * ez) / std::sqrt(d2));
-        }
-      float sum = 0;
-      for (float v : sector) sum += v;
+      const float sum = plain_occlusion_sum(pyr, lm, x, y);
+      sums.push_back({x, y, sum});
       const uint8_t want = sum < float(0.2 * 8.0) ? kMaskRemoved : kMaskKept;
       removed += want == kMaskRemoved;
       ASSERT_EQ(m.code.at(x, y), want) << "pixel " << x << ", " << y;
@@ -1024,6 +1056,21 @@ void expect_plain_rule(int width, int height, int pyramid_levels, int max_level,
   // Both outcomes common (about a third and a fifth of the pixels).
   EXPECT_GT(removed, size_t(width) * size_t(height) / 20);
   EXPECT_GT(m.kept, size_t(width) * size_t(height) / 10);
+  // The same sums to the last bit, not only the same side of one
+  // threshold: at a threshold of exactly a pixel's sum / 8 the pixel is
+  // kept, one float above it removed (a sector's openness one ulp off, e.g.
+  // an fma written as a product and a sum, moves the sums of many pixels).
+  // Pixels all over the image, and pixels on its edges (whose cells
+  // outside the image the tests go around one by one).
+  auto mask_at = [&](double threshold) {
+    estimate_occlusion(pyr, lm, threshold, m);
+    return m.code;
+  };
+  expect_sums_exactly(sums, 48, mask_at);
+  std::vector<PixelSum> edges;
+  for (const PixelSum& p : sums)
+    if (p.x == 0 || p.y == 0 || p.x == cam.width - 1 || p.y == cam.height - 1) edges.push_back(p);
+  expect_sums_exactly(edges, 24, mask_at);
 }
 
 }  // namespace

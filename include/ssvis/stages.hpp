@@ -177,6 +177,12 @@ struct DepthPyramid {
   // Level-0 pixel of that point, y << 16 | x, for levels 1 and up; src[0]
   // is empty (a level-0 texel's source is itself: see source()).
   std::vector<Image<uint32_t>> src;
+  // Camera-space x and y of that point, position_of(src, z), for levels 1
+  // and up, so that the occlusion test reads them instead of rebuilding
+  // them per neighbour (+-inf or NaN where the block is empty); point_x[0]
+  // and point_y[0] are empty. derive_positions() sets them from src and z
+  // (build_depth_pyramid does so itself).
+  std::vector<Image<float>> point_x, point_y;
   float cx = 0, cy = 0, inv_fx = 1, inv_fy = 1;  // the camera's, to rebuild positions
   int levels() const { return int(z.size()); }
   uint32_t source(int level, int x, int y) const {
@@ -190,6 +196,7 @@ struct DepthPyramid {
     return Vec3f{(float(source & 0xffffu) - (cx - 0.5f)) * inv_fx * depth,
                  (float(source >> 16) - (cy - 0.5f)) * inv_fy * depth, depth};
   }
+  void derive_positions();
 };
 
 // Builds levels 0 .. levels-1 (levels >= 1) for the camera the points were
@@ -290,6 +297,12 @@ struct OcclusionMask {
 // at 1 (an empty sector is open; a point behind x cannot close it). The point
 // is occluded when the mean over the 8 sectors is below `threshold`.
 // Background pixels are not tested.
+//
+// In floats, as every path and backend computes it (no contraction, so the
+// same bits): x = position(0, ...), e = -x / |x|, and for a cell's point y =
+// position(k, ...) (DepthPyramid), d = y - x, |d|^2 = (d.x d.x + d.y d.y) +
+// d.z d.z, d.e likewise, openness = 1 - d.e / sqrt(|d|^2); an empty cell
+// (+inf) or |d|^2 = 0 (the same point) leaves the sector as it is.
 void estimate_occlusion(const DepthPyramid& pyramid, const LevelMap& levels,
                         double threshold, OcclusionMask& out);
 

@@ -77,21 +77,21 @@ struct Test {
       // order (no contraction: -ffp-contract=off), so the same bits.
       {
         const __m256 zq = ring_ps(zp, w);
-        __m256i sq;
-        if (k == 0) {  // (y + dy) << 16 | (x + dx), mod 2^32
+        __m256 qx, qy;  // the cells' points' x and y
+        if (k == 0) {  // rebuilt from (y + dy) << 16 | (x + dx), mod 2^32
           const __m256i off = _mm256_setr_epi32(-65537, -65536, -65535, 1, 65537, 65536, 65535, -1);
-          sq = _mm256_add_epi32(_mm256_set1_epi32(int32_t(uint32_t(cy) << 16 | uint32_t(cx))), off);
-        } else {
-          sq = ring_epi32(reinterpret_cast<const int32_t*>(sk.data.data()) + size_t(cy) * size_t(w) + size_t(cx), w);
+          const __m256i sq = _mm256_add_epi32(_mm256_set1_epi32(int32_t(uint32_t(cy) << 16 | uint32_t(cx))), off);
+          const __m256 sx = _mm256_cvtepi32_ps(_mm256_and_si256(sq, _mm256_set1_epi32(0xffff)));
+          const __m256 sy = _mm256_cvtepi32_ps(_mm256_srli_epi32(sq, 16));
+          qx = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(sx, _mm256_set1_ps(pcx)), _mm256_set1_ps(ifx)), zq);
+          qy = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(sy, _mm256_set1_ps(pcy)), _mm256_set1_ps(ify)), zq);
+        } else {  // stored
+          const size_t o = size_t(cy) * size_t(w) + size_t(cx);
+          qx = ring_ps(pyr.point_x[size_t(k)].data.data() + o, w);
+          qy = ring_ps(pyr.point_y[size_t(k)].data.data() + o, w);
         }
-        const __m256 sx = _mm256_cvtepi32_ps(_mm256_and_si256(sq, _mm256_set1_epi32(0xffff)));
-        const __m256 sy = _mm256_cvtepi32_ps(_mm256_srli_epi32(sq, 16));
-        const __m256 dx = _mm256_sub_ps(
-            _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(sx, _mm256_set1_ps(pcx)), _mm256_set1_ps(ifx)), zq),
-            _mm256_set1_ps(p.x));
-        const __m256 dy = _mm256_sub_ps(
-            _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(sy, _mm256_set1_ps(pcy)), _mm256_set1_ps(ify)), zq),
-            _mm256_set1_ps(p.y));
+        const __m256 dx = _mm256_sub_ps(qx, _mm256_set1_ps(p.x));
+        const __m256 dy = _mm256_sub_ps(qy, _mm256_set1_ps(p.y));
         const __m256 dz = _mm256_sub_ps(zq, _mm256_set1_ps(p.z));
         const __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
                                         _mm256_mul_ps(dz, dz));

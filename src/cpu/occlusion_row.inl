@@ -62,11 +62,11 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
     const F ex = S::mul(S::neg(px), il), ey = S::mul(S::neg(py), il), ez = S::mul(S::neg(pz), il);
     F sector[8];
     for (F& s : sector) s = one;
-    // One sector's cell (depth zq, source pixel sx, sy) for the lanes in
-    // `active`: an empty cell or the same point leaves the sector as it is.
-    auto close = [&](int s, F zq, F sx, F sy, M active) {
-      const F dx = S::sub(S::mul(S::mul(S::sub(sx, pcx), ifx), zq), px);
-      const F dy = S::sub(S::mul(S::mul(S::sub(sy, pcy), ify), zq), py);
+    // One sector's cell (its point qx, qy, zq) for the lanes in `active`:
+    // an empty cell or the same point leaves the sector as it is.
+    auto close = [&](int s, F qx, F qy, F zq, M active) {
+      const F dx = S::sub(qx, px);
+      const F dy = S::sub(qy, py);
       const F dz = S::sub(zq, pz);
       const F d2 = S::add(S::add(S::mul(dx, dx), S::mul(dy, dy)), S::mul(dz, dz));
       const F dot = S::add(S::add(S::mul(dx, ex), S::mul(dy, ey)), S::mul(dz, ez));
@@ -81,11 +81,12 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
       const M active = S::both(tested, S::ge(l, S::set1i(k)));
       const Image<float>& zk = pyr.z[size_t(k)];
       const size_t w = size_t(zk.width);
-      if (k == 0) {  // the neighbours' pixels: 8 loads, sources from the coordinates
+      if (k == 0) {  // the neighbours' pixels: 8 loads, positions rebuilt from the coordinates
 #pragma GCC unroll 8
         for (int s = 0; s < 8; ++s) {
           const F zq = S::load(zk.data.data() + size_t(y + kDy[s]) * w + size_t(x0 + kDx[s]));
-          close(s, zq, S::add(xf, S::set1(float(kDx[s]))), S::set1(float(y + kDy[s])), active);
+          const F sx = S::add(xf, S::set1(float(kDx[s]))), sy = S::set1(float(y + kDy[s]));
+          close(s, S::mul(S::mul(S::sub(sx, pcx), ifx), zq), S::mul(S::mul(S::sub(sy, pcy), ify), zq), zq, active);
         }
         continue;
       }
@@ -95,20 +96,21 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
       const int first = x0 >> k, cy = y >> k;
       const I col = S::subi(S::srli(S::addi(S::set1i(x0), lane), k), S::set1i(first));
       const int span = ((x0 + n - 1) >> k) - first + 3;
-      const uint32_t* sk = pyr.src[size_t(k)].data.data();
-      F zr[3];
-      I sr[3];
+      // The cells' points: x and y as the pyramid stores them.
+      const float* xk = pyr.point_x[size_t(k)].data.data();
+      const float* yk = pyr.point_y[size_t(k)].data.data();
+      F xr[3], yr[3], zr[3];
       for (int r = 0; r < 3; ++r) {
         const size_t o = size_t(cy - 1 + r) * w + size_t(first - 1);
+        xr[r] = S::load(xk + o, span);
+        yr[r] = S::load(yk + o, span);
         zr[r] = S::load(zk.data.data() + o, span);
-        sr[r] = S::load(sk + o, span);
       }
 #pragma GCC unroll 8
       for (int s = 0; s < 8; ++s) {
         const I pick = S::addi(col, S::set1i(kDx[s] + 1));
-        const F zq = S::permute(zr[kDy[s] + 1], pick);
-        const I sq = S::permute(sr[kDy[s] + 1], pick);
-        close(s, zq, S::to_float(S::andi(sq, S::set1i(0xffff))), S::to_float(S::srli(sq, 16)), active);
+        close(s, S::permute(xr[kDy[s] + 1], pick), S::permute(yr[kDy[s] + 1], pick),
+              S::permute(zr[kDy[s] + 1], pick), active);
       }
     }
     const M occluded = S::lt(tested, S::sum8(sector), S::set1(t.thr8));

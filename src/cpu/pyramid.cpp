@@ -7,6 +7,35 @@
 #include "steal.hpp"
 
 namespace ssvis {
+namespace {
+
+// Row y of level k's point positions, from its sources and depths
+// (DepthPyramid::position_of, the same operations).
+void positions_row(DepthPyramid& p, int k, int y) {
+  const int w = p.src[size_t(k)].width;
+  const uint32_t* s = &p.src[size_t(k)].at(0, y);
+  const float* z = &p.z[size_t(k)].at(0, y);
+  float* px = &p.point_x[size_t(k)].at(0, y);
+  float* py = &p.point_y[size_t(k)].at(0, y);
+  const float pcx = p.cx - 0.5f, pcy = p.cy - 0.5f, ifx = p.inv_fx, ify = p.inv_fy;
+#pragma omp simd
+  for (int x = 0; x < w; ++x) {
+    px[x] = (float(s[x] & 0xffffu) - pcx) * ifx * z[x];
+    py[x] = (float(s[x] >> 16) - pcy) * ify * z[x];
+  }
+}
+
+}  // namespace
+
+void DepthPyramid::derive_positions() {
+  point_x.resize(src.size());
+  point_y.resize(src.size());
+  for (size_t k = 0; k < src.size(); ++k) {
+    point_x[k].reshape(src[k].width, src[k].height);  // level 0: empty, as src[0]
+    point_y[k].reshape(src[k].width, src[k].height);
+    for (int y = 0; y < src[k].height; ++y) positions_row(*this, int(k), y);
+  }
+}
 
 void build_depth_pyramid(const PointImage& points, const Camera& camera, int levels,
                          DepthPyramid& out) {
@@ -23,6 +52,10 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
   // no stored sources: each pixel's is its own coordinates.
   out.z[0].reshape(W, H);
   out.src[0] = Image<uint32_t>();
+  out.point_x.resize(size_t(levels));
+  out.point_y.resize(size_t(levels));
+  out.point_x[0] = Image<float>();
+  out.point_y[0] = Image<float>();
   {
     StealSegments steal(H, kStealRows);
 #pragma omp parallel num_threads(steal.threads())
@@ -44,6 +77,8 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
     const int w = (cz.width + 1) / 2, h = (cz.height + 1) / 2;
     out.z[size_t(k)].reshape(w, h);
     out.src[size_t(k)].reshape(w, h);
+    out.point_x[size_t(k)].reshape(w, h);
+    out.point_y[size_t(k)].reshape(w, h);
     Image<float>& z = out.z[size_t(k)];
     Image<uint32_t>& sr = out.src[size_t(k)];
     {
@@ -106,6 +141,7 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
             z.at(x, y) = best;
             sr.at(x, y) = from;
           }
+          positions_row(out, k, y);
         }
     }
   }

@@ -716,6 +716,7 @@ void GlRenderer::read_pyramid(DepthPyramid& out) const {
       m.srcup.download(out.src[k].data.data(), n * 4, size_t(m.pyr_offset[k]) * 4);
     }
   }
+  out.derive_positions();  // not stored on the GPU: the shader rebuilds them from the sources
 }
 
 void GlRenderer::read_levels(LevelMap& out) const {
