@@ -266,6 +266,7 @@ struct Lanes8 {
   static unsigned bits(M m) { return unsigned(_mm256_movemask_ps(m)); }
   // m ? min(a, s) : s
   static F min_where(F s, M m, F a) { return _mm256_blendv_ps(s, _mm256_min_ps(a, s), m); }
+  static F max_where(F s, M m, F a) { return _mm256_blendv_ps(s, _mm256_max_ps(a, s), m); }
   // The largest of v's lanes in m (INT_MIN when m is empty).
   static int max_where(M m, I v) {
     I x = _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(_mm256_set1_epi32(INT_MIN)),
@@ -447,6 +448,7 @@ struct Lanes16 {
   static M but(M a, M b) { return M(a & ~b); }
   static unsigned bits(M m) { return unsigned(m); }
   static F min_where(F s, M m, F a) { return _mm512_mask_min_ps(s, m, a, s); }
+  static F max_where(F s, M m, F a) { return _mm512_mask_max_ps(s, m, a, s); }
   static int max_where(M m, I v) { return _mm512_mask_reduce_max_epi32(m, v); }
   static float reduce_min(F v) { return _mm512_reduce_min_ps(v); }
   static F sum8(const F s[8]) {

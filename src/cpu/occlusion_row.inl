@@ -60,8 +60,11 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
     const F pz = z;
     const F il = S::div(one, S::sqrt(S::add(S::add(S::mul(px, px), S::mul(py, py)), S::mul(pz, pz))));
     const F ex = S::mul(S::neg(px), il), ey = S::mul(S::neg(py), il), ez = S::mul(S::neg(pz), il);
-    F sector[8];
-    for (F& s : sector) s = one;
+    // Each sector's largest d.e / |d| so far, from 0: 1 minus it is its
+    // smallest openness (1 - a, rounded, falls as a grows, so the same bits;
+    // a NaN leaves it as it is, as min_where does).
+    F cosine[8];
+    for (F& s : cosine) s = zero;
     // One sector's cell (its point qx, qy, zq) for the lanes in `active`:
     // an empty cell or the same point leaves the sector as it is.
     auto close = [&](int s, F qx, F qy, F zq, M active) {
@@ -70,9 +73,8 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
       const F dz = S::sub(zq, pz);
       const F d2 = S::add(S::add(S::mul(dx, dx), S::mul(dy, dy)), S::mul(dz, dz));
       const F dot = S::add(S::add(S::mul(dx, ex), S::mul(dy, ey)), S::mul(dz, ez));
-      const F open = S::sub(one, S::div(dot, S::sqrt(d2)));
       const M valid = S::gt(S::lt(active, zq, inf), d2, zero);
-      sector[s] = S::min_where(sector[s], valid, open);
+      cosine[s] = S::max_where(cosine[s], valid, S::div(dot, S::sqrt(d2)));
     };
     // The sector loops below are unrolled (left to itself, GCC kept them as
     // loops, with the 8 sectors in memory and the offsets loaded from
@@ -113,7 +115,9 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
               S::permute(zr[kDy[s] + 1], pick), active);
       }
     }
-    const M occluded = S::lt(tested, S::sum8(sector), S::set1(t.thr8));
+    F open[8];
+    for (int s = 0; s < 8; ++s) open[s] = S::sub(one, cosine[s]);
+    const M occluded = S::lt(tested, S::sum8(open), S::set1(t.thr8));
     S::store_u8(code.data.data() + i0, n, tested, occluded, kMaskRemoved, kMaskKept);  // 0: kMaskEmpty
     removed += size_t(std::popcount(S::bits(occluded)));
     kept += size_t(std::popcount(S::bits(S::but(tested, occluded))));
