@@ -101,6 +101,14 @@ struct Level0 {
   uint8_t* background;           // (the weight and the color: row pointers passed to fill_row)
 };
 
+// Shading without lighting in the level-0 pass (fill_and_shade): the
+// background as shade.cpp's Background and mix take it.
+struct RowShade {
+  float bg[3];      // its channels / 255
+  int32_t bgc[3];   // its bytes, where the weight is 0
+  explicit RowShade(Rgb8 b) : bg{b.r / 255.0f, b.g / 255.0f, b.b / 255.0f}, bgc{b.r, b.g, b.b} {}
+};
+
 #endif  // __AVX2__
 
 // The fill's passes at 8 lanes (at8) and 16 (at16).
@@ -477,6 +485,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     oc[x] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
   };
 #if defined(__AVX2__)
+  const RowShade row_shade(shading ? shading->background : Rgb8{});
   Level0 l0{};  // for fill_row
   if (use_lanes) {
     l0.W = W;
@@ -519,19 +528,21 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
           Vec3f* const oc = rows_only ? row_c : &out.color.at(0, y);
 #if defined(__AVX2__)
           if (use_lanes) {
+            // Without lighting each group is shaded from its registers.
             auto one = [&](int x, int yy) __attribute__((always_inline)) { pixel(x, yy, fy, n1, ow, oc); };
+            const RowShade* const rs = rows_only ? &row_shade : nullptr;
+            Rgb8* const srow = rows_only ? &shaded->at(0, y) : nullptr;
 #if SSVIS_WIDE
             if (lanes16)
-              at16::fill_row(l0, y, fy, ow, &oc->x, one);
+              at16::fill_row(l0, y, fy, ow, &oc->x, rs, srow, one);
             else
 #endif
-              at8::fill_row(l0, y, fy, ow, &oc->x, one);
-          } else
-#endif
-          {
-            auto one_pixel = pixel;
-            for (int x = 0; x < W; ++x) one_pixel(x, y, fy, n1, ow, oc);
+              at8::fill_row(l0, y, fy, ow, &oc->x, rs, srow, one);
+            continue;
           }
+#endif
+          auto one_pixel = pixel;
+          for (int x = 0; x < W; ++x) one_pixel(x, y, fy, n1, ow, oc);
           if (rows_only) shade_plain_row(ow, oc, *shading, W, &shaded->at(0, y));
         }
     }

@@ -5,6 +5,8 @@
 // order (no contraction), so the same bits. No include guard: included once
 // per width.
 
+#include "mix_lanes.inl"
+
 // Albedo words (kind Color or Intensity) or the gray, per lane, as the
 // per-pixel decoders give them: red(c) / 255.0f is int to float, then the
 // one rounded division.
@@ -173,8 +175,11 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
 // S::n), one per lane. False, with nothing written, for a group whose pixels
 // are not all away from the borders (four parents inside level 1; the
 // background test's cells not on its top level's first or last row or
-// column): those go pixel by pixel.
-[[gnu::always_inline]] inline bool fill_group(const Level0& c, int x0, int y, int fy, float* weight, float* color) {
+// column): those go pixel by pixel. With `shade`, the pixels are shaded
+// from the registers into `shaded` (row y's, from column 0), and the weight
+// and color are not stored.
+[[gnu::always_inline]] inline bool fill_group(const Level0& c, int x0, int y, int fy, float* weight, float* color,
+                                              const RowShade* shade, Rgb8* shaded) {
   using F = S::F;
   using I = S::I;
   using M = S::M;
@@ -233,11 +238,15 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   if (!S::bits(kept) && !S::bits(pushed)) {
     // Nothing kept and nothing pushed (background, or no parent with
     // weight): the zeros the selects below would give.
-    S::store(weight + x0, n, zero);
     S::store(c.depth_out + i0, n, zero);
     S::store_u8(c.background + i0, n, background, background, 1, 0);
     const F none[3] = {zero, zero, zero};
-    S::store3(color + 3 * size_t(x0), n, none);
+    if (shade) {
+      mix_lanes(zero, none, shade->bg, shade->bgc, n, nullptr, shaded + x0);
+    } else {
+      S::store(weight + x0, n, zero);
+      S::store3(color + 3 * size_t(x0), n, none);
+    }
     return true;
   }
   auto channel = [&](const F v[3], I col, int ch) { return S::pick3n(v, S::addi(S::slli(col, 2), S::set1i(ch))); };
@@ -259,21 +268,35 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   F albedo[3];
   decode_albedo(c.albedo.kind, c.albedo.word ? S::load(c.albedo.word + i0, n) : S::set1i(0), albedo);
 
-  S::store(weight + x0, n, S::select(kept, one, S::select(pushed, S::min(swb, one), zero)));
+  const F w = S::select(kept, one, S::select(pushed, S::min(swb, one), zero));
   S::store(c.depth_out + i0, n, S::select(kept, z, r[3]));
   S::store_u8(c.background + i0, n, background, background, 1, 0);
   F rgb[3];
   for (int ch = 0; ch < 3; ++ch) rgb[ch] = S::select(kept, albedo[ch], r[ch]);
-  S::store3(color + 3 * size_t(x0), n, rgb);
+  if (shade) {
+    mix_lanes(w, rgb, shade->bg, shade->bgc, n, nullptr, shaded + x0);
+  } else {
+    S::store(weight + x0, n, w);
+    S::store3(color + 3 * size_t(x0), n, rgb);
+  }
   return true;
 }
 
 // Row y of the level-0 pass: the groups that fill_group takes, `pixel(x, y)`
-// for the others. A row a call: called once per group from the AVX2 code,
-// the 16-lane code ran slower (see albedo_words).
+// for the others (into `weight` and `color`, then shaded from there with
+// `shade`). A row a call: called once per group from the AVX2 code, the
+// 16-lane code ran slower (see albedo_words).
 template <class Pixel>
-void fill_row(const Level0& c, int y, int fy, float* weight, float* color, Pixel& pixel) {
-  for (int x0 = 0; x0 < c.W; x0 += S::n)
-    if (!fill_group(c, x0, y, fy, weight, color))
-      for (int x = x0; x < std::min(c.W, x0 + S::n); ++x) pixel(x, y);
+void fill_row(const Level0& c, int y, int fy, float* weight, float* color, const RowShade* shade, Rgb8* shaded,
+              Pixel& pixel) {
+  for (int x0 = 0; x0 < c.W; x0 += S::n) {
+    if (fill_group(c, x0, y, fy, weight, color, shade, shaded)) continue;
+    const int n = std::min(S::n, c.W - x0);
+    for (int x = x0; x < x0 + n; ++x) pixel(x, y);
+    if (shade) {
+      S::F a[3];
+      S::load3(color + 3 * size_t(x0), n, a);
+      mix_lanes(S::load(weight + x0, n), a, shade->bg, shade->bgc, n, nullptr, shaded + x0);
+    }
+  }
 }

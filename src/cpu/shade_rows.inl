@@ -32,27 +32,14 @@ void albedo_words(const uint32_t* index, int64_t n, const void* base, bool color
     }
 }
 
-// Pixels x0 .. x0 + n - 1 of a row: to8(bg (1 - w) + a k w) per channel
-// (a w without lighting, k null), the same operations as the per-pixel loop
-// (so the same bytes), the background where w is not above 0.
+#include "mix_lanes.inl"
+
+// Pixels x0 .. x0 + n - 1 of a row, from its weight and color (mix_lanes).
 [[gnu::always_inline]] inline void mix_row(const float* weight, const Vec3f* color, const float bg[3],
                                            const int32_t bgc[3], int x0, int n, const S::F* k, Rgb8* out) {
-  const S::F zero = S::set1(0.0f);
-  const S::F w = S::load(weight + x0, n);
-  const S::M lit = S::gt(S::first(n), w, zero);
   S::F a[3];
   S::load3(&color->x + 3 * size_t(x0), n, a);
-  const S::F one_minus_w = S::sub(S::set1(1.0f), w);
-  S::I q[3];
-  for (int ch = 0; ch < 3; ++ch) {
-    const S::F ak = k ? S::mul(a[ch], *k) : a[ch];
-    const S::F mixed = S::add(S::mul(S::set1(bg[ch]), one_minus_w), S::mul(ak, w));
-    // to8: clamp(v x 255 + 0.5, 0, 255), truncated.
-    const S::F t = S::add(S::mul(mixed, S::set1(255.0f)), S::set1(0.5f));
-    const S::F clamped = S::min(S::max(t, zero), S::set1(255.0f));
-    q[ch] = S::select(lit, S::truncate(clamped), S::set1i(bgc[ch]));
-  }
-  S::store3_u8(&out[x0].r, n, q);
+  mix_lanes(S::load(weight + x0, n), a, bg, bgc, n, k, out + x0);
 }
 
 // A row without lighting, S::n pixels at a time.

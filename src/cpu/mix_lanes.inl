@@ -1,0 +1,22 @@
+// The shading of S::n pixels without lighting from their weight and albedo
+// in registers: to8(bg (1 - w) + a k w) per channel (a w without lighting,
+// k null), the same operations as the per-pixel loop in shade.cpp (so the
+// same bytes), the background where w is not above 0; into out[0 .. n - 1].
+// Included by shade_rows.inl (the shading's rows) and fill_rows.inl (the fill
+// that shades in its registers) once per width; no include guard.
+[[gnu::always_inline]] inline void mix_lanes(S::F w, const S::F a[3], const float bg[3], const int32_t bgc[3],
+                                             int n, const S::F* k, Rgb8* out) {
+  const S::F zero = S::set1(0.0f);
+  const S::M lit = S::gt(S::first(n), w, zero);
+  const S::F one_minus_w = S::sub(S::set1(1.0f), w);
+  S::I q[3];
+  for (int ch = 0; ch < 3; ++ch) {
+    const S::F ak = k ? S::mul(a[ch], *k) : a[ch];
+    const S::F mixed = S::add(S::mul(S::set1(bg[ch]), one_minus_w), S::mul(ak, w));
+    // to8: clamp(v x 255 + 0.5, 0, 255), truncated.
+    const S::F t = S::add(S::mul(mixed, S::set1(255.0f)), S::set1(0.5f));
+    const S::F clamped = S::min(S::max(t, zero), S::set1(255.0f));
+    q[ch] = S::select(lit, S::truncate(clamped), S::set1i(bgc[ch]));
+  }
+  S::store3_u8(&out->r, n, q);
+}
