@@ -38,7 +38,7 @@ struct Setup {
     cam = demo_view('A', 1024, 1024);
     project(cloud, cam, points, nullptr, &batches);
     build_depth_pyramid(points, cam, 8, pyramid);
-    level_map_density(points, DensityOptions{}, grid, levels);
+    level_map_density(pyramid, DensityOptions{}, grid, levels);
     estimate_occlusion(pyramid, levels, kDefaultThreshold, mask);
     pixel_albedo(cloud, points, AlbedoSource::Color, 0, 1, albedo);
     fill(points, mask, albedo, FillOptions{}, scratch, filled);
@@ -78,7 +78,7 @@ BENCHMARK(BM_LevelsDepth)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_LevelsDensity(benchmark::State& st) {
   Setup& s = setup();
-  for (auto _ : st) level_map_density(s.points, DensityOptions{}, s.grid, s.levels);
+  for (auto _ : st) level_map_density(s.pyramid, DensityOptions{}, s.grid, s.levels);
 }
 BENCHMARK(BM_LevelsDensity)->Unit(benchmark::kMillisecond)->UseRealTime();
 

@@ -261,7 +261,7 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
         d.cell = o.density_cell;
         d.median = o.median;
         d.max_level = o.max_level;
-        level_map_density(points_, d, grid_, levels_);
+        level_map_density(pyramid_, d, grid_, levels_);
         break;
       }
       case Method::None: break;

@@ -701,13 +701,25 @@ PointImage three_layer_cell() {
 
 }  // namespace
 
+namespace {
+
+// level_map_density on the pyramid's level 0 of `img` (the camera's
+// intrinsics do not matter to it).
+void density_levels(const PointImage& img, const DensityOptions& o, DensityGrid& g, LevelMap& lm) {
+  DepthPyramid pyr;
+  build_depth_pyramid(img, axis_camera(img.depth.width, img.depth.height, 1), 1, pyr);
+  level_map_density(pyr, o, g, lm);
+}
+
+}  // namespace
+
 TEST(LevelMap, DensityGridCountsOnlyFrontPoints) {
   // With e = 0.04 both top layers are front points (64), the back plane not.
   const PointImage img = three_layer_cell();
   DensityOptions o;
   DensityGrid g;
   LevelMap lm;
-  level_map_density(img, o, g, lm);
+  density_levels(img, o, g, lm);
   ASSERT_EQ(g.front_count.width, 1);
   EXPECT_FLOAT_EQ(g.zmin.at(0, 0), 1.0f);
   EXPECT_EQ(g.front_count.at(0, 0), 64u);
@@ -728,13 +740,13 @@ TEST(LevelMap, DensityThresholdRelativeToTheCell) {
   DensityGrid g;
   LevelMap lm;
   o.e_cells = 0.02;
-  level_map_density(img, o, g, lm);
+  density_levels(img, o, g, lm);
   EXPECT_EQ(g.front_count.at(0, 0), 32u);
   o.e_cells = 0.05;
-  level_map_density(img, o, g, lm);
+  density_levels(img, o, g, lm);
   EXPECT_EQ(g.front_count.at(0, 0), 64u);
   o.e_cells = 0.6;  // e = 0.6 reaches the back plane too
-  level_map_density(img, o, g, lm);
+  density_levels(img, o, g, lm);
   EXPECT_EQ(g.front_count.at(0, 0), 64u + 128u);
 }
 
@@ -747,7 +759,7 @@ TEST(LevelMap, DensityEmptyCellsHaveNoLevel) {
   project(c, cam, img);
   DensityGrid g;
   LevelMap lm;
-  level_map_density(img, DensityOptions{}, g, lm);
+  density_levels(img, DensityOptions{}, g, lm);
   EXPECT_EQ(g.raw_level.at(1, 0), -1);
   EXPECT_EQ(g.cell_level.at(1, 0), -1);
   // cell 0: sigma = 1, L = 5, level round(log2(5/3)) = 1; cell 2: sigma =
@@ -780,7 +792,7 @@ void expect_plain_grid() {
       o.focal = cam.fx;
       DensityGrid g;
       LevelMap lm;
-      level_map_density(img, o, g, lm);
+      density_levels(img, o, g, lm);
       const int gw = (cam.width + cell - 1) / cell, gh = (cam.height + cell - 1) / cell;
       ASSERT_EQ(g.zmin.width, gw);
       ASSERT_EQ(g.zmin.height, gh);

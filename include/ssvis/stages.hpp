@@ -272,7 +272,9 @@ struct DensityGrid {
   Image<int8_t> cell_level;      // level after the median; -1 when empty
 };
 
-void level_map_density(const PointImage& points, const DensityOptions& options,
+// From the pyramid's level 0 (the point image's depths, +inf where no
+// point: one word a pixel to read instead of the index and the depth).
+void level_map_density(const DepthPyramid& pyramid, const DensityOptions& options,
                        DensityGrid& grid, LevelMap& out);
 
 // 3x3 median over a grid of levels, ignoring cells at -1 (exposed for tests).

@@ -411,7 +411,7 @@ struct Lanes16 {
     wide::load48(p, 3 * count, v);
     for (int ch = 0; ch < 3; ++ch) out[ch] = wide::channel3(v, ch);
   }
-  static void store3_u8(uint8_t* p, int count, const I q[3]) {
+  [[gnu::always_inline]] static void store3_u8(uint8_t* p, int count, const I q[3]) {
     // Byte shuffles interleave the 16 pixels' r, g, b bytes into 48: output
     // byte e (of register e / 16) is pixel e / 3's channel e % 3, taken from
     // that channel's register (0x80: zero from the others).

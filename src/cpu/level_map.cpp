@@ -129,9 +129,10 @@ void median_filter_levels(const Image<int8_t>& in, Image<int8_t>& out) {
   }
 }
 
-void level_map_density(const PointImage& points, const DensityOptions& o, DensityGrid& g,
+void level_map_density(const DepthPyramid& pyramid, const DensityOptions& o, DensityGrid& g,
                        LevelMap& out) {
-  const int W = points.depth.width, H = points.depth.height;
+  const Image<float>& z0 = pyramid.z[0];  // +inf where no point
+  const int W = z0.width, H = z0.height;
   const int c = std::max(1, o.cell);
   const int gw = (W + c - 1) / c, gh = (H + c - 1) / c;
   const float inf = std::numeric_limits<float>::infinity();
@@ -165,32 +166,27 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
         };
 #if SSVIS_WIDE
         if (wide) {
-          at16::cell_row(points, c, cy, relative, e_scale, e_fixed, done);
+          at16::cell_row(z0, c, cy, relative, e_scale, e_fixed, done);
           continue;
         }
 #endif
 #if defined(__AVX2__)
-        at8::cell_row(points, c, cy, relative, e_scale, e_fixed, done);
+        at8::cell_row(z0, c, cy, relative, e_scale, e_fixed, done);
 #else
         for (int cx = 0; cx < gw; ++cx) {
           const int x0 = cx * c, x1 = std::min(W, x0 + c);
-          // Branch-free rows (empty pixels count as +inf), so they vectorize.
+          // Branch-free rows (empty pixels are +inf), so they vectorize.
           float zmin = inf;
           for (int y = y0; y < y1; ++y) {
-            const uint32_t* index = &points.index.at(0, y);
-            const float* depth = &points.depth.at(0, y);
-            for (int x = x0; x < x1; ++x) {
-              const float z = index[x] != kNoPoint ? depth[x] : inf;
-              zmin = z < zmin ? z : zmin;
-            }
+            const float* z = &z0.at(0, y);
+            for (int x = x0; x < x1; ++x) zmin = z[x] < zmin ? z[x] : zmin;
           }
           if (zmin == inf) continue;  // empty cell: no level
           const float e = relative ? e_scale * zmin : e_fixed;
           uint32_t count = 0;
           for (int y = y0; y < y1; ++y) {
-            const uint32_t* index = &points.index.at(0, y);
-            const float* depth = &points.depth.at(0, y);
-            for (int x = x0; x < x1; ++x) count += (index[x] != kNoPoint) & (depth[x] - zmin < e);
+            const float* z = &z0.at(0, y);
+            for (int x = x0; x < x1; ++x) count += z[x] - zmin < e;  // false for +inf
           }
           done(cx, zmin, count);
         }
@@ -211,12 +207,12 @@ void level_map_density(const PointImage& points, const DensityOptions& o, Densit
     for (StealRange r(steal); r.next();)
       for (int y = int(r.begin); y < int(r.end); ++y) {
         const int8_t* cells = &g.cell_level.at(0, y / c);
-        const uint32_t* index = &points.index.at(0, y);
+        const float* z = &z0.at(0, y);
         uint8_t* level = &out.level.at(0, y);
         for (int cx = 0; cx < gw; ++cx) {
           const uint8_t l = uint8_t(std::max<int8_t>(0, cells[cx]));
           const int x0 = cx * c, x1 = std::min(W, x0 + c);
-          for (int x = x0; x < x1; ++x) level[x] = index[x] != kNoPoint ? l : uint8_t(0);
+          for (int x = x0; x < x1; ++x) level[x] = z[x] < inf ? l : uint8_t(0);
         }
       }
   }
