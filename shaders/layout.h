@@ -83,6 +83,7 @@
 #define F_FIRST 8         // background: the first level (write, not OR)
 #define F_COLOR 16        // albedo: packed colors, else intensity; neither: gray
 #define F_CARRIED 32      // project_index: the winners' colors (with F_COLOR) or intensities'
-                          // bits (B_ATTRIB), not their indices; albedo: B_INDEX holds those
+                          // bits (B_ATTRIB), not their indices; albedo: B_INDEX holds those;
+                          // floor_stream: read B_ATTRIB too
 
 #endif

@@ -255,6 +255,9 @@ TEST(Cli, BenchRunsAndWritesJson) {
   EXPECT_EQ(j["methods"][1]["method"], "density");
   EXPECT_GT(j["methods"][1]["ms"]["total"]["median"].get<double>(), 0.0);
   EXPECT_GT(j["floors"]["stream_ms"].get<double>(), 0.0);
+  // The floor reads what the projection reads: the positions and, the room
+  // having colors, the colors its keys carry.
+  EXPECT_EQ(j["floors"]["stream_bytes"].get<double>(), 20000.0 * 16);
   EXPECT_GT(j["memory_mib"]["frame_state"].get<double>(), 0.0);
   EXPECT_NE(r.out.find("x floor"), std::string::npos);
   EXPECT_NE(r.out.find("frame state <= 64 MiB"), std::string::npos) << r.out;
@@ -327,6 +330,7 @@ TEST(Cli, GlBenchRunsAndWritesJson) {
   EXPECT_GT(j["methods"][1]["ms"]["occlusion"]["median"].get<double>(), 0.0);
   EXPECT_GT(j["floors"]["stream_ms"].get<double>(), 0.0);
   EXPECT_TRUE(j["floors"]["thread_stream_ms"].empty());  // the GPU's floors: no CPU threads
+  EXPECT_EQ(j["floors"]["stream_bytes"].get<double>(), 20000.0 * 16);  // positions and colors, as on the CPU
   EXPECT_NE(r.out.find("density / depth frame time"), std::string::npos);
 }
 #endif

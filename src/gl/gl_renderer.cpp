@@ -648,11 +648,16 @@ BenchFloors GlRenderer::measure_floors(int width, int height) {
     return best;
   };
   m.counters.bind(B_COUNTERS);
-  f.stream_bytes = double(m.cloud.size()) * 12;
+  // The positions, and the colors or intensities the keys carry at the
+  // default options (which the bench renders with), as on the CPU.
+  const Payload carried = frame_payload(RenderOptions{}, choose_shading(m.cloud, ShadeMode::Auto).source);
+  f.stream_bytes = double(m.cloud.size()) * (carried != Payload::Index ? 16 : 12);
+  glProgramUniform1i(m.floor_stream.id(), U_FLAGS, carried != Payload::Index ? F_CARRIED : 0);
   f.stream_ms = time([&] {
     for (const Impl::Chunk& c : m.chunks) {
       glProgramUniform1ui(m.floor_stream.id(), U_COUNT, GLuint(c.count));
       c.positions.bind(B_POSITIONS);
+      if (carried != Payload::Index) (carried == Payload::Color ? c.colors : c.intensity).bind(B_ATTRIB);
       m.floor_stream.dispatch_1d(c.count);
     }
   });
