@@ -173,7 +173,7 @@ int main(int argc, char** argv) {
   bench->add_option("--points", bn.points, "points of the built-in room")->capture_default_str()
       ->check(CLI::Range(size_t(1), size_t(200'000'000)));
   bench->add_option("--size", bn.size, "image size WxH")->capture_default_str();
-  bench->add_option("--frames", bn.frames, "frames per method (median and 10/90% spread)")
+  bench->add_option("--frames", bn.frames, "frames per method (median and 10/90% spread); the methods take turns view by view")
       ->capture_default_str()->check(CLI::Range(1, 100000));
   bench->add_option("--methods", bn.methods, "comma list of methods")->capture_default_str();
   bench->add_option("--json", bn.json, "also write the results as JSON");

@@ -175,3 +175,23 @@ TEST(BenchPath, OrbitSwingsAroundTheDefaultFraming) {
     EXPECT_DOUBLE_EQ(e[2], 1.6);
   }
 }
+
+// The bench's methods take turns view by view (so that the machine's drift
+// falls on all of them alike), and each method's statistics are its own.
+TEST(Bench, MethodsTakeTurnsViewByView) {
+  const PointCloud c = random_cube(3000, -1, 1, 4, true);
+  BenchOptions o;
+  o.width = 48, o.height = 32, o.frames = 3;
+  o.room_path = false;
+  o.methods = {Method::None, Method::Density};
+  std::vector<std::pair<int, Method>> order;
+  o.on_frame = [&](int view, Method m) { order.emplace_back(view, m); };
+  const BenchResult r = run_bench(c, o);
+  const std::vector<std::pair<int, Method>> want{{0, Method::None}, {0, Method::Density}, {1, Method::None},
+                                                 {1, Method::Density}, {2, Method::None}, {2, Method::Density}};
+  EXPECT_EQ(order, want);
+  ASSERT_EQ(r.methods.size(), 2u);
+  EXPECT_EQ(r.methods[0].method, Method::None);
+  EXPECT_EQ(r.methods[0].pyramid.median, 0.0);  // none builds no pyramid
+  EXPECT_GT(r.methods[1].pyramid.median, 0.0);
+}

@@ -2,6 +2,7 @@
 // medians and spreads, and the memory floors the stages are measured
 // against (issue: speed on the CPU).
 #pragma once
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -13,10 +14,12 @@ namespace ssvis {
 
 struct BenchOptions {
   int width = 1024, height = 1024;
-  int frames = 30;  // per method
+  int frames = 30;  // per method; the methods take turns view by view
   std::vector<Method> methods{Method::None, Method::Fixed, Method::Depth, Method::Density};
   bool room_path = true;  // camera path through the built-in room (else an orbit of the cloud)
   Backend backend = Backend::Cpu;
+  // Called after each timed frame with its view (0 .. frames - 1) and method.
+  std::function<void(int view, Method method)> on_frame;
 };
 
 struct Spread {
@@ -33,8 +36,8 @@ struct BenchMethod {
 
 struct BenchFloors {
   // On the backend's device: all CPU threads, or the GPU.
-  double stream_ms = 0;       // read every byte the projection reads (positions; on the CPU
-                              // the colors or intensities too, which the keys carry)
+  double stream_ms = 0;       // read every byte the projection reads (the positions, and the
+                              // colors or intensities the keys carry at the default options)
   double stream_bytes = 0;
   double framebuffer_ms = 0;  // write and read every frame buffer of one frame once
   double framebuffer_bytes = 0;

@@ -35,6 +35,7 @@ double resident_mib() {
 }
 
 Spread spread(std::vector<double> v) {
+  if (v.empty()) return {};
   std::sort(v.begin(), v.end());
   auto q = [&](double f) { return v[std::min(v.size() - 1, size_t(f * double(v.size() - 1) + 0.5))]; };
   return Spread{q(0.5), q(0.1), q(0.9)};
@@ -164,25 +165,41 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
     return measure_floors(cloud, o.width, o.height);
   };
   r.floors = floors();
-  for (Method m : o.methods) {
+  // The methods take turns view by view (each camera drawn with every
+  // method before the next), so that the VM's drift falls on all of them
+  // alike and their ratios hold (one method after another, the density /
+  // depth ratio moved with the minute each ran in).
+  struct Times {
+    std::vector<double> total, project, pyramid, levels, occlusion, fill, shade;
+    bool shaded_in_fill = true;
+  };
+  std::vector<Times> times(o.methods.size());
+  auto options = [](Method m) {
     RenderOptions ro;
     ro.method = m;
-    // Frames are drawn, not read back: what a viewer pays per frame.
-    renderer->draw(path[0], ro);  // warm up
-    std::vector<double> tot, pr, py, lv, oc, fi, sh;
-    bool shaded_in_fill = true;
-    for (int i = 0; i < o.frames; ++i) {
-      renderer->draw(path[size_t(i)], ro);
+    return ro;
+  };
+  // Frames are drawn, not read back: what a viewer pays per frame.
+  for (Method m : o.methods) renderer->draw(path[0], options(m));  // warm up
+  for (int i = 0; i < o.frames; ++i)
+    for (size_t k = 0; k < o.methods.size(); ++k) {
+      renderer->draw(path[size_t(i)], options(o.methods[k]));
       const RenderStats& s = renderer->stats();
-      shaded_in_fill &= s.shaded_in_fill;
-      tot.push_back(s.ms_total), pr.push_back(s.ms_project), py.push_back(s.ms_pyramid);
-      lv.push_back(s.ms_levels), oc.push_back(s.ms_occlusion), fi.push_back(s.ms_fill), sh.push_back(s.ms_shade);
+      Times& t = times[k];
+      t.shaded_in_fill &= s.shaded_in_fill;
+      t.total.push_back(s.ms_total), t.project.push_back(s.ms_project), t.pyramid.push_back(s.ms_pyramid);
+      t.levels.push_back(s.ms_levels), t.occlusion.push_back(s.ms_occlusion), t.fill.push_back(s.ms_fill);
+      t.shade.push_back(s.ms_shade);
+      if (o.on_frame) o.on_frame(i, o.methods[k]);
     }
+  for (size_t k = 0; k < o.methods.size(); ++k) {
+    const Times& t = times[k];
     BenchMethod b;
-    b.method = m;
-    b.total = spread(tot), b.project = spread(pr), b.pyramid = spread(py), b.levels = spread(lv);
-    b.occlusion = spread(oc), b.fill = spread(fi), b.shade = spread(sh);
-    b.shaded_in_fill = shaded_in_fill && o.frames > 0;
+    b.method = o.methods[k];
+    b.total = spread(t.total), b.project = spread(t.project), b.pyramid = spread(t.pyramid);
+    b.levels = spread(t.levels), b.occlusion = spread(t.occlusion), b.fill = spread(t.fill);
+    b.shade = spread(t.shade);
+    b.shaded_in_fill = t.shaded_in_fill && o.frames > 0;
     b.fps = 1000.0 / b.total.median;
     b.points_per_s = double(cloud.size()) / (b.total.median / 1000.0);
     r.methods.push_back(b);
