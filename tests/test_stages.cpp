@@ -1232,8 +1232,12 @@ TEST(Fill, BackgroundStaysEmptyHolesAreFilled) {
 
 TEST(Fill, BackgroundTestMatchesABruteForceOne) {
   // Random sparse points in the left part of a 70x45 image (so both holes
-  // and background occur): the fill's background decision for every empty
-  // pixel equals a direct count of closed sectors.
+  // and background occur), then also along its right and bottom edges
+  // (whose odd last columns and rows are blocks of one or two pixels on the
+  // levels above): the fill's background decision for every empty pixel
+  // equals a direct count of closed sectors.
+  for (bool edges : {false, true}) {
+  SCOPED_TRACE(edges ? "points at the edges too" : "points on the left");
   std::mt19937 rng(9);
   const Camera cam = axis_camera(70, 45, 50);
   PointCloud c;
@@ -1241,6 +1245,12 @@ TEST(Fill, BackgroundTestMatchesABruteForceOne) {
     const int x = int(rng() % 22), y = int(rng() % 45);
     add_plane(c, cam, 2.0, 1, x, y, x + 1, y + 1);
   }
+  if (edges)
+    for (int i = 0; i < 60; ++i) {
+      const bool right = i % 2 == 0;
+      const int x = right ? 69 : 30 + int(rng() % 40), y = right ? int(rng() % 45) : 44;
+      add_plane(c, cam, 2.0, 1, x, y, x + 1, y + 1);
+    }
   FillRun f(c, cam);
   for (int levels : {0, 1, 4})
     for (int sectors : {3, 7}) {
@@ -1280,9 +1290,10 @@ TEST(Fill, BackgroundTestMatchesABruteForceOne) {
       background += expect_bg;
       ASSERT_EQ(f.scratch.background.at(x, y) != 0, expect_bg) << x << "," << y;
     }
-  EXPECT_GT(background, 100u);
+  EXPECT_GT(background, edges ? 50u : 100u);
   EXPECT_LT(background, empty) << "holes occur too";
     }
+  }
 }
 
 // pixel_albedo's words, gathered 16 (AVX-512) or 8 (AVX2) pixels at a time

@@ -249,11 +249,13 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
             const uint8_t* r0 = &c.at(0, 2 * y);
             const uint8_t* r1 = &c.at(0, std::min(2 * y + 1, c.height - 1));
             uint8_t* out_row = &p.at(0, y);
-            const int pw = p.width, last = c.width - 1;
-            for (int x = 0; x < pw; ++x) {
-              const int x1 = std::min(2 * x + 1, last);
-              out_row[x] = (r0[2 * x] | r0[x1] | r1[2 * x] | r1[x1]) != 0;
-            }
+            const int pw = p.width, pairs = c.width / 2;
+            // Whole 2x2 blocks without the clamp, so that the loop vectorizes;
+            // then the odd last column's block, if any.
+#pragma omp simd
+            for (int x = 0; x < pairs; ++x)
+              out_row[x] = (r0[2 * x] | r0[2 * x + 1] | r1[2 * x] | r1[2 * x + 1]) != 0;
+            for (int x = pairs; x < pw; ++x) out_row[x] = (r0[2 * x] | r1[2 * x]) != 0;
           }
       }
     }
@@ -309,8 +311,15 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
           for (int y = int(r.begin); y < int(r.end); ++y) {
             uint8_t* row = &nb.at(0, y);  // row pointers, as above
             const uint8_t* above = &up.at(0, y >> 1);
-            const int w = nb.width;
-            for (int x = 0; x < w; ++x) row[x] |= above[x >> 1];
+            const int w = nb.width, pairs = w / 2;
+            // Two cells a parent, so that the loop vectorizes; then the odd
+            // last cell, if any.
+#pragma omp simd
+            for (int x = 0; x < pairs; ++x) {
+              row[2 * x] |= above[x];
+              row[2 * x + 1] |= above[x];
+            }
+            if (w & 1) row[w - 1] |= above[w >> 1];
           }
       }
     }
