@@ -427,9 +427,10 @@ void shade(const FilledImage& filled, const ShadeOptions& options, Image<float>&
 void shade(const FilledImage& filled, const ShadeOptions& options, Image<Rgb8>& out);
 
 // Stages 5 and 6 in one pass over the rows where the shading needs no
-// neighbours (shading.edl false): each row is filled into a row of the
-// thread's own (scratch.rows_*), then shaded, so the filled weight and
-// color (16 bytes a pixel) are never written out and read back. `color`
+// neighbours (shading.edl false): each vector of pixels is shaded as soon as
+// it is filled (pixels filled one by one go through a row of the thread's
+// own, scratch.rows_*), so the filled weight and color (16 bytes a pixel)
+// are never written out and read back. `color`
 // gets the bytes shade() writes from fill()'s output, out.depth is
 // fill()'s, and out.weight and out.color are left empty (their storage
 // released). With eye-dome lighting, fill() then shade().
