@@ -66,15 +66,17 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
     F cosine[8];
     for (F& s : cosine) s = zero;
     // One sector's cell (its point qx, qy, zq) for the lanes in `active`:
-    // an empty cell or the same point leaves the sector as it is.
+    // an empty cell or the same point leaves the sector as it is. An empty
+    // cell needs no test of its own: its depth is +inf, so d.z is +inf,
+    // d.e is -inf or NaN (e.z < 0) and |d|^2 +inf or NaN, and the cosine is
+    // NaN, which max_where leaves out, as the per-pixel test's zq < inf does.
     auto close = [&](int s, F qx, F qy, F zq, M active) {
       const F dx = S::sub(qx, px);
       const F dy = S::sub(qy, py);
       const F dz = S::sub(zq, pz);
       const F d2 = S::add(S::add(S::mul(dx, dx), S::mul(dy, dy)), S::mul(dz, dz));
       const F dot = S::add(S::add(S::mul(dx, ex), S::mul(dy, ey)), S::mul(dz, ez));
-      const M valid = S::gt(S::lt(active, zq, inf), d2, zero);
-      cosine[s] = S::max_where(cosine[s], valid, S::div(dot, S::sqrt(d2)));
+      cosine[s] = S::max_where(cosine[s], S::gt(active, d2, zero), S::div(dot, S::sqrt(d2)));
     };
     // The sector loops below are unrolled (left to itself, GCC kept them as
     // loops, with the 8 sectors in memory and the offsets loaded from
