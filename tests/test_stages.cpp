@@ -1296,6 +1296,50 @@ TEST(Fill, BackgroundTestMatchesABruteForceOne) {
   }
 }
 
+// Every channel value 0..255 of a color decodes, in the vector paths of
+// the fill and its level-1 pull, to decode_color's float bit for bit: kept
+// pixels keep their albedo, and each level-1 texel of four kept children of
+// one color is that color. (A product by 1/255 in place of the division
+// differs for 126 of the 256 values.)
+TEST(Fill, ColorsDecodeToTheDivisionsBits) {
+  const Camera cam = axis_camera(544, 8, 100);
+  PointCloud c;
+  add_plane(c, cam, 2.0, 1);
+  for (size_t i = 0; i < c.size(); ++i) {
+    const uint32_t x = uint32_t(i % 544), v = (x / 2) % 256;  // pairs of columns alike, for the pull
+    c.colors[i] = pack_rgb(uint8_t(v), uint8_t((v * 7) % 256), uint8_t(255 - v));
+  }
+  PointImage img;
+  project(c, cam, img, nullptr, nullptr, Payload::Index);
+  OcclusionMask mask;
+  keep_all(img, mask);
+  PixelAlbedo albedo;
+  pixel_albedo(c, img, AlbedoSource::Color, 0, 1, albedo);
+  auto same = [](float a, float b) { return std::bit_cast<uint32_t>(a) == std::bit_cast<uint32_t>(b); };
+  for (bool wide : {false, true}) {
+    if (wide && !wide_simd_supported()) continue;
+    SCOPED_TRACE(wide ? "16 lanes" : "8 lanes or pixel by pixel");
+    const WideSimd lanes(wide);
+    FillScratch scratch;
+    FilledImage out;
+    fill(img, mask, albedo, FillOptions{}, scratch, out);
+    std::set<uint32_t> values;
+    for (int y = 0; y < cam.height; ++y)
+      for (int x = 0; x < cam.width; ++x) {
+        const uint32_t word = albedo.word.at(x, y);
+        const Vec3f want = decode_color(word), got = out.color.at(x, y);
+        ASSERT_TRUE(same(got.x, want.x) && same(got.y, want.y) && same(got.z, want.z))
+            << "pixel " << x << ", " << y << ": color " << std::hex << word;
+        values.insert(red(word));
+        if (x % 2 == 0 && y % 2 == 0) {
+          const std::array<float, 4>& t = scratch.v[1].at(x / 2, y / 2);
+          ASSERT_TRUE(same(t[0], want.x) && same(t[1], want.y) && same(t[2], want.z)) << "texel " << x / 2;
+        }
+      }
+    EXPECT_EQ(values.size(), 256u);
+  }
+}
+
 // pixel_albedo's words, gathered 16 (AVX-512) or 8 (AVX2) pixels at a time
 // or pixel by pixel, against the formulas (131 x 97 pixels: not a multiple
 // of either): the point's color, or its intensity mapped to 0..1 as
