@@ -101,14 +101,6 @@ struct Level0 {
   uint8_t* background;           // (the weight and the color: row pointers passed to fill_row)
 };
 
-// Shading without lighting in the level-0 pass (fill_and_shade): the
-// background as shade.cpp's Background and mix take it.
-struct RowShade {
-  float bg[3];      // its channels / 255
-  int32_t bgc[3];   // its bytes, where the weight is 0
-  explicit RowShade(Rgb8 b) : bg{b.r / 255.0f, b.g / 255.0f, b.b / 255.0f}, bgc{b.r, b.g, b.b} {}
-};
-
 #endif  // __AVX2__
 
 // The fill's passes at 8 lanes (at8) and 16 (at16).
@@ -119,9 +111,10 @@ struct RowShade {
 // (albedo, depth), any other weight 0, so the first pull reads the point
 // image directly and the last push writes the output. `albedo(i)` gives
 // pixel i's albedo.
-// With `shading` (no eye-dome lighting), each row's weight and color go
-// into a row of this thread's in s.rows_*, which is then shaded into
-// `shaded`; out.weight and out.color are left empty.
+// With `shading` (no eye-dome lighting) the pixels are shaded into
+// `shaded` as they are filled: the vector groups from their registers, the
+// pixels filled one by one from a row of this thread's in s.rows_*;
+// out.weight and out.color are left empty.
 template <class Albedo>
 void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albedo, [[maybe_unused]] const WideAlbedo& wide,
                const FillOptions& options, FillScratch& s, FilledImage& out, const ShadeOptions* shading = nullptr,
@@ -494,7 +487,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     oc[x] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
   };
 #if defined(__AVX2__)
-  const RowShade row_shade(shading ? shading->background : Rgb8{});
+  const Background row_shade(shading ? shading->background : Rgb8{});
   Level0 l0{};  // for fill_row
   if (use_lanes) {
     l0.W = W;
@@ -539,7 +532,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
           if (use_lanes) {
             // Without lighting each group is shaded from its registers.
             auto one = [&](int x, int yy) __attribute__((always_inline)) { pixel(x, yy, fy, n1, ow, oc); };
-            const RowShade* const rs = rows_only ? &row_shade : nullptr;
+            const Background* const rs = rows_only ? &row_shade : nullptr;
             Rgb8* const srow = rows_only ? &shaded->at(0, y) : nullptr;
 #if SSVIS_WIDE
             if (lanes16)

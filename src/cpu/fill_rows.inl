@@ -179,7 +179,7 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
 // from the registers into `shaded` (row y's, from column 0), and the weight
 // and color are not stored.
 [[gnu::always_inline]] inline bool fill_group(const Level0& c, int x0, int y, int fy, float* weight, float* color,
-                                              const RowShade* shade, Rgb8* shaded) {
+                                              const Background* shade, Rgb8* shaded) {
   using F = S::F;
   using I = S::I;
   using M = S::M;
@@ -242,7 +242,7 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
     S::store_u8(c.background + i0, n, background, background, 1, 0);
     const F none[3] = {zero, zero, zero};
     if (shade) {
-      mix_lanes(zero, none, shade->bg, shade->bgc, n, nullptr, shaded + x0);
+      mix_lanes(zero, none, shade->c, shade->bytes, n, nullptr, shaded + x0);
     } else {
       S::store(weight + x0, n, zero);
       S::store3(color + 3 * size_t(x0), n, none);
@@ -274,7 +274,7 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   F rgb[3];
   for (int ch = 0; ch < 3; ++ch) rgb[ch] = S::select(kept, albedo[ch], r[ch]);
   if (shade) {
-    mix_lanes(w, rgb, shade->bg, shade->bgc, n, nullptr, shaded + x0);
+    mix_lanes(w, rgb, shade->c, shade->bytes, n, nullptr, shaded + x0);
   } else {
     S::store(weight + x0, n, w);
     S::store3(color + 3 * size_t(x0), n, rgb);
@@ -287,16 +287,12 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
 // `shade`). A row a call: called once per group from the AVX2 code, the
 // 16-lane code ran slower (see albedo_words).
 template <class Pixel>
-void fill_row(const Level0& c, int y, int fy, float* weight, float* color, const RowShade* shade, Rgb8* shaded,
+void fill_row(const Level0& c, int y, int fy, float* weight, float* color, const Background* shade, Rgb8* shaded,
               Pixel& pixel) {
   for (int x0 = 0; x0 < c.W; x0 += S::n) {
     if (fill_group(c, x0, y, fy, weight, color, shade, shaded)) continue;
     const int n = std::min(S::n, c.W - x0);
     for (int x = x0; x < x0 + n; ++x) pixel(x, y);
-    if (shade) {
-      S::F a[3];
-      S::load3(color + 3 * size_t(x0), n, a);
-      mix_lanes(S::load(weight + x0, n), a, shade->bg, shade->bgc, n, nullptr, shaded + x0);
-    }
+    if (shade) mix_row(weight, color, shade->c, shade->bytes, x0, n, nullptr, shaded);
   }
 }

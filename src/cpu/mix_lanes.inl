@@ -20,3 +20,12 @@
   }
   S::store3_u8(&out->r, n, q);
 }
+
+// Pixels x0 .. x0 + n - 1 of a row, from its weights and its r g b floats
+// (rgb: 3 a pixel, from column 0).
+[[gnu::always_inline]] inline void mix_row(const float* weight, const float* rgb, const float bg[3],
+                                           const int32_t bgc[3], int x0, int n, const S::F* k, Rgb8* out) {
+  S::F a[3];
+  S::load3(rgb + 3 * size_t(x0), n, a);
+  mix_lanes(S::load(weight + x0, n), a, bg, bgc, n, k, out + x0);
+}

@@ -167,12 +167,6 @@ namespace {
 
 uint8_t to8(float v) { return uint8_t(std::clamp(v * 255.0f + 0.5f, 0.0f, 255.0f)); }
 
-// The background's channels as 0..1.
-struct Background {
-  float c[3];
-  explicit Background(Rgb8 b) : c{b.r / 255.0f, b.g / 255.0f, b.b / 255.0f} {}
-};
-
 // A filled pixel's color: the background mixed with albedo x k by weight w.
 Rgb8 mix(const float bg[3], float w, Vec3f a, float k) {
   return Rgb8{to8(bg[0] * (1 - w) + a.x * k * w), to8(bg[1] * (1 - w) + a.y * k * w),

@@ -6,6 +6,14 @@
 
 namespace ssvis {
 
+// The background as the shading mixes it: its channels as 0..1, and its
+// bytes (what a pixel of weight 0 gets, in the vector kernels).
+struct Background {
+  float c[3];
+  int32_t bytes[3];
+  explicit Background(Rgb8 b) : c{b.r / 255.0f, b.g / 255.0f, b.b / 255.0f}, bytes{b.r, b.g, b.b} {}
+};
+
 // Pixels 0 .. W - 1 of a row: background x (1 - weight) + color x weight,
 // the background where the weight is not above 0.
 void shade_plain_row(const float* weight, const Vec3f* color, const ShadeOptions& options, int W, Rgb8* out);

@@ -34,18 +34,11 @@ void albedo_words(const uint32_t* index, int64_t n, const void* base, bool color
 
 #include "mix_lanes.inl"
 
-// Pixels x0 .. x0 + n - 1 of a row, from its weight and color (mix_lanes).
-[[gnu::always_inline]] inline void mix_row(const float* weight, const Vec3f* color, const float bg[3],
-                                           const int32_t bgc[3], int x0, int n, const S::F* k, Rgb8* out) {
-  S::F a[3];
-  S::load3(&color->x + 3 * size_t(x0), n, a);
-  mix_lanes(S::load(weight + x0, n), a, bg, bgc, n, k, out + x0);
-}
-
 // A row without lighting, S::n pixels at a time.
 void shade_row(const float* weight, const Vec3f* color, const float bg[3], Rgb8 background, int W, Rgb8* out) {
   const int32_t bgc[3] = {background.r, background.g, background.b};
-  for (int x0 = 0; x0 < W; x0 += S::n) mix_row(weight, color, bg, bgc, x0, std::min(S::n, W - x0), nullptr, out);
+  for (int x0 = 0; x0 < W; x0 += S::n)
+    mix_row(weight, &color->x, bg, bgc, x0, std::min(S::n, W - x0), nullptr, out);
 }
 
 // edl_log2 and edl_shadow lane by lane: the same operations in the same
@@ -110,6 +103,6 @@ void shade_row_edl(const float* weight, const Vec3f* color, const float* const l
       sum = S::add(sum, S::select(S::gt(d, zero), d, zero));  // NaN (unfilled): 0
     }
     const S::F k = shadow_lanes(sum, rate);
-    mix_row(weight, color, bg, bgc, x, S::n, &k, out);
+    mix_row(weight, &color->x, bg, bgc, x, S::n, &k, out);
   }
 }
