@@ -74,6 +74,14 @@ constexpr int kProjectThreads = 256;  // most threads the projection uses
 // miss a pixel or so).
 enum class Payload { Index, Color, Intensity };
 
+// The words a payload carries, one a point: the cloud's colors (Color),
+// its intensities' bits (Intensity), or none (Index: null).
+inline const uint32_t* carried_words(const PointCloud& cloud, Payload payload) {
+  return payload == Payload::Color       ? cloud.colors.data()
+         : payload == Payload::Intensity ? reinterpret_cast<const uint32_t*>(cloud.intensity.data())
+                                         : nullptr;
+}
+
 struct PointImage {
   // (bits of the float depth) << 32 | payload; UINT64_MAX where no point.
   // Positive floats order like their bits, so the smallest key is the nearest
@@ -430,10 +438,10 @@ void shade(const FilledImage& filled, const ShadeOptions& options, Image<Rgb8>& 
 // neighbours (shading.edl false): each vector of pixels is shaded as soon as
 // it is filled (pixels filled one by one go through a row of the thread's
 // own, scratch.rows_*), so the filled weight and color (16 bytes a pixel)
-// are never written out and read back. `color`
-// gets the bytes shade() writes from fill()'s output, out.depth is
-// fill()'s, and out.weight and out.color are left empty (their storage
-// released). With eye-dome lighting, fill() then shade().
+// are never written out and read back. `color` gets the bytes shade()
+// writes from fill()'s output, out.depth is fill()'s, and out.weight and
+// out.color are left empty (their storage released). With eye-dome
+// lighting, fill() then shade().
 void fill_and_shade(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
                     const FillOptions& fill_options, const ShadeOptions& shading, FillScratch& scratch,
                     Image<float>& log_depth, FilledImage& out, Image<Rgb8>& color);

@@ -83,9 +83,7 @@ BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
   const float* p = reinterpret_cast<const float*>(cloud.positions.data());
   const int64_t n = int64_t(cloud.size()) * 3;
   const Payload carried = frame_payload(RenderOptions{}, choose_shading(cloud, ShadeMode::Auto).source);
-  const uint32_t* col = carried == Payload::Color       ? cloud.colors.data()
-                        : carried == Payload::Intensity ? reinterpret_cast<const uint32_t*>(cloud.intensity.data())
-                                                        : nullptr;
+  const uint32_t* col = carried_words(cloud, carried);
   const int64_t nc = col ? int64_t(cloud.size()) : 0;
   f.stream_bytes = double(n) * sizeof(float) + double(nc) * sizeof(uint32_t);
   // Each thread's time for its share too (the best of the runs for each):

@@ -327,9 +327,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   out.payload = payload;
   // The keys' payload: the point's index, or its color or intensity (read
   // with the positions: the fill then needs no gather of them).
-  const uint32_t* carried = payload == Payload::Color       ? cloud.colors.data()
-                            : payload == Payload::Intensity ? reinterpret_cast<const uint32_t*>(cloud.intensity.data())
-                                                            : nullptr;
+  const uint32_t* carried = carried_words(cloud, payload);
 
   const ViewTransform view = view_transform(cloud, camera);
   const Vec3f* pts = cloud.positions.data();
