@@ -393,7 +393,8 @@ void GlRenderer::Impl::fill_level_pass(const gl::Program& pass, int from, int to
 
 void GlRenderer::Impl::stage_fill(const RenderOptions& o, AlbedoSource source) {
   const int W = image.w, H = image.h;
-  // Albedo of each pixel's winner, chunk by chunk, into level 0's rgb.
+  // Albedo of each pixel's winner, chunk by chunk (in one pass where the
+  // index buffer holds the colors or intensities), into level 0's rgb.
   const bool from_points = source != AlbedoSource::Gray;
   if (from_points) {
     const GLuint id = albedo.id();
@@ -404,12 +405,15 @@ void GlRenderer::Impl::stage_fill(const RenderOptions& o, AlbedoSource source) {
     glProgramUniform2f(id, U_INTENSITY, intensity[0], iscale);
     index.bind(B_INDEX);
     fill_v[0].bind(B_FILL_V_OUT);
-    for (const Chunk& c : chunks) {
-      if (carried && &c != &chunks.front()) break;  // one pass for all pixels
-      (source == AlbedoSource::Color ? c.colors : c.intensity).bind(B_ATTRIB);
-      glProgramUniform1ui(id, U_COUNT, GLuint(c.count));
-      glProgramUniform1ui(id, U_FIRST, GLuint(c.first));
-      albedo.dispatch_2d(W, H);
+    if (carried) {
+      albedo.dispatch_2d(W, H);  // one pass for all pixels: no chunk's attributes are read
+    } else {
+      for (const Chunk& c : chunks) {
+        (source == AlbedoSource::Color ? c.colors : c.intensity).bind(B_ATTRIB);
+        glProgramUniform1ui(id, U_COUNT, GLuint(c.count));
+        glProgramUniform1ui(id, U_FIRST, GLuint(c.first));
+        albedo.dispatch_2d(W, H);
+      }
     }
   }
   glProgramUniform2i(fill_init.id(), U_SIZE, W, H);
