@@ -189,9 +189,9 @@ size_t Renderer::memory_bytes() const {
          bytes(points_.units) + bytes(points_.unit_slots) + bytes(points_.fine_rows) +
          bytes(points_.row_points) + bytes(points_.row_cost) + bytes(points_.band_rows) +
          bytes(points_.band_rate) +
-         bytes(pyramid_.z) + bytes(pyramid_.src) + bytes(pyramid_.point_x) + bytes(pyramid_.point_y) + bytes(levels_.level) + bytes(grid_.zmin) +
-         bytes(grid_.front_count) + bytes(grid_.sigma) + bytes(grid_.raw_level) +
-         bytes(grid_.cell_level) + bytes(mask_.code) + bytes(albedo_.word) + bytes(f.w) +
+         bytes(pyramid_.z) + bytes(pyramid_.src) + bytes(pyramid_.point_x) + bytes(pyramid_.point_y) +
+         bytes(levels_.level) + bytes(grid_.zmin) + bytes(grid_.front_count) + bytes(grid_.sigma) +
+         bytes(grid_.raw_level) + bytes(grid_.cell_level) + bytes(mask_.code) + bytes(albedo_.word) + bytes(f.w) +
          bytes(f.v) + bytes(f.occupied) + bytes(f.neighbours) + bytes(f.background) +
          bytes(f.rows_weight) + bytes(f.rows_color) +
          bytes(filled_.depth) + bytes(filled_.weight) + bytes(filled_.color) + bytes(log_depth_) +

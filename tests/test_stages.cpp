@@ -194,6 +194,13 @@ struct WideSimd {
   ~WideSimd() { allow_wide_simd(true); }
 };
 
+// Equal to the last bit (NaNs and signed zeros included, where == is not).
+bool same_bits(float a, float b) { return std::bit_cast<uint32_t>(a) == std::bit_cast<uint32_t>(b); }
+template <class Vector>
+bool same_bits(const Vector& x, const Vector& y) {
+  return x.size() == y.size() && std::memcmp(x.data(), y.data(), x.size() * sizeof(x[0])) == 0;
+}
+
 // Random boxes (min x y z, max x y z) beside, around and in front of the
 // camera of BoxTests, with points in them: its 8 corners, then `n` within.
 struct BoxTests {
@@ -576,11 +583,6 @@ TEST(Pyramid, HoldsThePositionsOfItsPoints) {
   ASSERT_EQ(pyr.point_x.size(), 6u);
   ASSERT_EQ(pyr.point_y.size(), 6u);
   EXPECT_TRUE(pyr.point_x[0].data.empty() && pyr.point_y[0].data.empty());
-  auto bits = [](const Image<float>& i) {
-    std::vector<uint32_t> b;
-    for (float v : i.data) b.push_back(std::bit_cast<uint32_t>(v));
-    return b;
-  };
   size_t empty = 0;
   for (int k = 1; k < pyr.levels(); ++k) {
     ASSERT_EQ(pyr.point_x[size_t(k)].width, pyr.z[size_t(k)].width);
@@ -588,10 +590,8 @@ TEST(Pyramid, HoldsThePositionsOfItsPoints) {
     for (int y = 0; y < pyr.z[size_t(k)].height; ++y)
       for (int x = 0; x < pyr.z[size_t(k)].width; ++x) {
         const Vec3f p = pyr.position(k, x, y);
-        ASSERT_EQ(std::bit_cast<uint32_t>(pyr.point_x[size_t(k)].at(x, y)), std::bit_cast<uint32_t>(p.x))
-            << "level " << k << " at " << x << ", " << y;
-        ASSERT_EQ(std::bit_cast<uint32_t>(pyr.point_y[size_t(k)].at(x, y)), std::bit_cast<uint32_t>(p.y))
-            << "level " << k << " at " << x << ", " << y;
+        ASSERT_TRUE(same_bits(pyr.point_x[size_t(k)].at(x, y), p.x)) << "level " << k << " at " << x << ", " << y;
+        ASSERT_TRUE(same_bits(pyr.point_y[size_t(k)].at(x, y), p.y)) << "level " << k << " at " << x << ", " << y;
         empty += !(pyr.z[size_t(k)].at(x, y) < INFINITY);
       }
   }
@@ -601,8 +601,8 @@ TEST(Pyramid, HoldsThePositionsOfItsPoints) {
   derived.point_y.clear();
   derived.derive_positions();
   for (int k = 1; k < pyr.levels(); ++k) {
-    EXPECT_EQ(bits(derived.point_x[size_t(k)]), bits(pyr.point_x[size_t(k)]));
-    EXPECT_EQ(bits(derived.point_y[size_t(k)]), bits(pyr.point_y[size_t(k)]));
+    EXPECT_TRUE(same_bits(derived.point_x[size_t(k)].data, pyr.point_x[size_t(k)].data)) << "level " << k;
+    EXPECT_TRUE(same_bits(derived.point_y[size_t(k)].data, pyr.point_y[size_t(k)].data)) << "level " << k;
   }
 }
 
@@ -1315,7 +1315,6 @@ TEST(Fill, ColorsDecodeToTheDivisionsBits) {
   keep_all(img, mask);
   PixelAlbedo albedo;
   pixel_albedo(c, img, AlbedoSource::Color, 0, 1, albedo);
-  auto same = [](float a, float b) { return std::bit_cast<uint32_t>(a) == std::bit_cast<uint32_t>(b); };
   for (bool wide : {false, true}) {
     if (wide && !wide_simd_supported()) continue;
     SCOPED_TRACE(wide ? "16 lanes" : "8 lanes or pixel by pixel");
@@ -1328,12 +1327,12 @@ TEST(Fill, ColorsDecodeToTheDivisionsBits) {
       for (int x = 0; x < cam.width; ++x) {
         const uint32_t word = albedo.word.at(x, y);
         const Vec3f want = decode_color(word), got = out.color.at(x, y);
-        ASSERT_TRUE(same(got.x, want.x) && same(got.y, want.y) && same(got.z, want.z))
+        ASSERT_TRUE(same_bits(got.x, want.x) && same_bits(got.y, want.y) && same_bits(got.z, want.z))
             << "pixel " << x << ", " << y << ": color " << std::hex << word;
         values.insert(red(word));
         if (x % 2 == 0 && y % 2 == 0) {
           const std::array<float, 4>& t = scratch.v[1].at(x / 2, y / 2);
-          ASSERT_TRUE(same(t[0], want.x) && same(t[1], want.y) && same(t[2], want.z)) << "texel " << x / 2;
+          ASSERT_TRUE(same_bits(t[0], want.x) && same_bits(t[1], want.y) && same_bits(t[2], want.z)) << "texel " << x / 2;
         }
       }
     EXPECT_EQ(values.size(), 256u);
@@ -1451,9 +1450,6 @@ TEST(Fill, EveryPathGivesThePixelByPixelBits) {
           const WideSimd narrow(false);
           fill(img, mask, colors, o, sa, a);  // pixel by pixel
         }
-        auto same_bits = [](const auto& x, const auto& y) {
-          return x.size() == y.size() && std::memcmp(x.data(), y.data(), x.size() * sizeof(x[0])) == 0;
-        };
         for (bool wide : {false, true}) {
           if (wide && !wide_simd_supported()) continue;
           SCOPED_TRACE(wide ? "16 lanes" : "8 lanes (pixel by pixel in a portable build)");
