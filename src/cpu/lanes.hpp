@@ -65,6 +65,10 @@ struct Lanes8 {
   }
   // The lanes of m (others 0), reading nothing else.
   static F load(const float* p, M m) { return _mm256_maskload_ps(p, _mm256_castps_si256(m)); }
+  // The lanes of m from p, `fill` in the others (read nothing else).
+  static F load_or(const float* p, M m, F fill) { return _mm256_blendv_ps(fill, load(p, m), m); }
+  // Lanes lo .. hi - 1.
+  static M lanes(int lo, int hi) { return _mm256_andnot_ps(first(lo), first(hi)); }
   static I load(const uint32_t* p, M m) {
     return _mm256_maskload_epi32(reinterpret_cast<const int*>(p), _mm256_castps_si256(m));
   }
@@ -339,6 +343,8 @@ struct Lanes16 {
   static F load(const float* p, int count) { return wide::load_ps(p, count); }
   static I load(const uint32_t* p, int count) { return wide::load_epi32(p, count); }
   static F load(const float* p, M m) { return _mm512_maskz_loadu_ps(m, p); }
+  static F load_or(const float* p, M m, F fill) { return _mm512_mask_loadu_ps(fill, m, p); }
+  static M lanes(int lo, int hi) { return M(first(hi) & ~first(lo)); }
   static I load(const uint32_t* p, M m) { return _mm512_maskz_loadu_epi32(m, p); }
   static I load_u8(const uint8_t* p, int count) { return _mm512_cvtepu8_epi32(wide::load_epi8(p, count)); }
   static void store(float* p, int count, F v) { wide::store_ps(p, count, v); }

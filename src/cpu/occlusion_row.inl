@@ -8,6 +8,21 @@
 // the results are the same bits.
 
 // No include guard: included once per width.
+
+// Row `row` of a level from column c0, `count` lanes, where a group reaches
+// past the level's edges: the cells outside it (rows above the top or below
+// the bottom, columns before the first or past the last) read as `fill`,
+// +inf for the depths, so that close() leaves them out as it does an empty
+// cell, as the per-pixel test skips them. Column c0 may be -1, its lane never
+// read (the address is formed as an integer: it may lie before the buffer).
+[[gnu::always_inline]] inline S::F clipped_row(const Image<float>& img, int row, int c0, int count, float fill) {
+  if (row < 0 || row >= img.height) return S::set1(fill);
+  const S::M m = S::lanes(std::max(0, -c0), std::min(count, img.width - c0));
+  const auto at = reinterpret_cast<uintptr_t>(img.data.data() + size_t(row) * size_t(img.width));
+  return S::load_or(reinterpret_cast<const float*>(at + uintptr_t(intptr_t(c0) * intptr_t(sizeof(float)))), m,
+                    S::set1(fill));
+}
+
 void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, size_t& kept) {
   using F = S::F;
   using I = S::I;
@@ -33,26 +48,6 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
     }
     const I l = S::mini(S::load_u8(t.levels.level.data.data() + i0, n), S::set1i(t.top));
     const int lmax = S::max_where(tested, l);
-    // The group's cells must lie inside every level it reaches (as the
-    // per-pixel test's interior case); otherwise (the first and last group
-    // of a row, rows near the top and bottom) pixel by pixel.
-    bool interior = true;
-    for (int k = 0; k <= lmax && interior; ++k) {
-      const Image<float>& zk = pyr.z[size_t(k)];
-      const int cy = y >> k;
-      interior = cy >= 1 && cy + 1 < zk.height && (x0 >> k) >= 1 && ((x0 + n - 1) >> k) + 1 < zk.width;
-    }
-    if (!interior) {
-      const unsigned bits = S::bits(tested);
-      for (int j = 0; j < n; ++j) {
-        uint8_t& c = code.data[i0 + size_t(j)];
-        if ((bits >> j) & 1)
-          test_pixel(t, x0 + j, y, c, removed, kept);
-        else
-          c = kMaskEmpty;
-      }
-      continue;
-    }
     // Each lane's point and direction toward the eye.
     const F xf = S::to_float(S::addi(S::set1i(x0), lane));
     const F px = S::mul(S::mul(S::sub(xf, pcx), ifx), z);
@@ -85,10 +80,15 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
       const M active = S::both(tested, S::ge(l, S::set1i(k)));
       const Image<float>& zk = pyr.z[size_t(k)];
       const size_t w = size_t(zk.width);
+      // Whether the group's cells and the ring around them lie inside the
+      // level (every group but those along the image's edges).
+      const int cy = y >> k;
+      const bool inside = cy >= 1 && cy + 1 < zk.height && (x0 >> k) >= 1 && ((x0 + n - 1) >> k) + 1 < zk.width;
       if (k == 0) {  // the neighbours' pixels: 8 loads, positions rebuilt from the coordinates
 #pragma GCC unroll 8
         for (int s = 0; s < 8; ++s) {
-          const F zq = S::load(zk.data.data() + size_t(y + kDy[s]) * w + size_t(x0 + kDx[s]));
+          const F zq = inside ? S::load(zk.data.data() + size_t(y + kDy[s]) * w + size_t(x0 + kDx[s]))
+                              : clipped_row(zk, y + kDy[s], x0 + kDx[s], L, INFINITY);
           const F sx = S::add(xf, S::set1(float(kDx[s]))), sy = S::set1(float(y + kDy[s]));
           close(s, S::mul(S::mul(S::sub(sx, pcx), ifx), zq), S::mul(S::mul(S::sub(sy, pcy), ify), zq), zq, active);
         }
@@ -97,7 +97,7 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
       // Lane j's cell is column (x0 + j) >> k, at most L / 2 columns from
       // the first lane's: one load of the columns from (x0 >> k) - 1 per row
       // covers every lane's three, and a permute picks each lane's.
-      const int first = x0 >> k, cy = y >> k;
+      const int first = x0 >> k;
       const I col = S::subi(S::srli(S::addi(S::set1i(x0), lane), k), S::set1i(first));
       const int span = ((x0 + n - 1) >> k) - first + 3;
       // The cells' points: x and y as the pyramid stores them.
@@ -105,6 +105,12 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
       const float* yk = pyr.point_y[size_t(k)].data.data();
       F xr[3], yr[3], zr[3];
       for (int r = 0; r < 3; ++r) {
+        if (!inside) {
+          xr[r] = clipped_row(pyr.point_x[size_t(k)], cy - 1 + r, first - 1, span, 0.0f);
+          yr[r] = clipped_row(pyr.point_y[size_t(k)], cy - 1 + r, first - 1, span, 0.0f);
+          zr[r] = clipped_row(zk, cy - 1 + r, first - 1, span, INFINITY);
+          continue;
+        }
         const size_t o = size_t(cy - 1 + r) * w + size_t(first - 1);
         xr[r] = S::load(xk + o, span);
         yr[r] = S::load(yk + o, span);
