@@ -535,11 +535,14 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
             const Background* const rs = rows_only ? &row_shade : nullptr;
             Rgb8* const srow = rows_only ? &shaded->at(0, y) : nullptr;
 #if SSVIS_WIDE
-            if (lanes16)
-              at16::fill_row(l0, y, fy, ow, &oc->x, rs, srow, one);
-            else
+            if (lanes16) {
+              if (const unsigned rest = at16::fill_row(l0, y, fy, ow, &oc->x, rs, srow))
+                at16::fill_row_rest(l0, y, rest, ow, &oc->x, rs, srow, one);
+              continue;
+            }
 #endif
-              at8::fill_row(l0, y, fy, ow, &oc->x, rs, srow, one);
+            if (const unsigned rest = at8::fill_row(l0, y, fy, ow, &oc->x, rs, srow))
+              at8::fill_row_rest(l0, y, rest, ow, &oc->x, rs, srow, one);
             continue;
           }
 #endif

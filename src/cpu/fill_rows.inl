@@ -171,14 +171,21 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   }
 }
 
+// The bits set in each lane's low byte.
+[[gnu::always_inline]] inline S::I popcount8(S::I v) {
+  S::I b = S::subi(v, S::andi(S::srli(v, 1), S::set1i(0x55)));
+  b = S::addi(S::andi(b, S::set1i(0x33)), S::andi(S::srli(b, 2), S::set1i(0x33)));
+  return S::andi(S::addi(b, S::srli(b, 4)), S::set1i(0x0f));
+}
+
 // The level-0 pass for the S::n pixels of row y from x0 (a multiple of
-// S::n), one per lane. False, with nothing written, for a group whose pixels
-// are not all away from the borders (four parents inside level 1; the
-// background test's cells not on its top level's first or last row or
-// column): those go pixel by pixel. With `shade`, the pixels are shaded
-// from the registers into `shaded` (row y's, from column 0), and the weight
-// and color are not stored.
-[[gnu::always_inline]] inline bool fill_group(const Level0& c, int x0, int y, int fy, float* weight, float* color,
+// S::n), one per lane, on a row whose parents' rows lie inside level 1
+// (fill_row). A lane whose parent column leaves level 1 (x = 0, and x = W - 1
+// for an even W) is written from garbage here, to be written again pixel by
+// pixel (fill_row_rest). With `shade`, the pixels are shaded from the
+// registers into `shaded` (row y's, from column 0), and the weight and color
+// are not stored.
+[[gnu::always_inline]] inline void fill_group(const Level0& c, int x0, int y, int fy, float* weight, float* color,
                                               const Background* shade, Rgb8* shaded) {
   using F = S::F;
   using I = S::I;
@@ -189,9 +196,6 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   static_assert(4 * (L / 2 + 2) <= 3 * L);
   const int n = std::min(L, c.W - x0);
   const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
-  if (x0 < 2 || qy < 0 || qy >= c.pw_height || ((x0 + n) >> 1) >= c.pw_width) return false;
-  if (c.test_background && (fy != 0 || (x0 >> c.top) < 1 || ((x0 + n - 1) >> c.top) >= c.top_w - 1))
-    return false;
   const M in_row = S::first(n);
   const size_t i0 = size_t(y) * size_t(c.W) + size_t(x0);
   const I lane = S::iota();
@@ -211,19 +215,32 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
       const I row = S::load_u8(c.nb1 + size_t(py) * size_t(c.nb1_width) + size_t(first), cells);
       closed = S::ori(closed, S::permute(row, S::srli(lane, 1)));
     }
-    // The bits set in each byte.
-    I b = S::subi(closed, S::andi(S::srli(closed, 1), S::set1i(0x55)));
-    b = S::addi(S::andi(b, S::set1i(0x33)), S::andi(S::srli(b, 2), S::set1i(0x33)));
-    b = S::andi(S::addi(b, S::srli(b, 4)), S::set1i(0x0f));
-    background = S::lt(empty, b, S::set1i(c.sectors));
+    if (fy == 0 && (x0 >> c.top) >= 1 && ((x0 + n - 1) >> c.top) < c.top_w - 1) {
+      background = S::lt(empty, popcount8(closed), S::set1i(c.sectors));
+    } else {
+      // On the top level's first or last row or column, the sectors whose
+      // cell there leaves the image do not count, and the share of the
+      // rest is kept (the per-pixel test's table, decided[f][closed]):
+      // 8 x closed inside < sectors x inside, exact in floats.
+      const M all = S::first(L);
+      const I tx = S::srli(S::addi(S::set1i(x0), lane), c.top);
+      I inside = S::set1i(0xff & ((fy & 4) ? ~0x07 : 0xff) & ((fy & 8) ? ~0x70 : 0xff));
+      inside = S::select(S::eq(all, tx, S::set1i(0)), S::andi(inside, S::set1i(~0xc1)), inside);
+      inside = S::select(S::eq(all, tx, S::set1i(c.top_w - 1)), S::andi(inside, S::set1i(~0x1c)), inside);
+      const F share = S::mul(S::set1(float(c.sectors)), S::to_float(popcount8(inside)));
+      background = S::lt(empty, S::to_float(S::slli(popcount8(S::andi(closed, inside)), 3)), share);
+    }
   }
 
   // The push from level 1's four parents (all inside): columns px = x >> 1
   // and qx = px -+ 1 of rows py and qy, within the texels from
   // (x0 >> 1) - 1; weights to lanes by one permute, the r g b z texels
   // (over three registers) by a pick per channel.
-  const int base = (x0 >> 1) - 1, span = ((x0 + n) >> 1) - base + 1;
-  const I cp = S::addi(S::srli(lane, 1), S::set1i(1));
+  // At x0 = 0 the texels are read from column 0 and lane 0's column -1 is
+  // garbage; at the right edge the load stops at level 1's last column.
+  const int base = std::max((x0 >> 1) - 1, 0), shift = (x0 >> 1) - 1 - base;
+  const int span = std::min((x0 + n) >> 1, c.pw_width - 1) - base + 1;
+  const I cp = S::addi(S::srli(lane, 1), S::set1i(1 + shift));
   const I odd = S::andi(lane, S::set1i(1));
   const I cq = S::addi(cp, S::subi(S::addi(odd, odd), S::set1i(1)));
   const float* prow = c.pw + size_t(py) * size_t(c.pw_width) + size_t(base);
@@ -247,7 +264,7 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
       S::store(weight + x0, n, zero);
       S::store3(color + 3 * size_t(x0), n, none);
     }
-    return true;
+    return;
   }
   auto channel = [&](const F v[3], I col, int ch) { return S::pick3n(v, S::addi(S::slli(col, 2), S::set1i(ch))); };
   F vp[3], vq[3];
@@ -279,20 +296,50 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
     S::store(weight + x0, n, w);
     S::store3(color + 3 * size_t(x0), n, rgb);
   }
-  return true;
 }
 
-// Row y of the level-0 pass: the groups that fill_group takes, `pixel(x, y)`
-// for the others (into `weight` and `color`, then shaded from there with
-// `shade`). A row a call: called once per group from the AVX2 code, the
-// 16-lane code ran slower (see albedo_words).
-template <class Pixel>
-void fill_row(const Level0& c, int y, int fy, float* weight, float* color, const Background* shade, Rgb8* shaded,
-              Pixel& pixel) {
+// Row y of the level-0 pass, in groups (fill_group), all but what it
+// returns: kWholeRow where the parents' rows leave level 1 (nothing
+// written), else kLeftPixel and kRightPixel for a lane at x = 0 or
+// x = W - 1 whose parent column leaves level 1; the groups that hold those
+// are left unshaded (weight and color in the row buffers). fill_row_rest
+// does the rest. The pixel-by-pixel path is kept out of this function: with
+// it inlined here the groups' code ran 15% slower (BM_Fill/7). A row a call:
+// called once per group from the AVX2 code, the 16-lane code ran slower
+// (see albedo_words).
+constexpr unsigned kLeftPixel = 1, kRightPixel = 2, kWholeRow = 4;
+unsigned fill_row(const Level0& c, int y, int fy, float* weight, float* color, const Background* shade,
+                  Rgb8* shaded) {
+  const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
+  if (qy < 0 || qy >= c.pw_height) return kWholeRow;
+  unsigned rest = 0;
   for (int x0 = 0; x0 < c.W; x0 += S::n) {
-    if (fill_group(c, x0, y, fy, weight, color, shade, shaded)) continue;
-    const int n = std::min(S::n, c.W - x0);
-    for (int x = x0; x < x0 + n; ++x) pixel(x, y);
-    if (shade) mix_row(weight, color, shade->c, shade->bytes, x0, n, nullptr, shaded);
+    const int last = std::min(x0 + S::n, c.W) - 1;
+    const unsigned edge = (x0 == 0 ? kLeftPixel : 0u) |
+                          ((last & 1) && (last >> 1) + 1 >= c.pw_width ? kRightPixel : 0u);
+    fill_group(c, x0, y, fy, weight, color, edge ? nullptr : shade, shaded);
+    rest |= edge;
   }
+  return rest;
+}
+
+// What fill_row left of row y (`rest`): `pixel(x, y)` for those pixels
+// (into `weight` and `color`), then, with `shade`, the groups that hold them
+// shaded from there.
+template <class Pixel>
+void fill_row_rest(const Level0& c, int y, unsigned rest, float* weight, float* color, const Background* shade,
+                   Rgb8* shaded, Pixel& pixel) {
+  constexpr int L = S::n;
+  if (rest & kWholeRow) {
+    for (int x = 0; x < c.W; ++x) pixel(x, y);
+    if (shade)
+      for (int x0 = 0; x0 < c.W; x0 += L) mix_row(weight, color, shade->c, shade->bytes, x0, std::min(L, c.W - x0), nullptr, shaded);
+    return;
+  }
+  const int last0 = (c.W - 1) / L * L;  // the last group's first pixel
+  if (rest & kLeftPixel) pixel(0, y);
+  if ((rest & kRightPixel) && c.W > 1) pixel(c.W - 1, y);
+  if (!shade) return;
+  if ((rest & kLeftPixel) || last0 == 0) mix_row(weight, color, shade->c, shade->bytes, 0, std::min(L, c.W), nullptr, shaded);
+  if ((rest & kRightPixel) && last0 > 0) mix_row(weight, color, shade->c, shade->bytes, last0, c.W - last0, nullptr, shaded);
 }
