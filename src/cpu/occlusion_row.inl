@@ -104,17 +104,15 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
       const float* xk = pyr.point_x[size_t(k)].data.data();
       const float* yk = pyr.point_y[size_t(k)].data.data();
       F xr[3], yr[3], zr[3];
+      // (Unrolled, with the choice in each load: with a branch around the
+      // loads GCC kept the rows in memory, BM_Occlusion/2 2.25 -> 2.6 ms.)
+#pragma GCC unroll 3
       for (int r = 0; r < 3; ++r) {
-        if (!inside) {
-          xr[r] = clipped_row(pyr.point_x[size_t(k)], cy - 1 + r, first - 1, span, 0.0f);
-          yr[r] = clipped_row(pyr.point_y[size_t(k)], cy - 1 + r, first - 1, span, 0.0f);
-          zr[r] = clipped_row(zk, cy - 1 + r, first - 1, span, INFINITY);
-          continue;
-        }
-        const size_t o = size_t(cy - 1 + r) * w + size_t(first - 1);
-        xr[r] = S::load(xk + o, span);
-        yr[r] = S::load(yk + o, span);
-        zr[r] = S::load(zk.data.data() + o, span);
+        const int row = cy - 1 + r;
+        const size_t o = size_t(row) * w + size_t(first - 1);
+        xr[r] = inside ? S::load(xk + o, span) : clipped_row(pyr.point_x[size_t(k)], row, first - 1, span, 0.0f);
+        yr[r] = inside ? S::load(yk + o, span) : clipped_row(pyr.point_y[size_t(k)], row, first - 1, span, 0.0f);
+        zr[r] = inside ? S::load(zk.data.data() + o, span) : clipped_row(zk, row, first - 1, span, INFINITY);
       }
 #pragma GCC unroll 8
       for (int s = 0; s < 8; ++s) {
