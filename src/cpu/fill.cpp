@@ -113,8 +113,9 @@ struct Level0 {
 // pixel i's albedo.
 // With `shading` (no eye-dome lighting) the pixels are shaded into
 // `shaded` as they are filled: the vector groups from their registers, the
-// pixels filled one by one from a row of this thread's in s.rows_*;
-// out.weight and out.color are left empty.
+// groups that hold a pixel filled one by one (the rows' first and last, see
+// fill_row) and the pixel-by-pixel rows from a row of this thread's in
+// s.rows_*; out.weight and out.color are left empty.
 template <class Albedo>
 void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albedo, [[maybe_unused]] const WideAlbedo& wide,
                const FillOptions& options, FillScratch& s, FilledImage& out, const ShadeOptions* shading = nullptr,
@@ -530,7 +531,9 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
           Vec3f* const oc = rows_only ? row_c : &out.color.at(0, y);
 #if defined(__AVX2__)
           if (use_lanes) {
-            // Without lighting each group is shaded from its registers.
+            // Without lighting each group is shaded from its registers;
+            // fill_row_rest does what fill_row leaves (kept out of that
+            // kernel: inlined there, the pixel path slowed the groups).
             auto one = [&](int x, int yy) __attribute__((always_inline)) { pixel(x, yy, fy, n1, ow, oc); };
             const Background* const rs = rows_only ? &row_shade : nullptr;
             Rgb8* const srow = rows_only ? &shaded->at(0, y) : nullptr;
