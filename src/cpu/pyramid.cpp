@@ -25,6 +25,14 @@ void positions_row(DepthPyramid& p, int k, int y) {
   }
 }
 
+// A row of level 0: the point's depth, +inf where none. A function of its
+// own, on pointers: as a lambda called in the parallel region its loop
+// reloaded the captured pointers after each store and stayed scalar.
+void level0_row(const uint32_t* index, const float* depth, float* z, int w) {
+  const float inf = std::numeric_limits<float>::infinity();
+#pragma omp simd
+  for (int x = 0; x < w; ++x) z[x] = index[x] != kNoPoint ? depth[x] : inf;
+}
 }  // namespace
 
 void DepthPyramid::derive_positions() {
@@ -56,16 +64,15 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
   out.point_y.resize(size_t(levels));
   out.point_x[0] = Image<float>();
   out.point_y[0] = Image<float>();
-  {
+  // Level 0's row y (level0_row) is written by level 1's rows, each just
+  // before it reads its two (one pass over the image, the rows still in the
+  // cache), or alone when there is no level 1.
+  auto level0 = [&](int y) { level0_row(&points.index.at(0, y), &points.depth.at(0, y), &out.z[0].at(0, y), W); };
+  if (levels == 1) {
     StealSegments steal(H, kStealRows);
 #pragma omp parallel num_threads(steal.threads())
     for (StealRange r(steal); r.next();)
-      for (int y = int(r.begin); y < int(r.end); ++y) {
-        const uint32_t* index = &points.index.at(0, y);
-        const float* depth = &points.depth.at(0, y);
-        float* z = &out.z[0].at(0, y);
-        for (int x = 0; x < W; ++x) z[x] = index[x] != kNoPoint ? depth[x] : inf;
-      }
+      for (int y = int(r.begin); y < int(r.end); ++y) level0(y);
   }
   for (int k = 1; k < levels; ++k) {
     const Image<float>& cz = out.z[size_t(k - 1)];
@@ -86,6 +93,8 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
 #pragma omp parallel num_threads(steal.threads())
       for (StealRange r(steal); r.next();)
         for (int y = int(r.begin); y < int(r.end); ++y) {
+          if (from_pixels)
+            for (int yy = 2 * y; yy < std::min(2 * y + 2, H); ++yy) level0(yy);
           // Blocks with all four children inside: the same choice without
           // branches (a strictly nearer later child replaces the earlier one).
           const int full_w = 2 * y + 1 < cz.height ? cz.width / 2 : 0;
