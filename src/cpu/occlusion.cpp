@@ -5,9 +5,6 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
-#if defined(__AVX2__)
-#include <immintrin.h>
-#endif
 
 #include "ssvis/stages.hpp"
 #include "steal.hpp"
@@ -18,26 +15,6 @@ namespace {
 
 constexpr int kDx[8] = {-1, 0, 1, 1, 1, 0, -1, -1};
 constexpr int kDy[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
-
-#if defined(__AVX2__)
-// The 8 cells around a texel in sector order (kDx, kDy) from three row
-// loads of 4, where a compiler would load them one by one. They read
-// columns x-1..x+2 of rows y-1 and y and columns x-2..x+1 of row y+1: all
-// within the level's buffer when 1 <= x <= width-2 and 1 <= y <= height-2
-// (the interior test), column -1 or width being the row before's or after's.
-inline __m256i ring_epi32(const int32_t* c, int w) {
-  const __m128i up = _mm_loadu_si128(reinterpret_cast<const __m128i*>(c - w - 1));  // u0 u1 u2 .
-  const __m128i mid = _mm_loadu_si128(reinterpret_cast<const __m128i*>(c - 1));     // m0 .  m2 .
-  const __m128i dn = _mm_loadu_si128(reinterpret_cast<const __m128i*>(c + w - 2));  // .  d0 d1 d2
-  const __m128i lo = _mm_blend_epi32(up, _mm_shuffle_epi32(mid, _MM_SHUFFLE(2, 2, 2, 2)), 0b1000);
-  const __m128i hi = _mm_blend_epi32(_mm_shuffle_epi32(dn, _MM_SHUFFLE(0, 1, 2, 3)),
-                                     _mm_shuffle_epi32(mid, _MM_SHUFFLE(0, 0, 0, 0)), 0b1000);
-  return _mm256_setr_m128i(lo, hi);  // u0 u1 u2 m2 d2 d1 d0 m0
-}
-inline __m256 ring_ps(const float* c, int w) {
-  return _mm256_castsi256_ps(ring_epi32(reinterpret_cast<const int32_t*>(c), w));
-}
-#endif
 
 // The test's inputs, with the camera's constants, passed to the per-pixel
 // and per-group tests below (inlined, so the loops keep them in registers).
@@ -53,7 +30,9 @@ struct Test {
 };
 
 // Whether the point at pixel (x, y) (not background) is occluded: the rule
-// of stages.hpp one pixel at a time, its 8 sectors in one vector.
+// of stages.hpp one pixel at a time, its 8 sectors in one vector where all 8
+// cells lie inside the level. The portable build's test (the AVX2 and
+// AVX-512 builds test every pixel in the row kernels, edges included).
 [[gnu::always_inline]] inline bool occluded_at(const Test& t, int x, int y) {
   const DepthPyramid& pyr = t.pyr;
   const float pcx = t.pcx, pcy = t.pcy, ifx = t.ifx, ify = t.ify;
@@ -72,42 +51,6 @@ struct Test {
       // All 8 cells inside: a branch-free pass over the sectors, which
       // the compiler vectorizes.
       const float* zp = zk.data.data() + size_t(cy) * size_t(w) + size_t(cx);
-#if defined(__AVX2__)
-      // The loop below in AVX2, with the same operations in the same
-      // order (no contraction: -ffp-contract=off), so the same bits.
-      {
-        const __m256 zq = ring_ps(zp, w);
-        __m256 qx, qy;  // the cells' points' x and y
-        if (k == 0) {  // rebuilt from (y + dy) << 16 | (x + dx), mod 2^32
-          const __m256i off = _mm256_setr_epi32(-65537, -65536, -65535, 1, 65537, 65536, 65535, -1);
-          const __m256i sq = _mm256_add_epi32(_mm256_set1_epi32(int32_t(uint32_t(cy) << 16 | uint32_t(cx))), off);
-          const __m256 sx = _mm256_cvtepi32_ps(_mm256_and_si256(sq, _mm256_set1_epi32(0xffff)));
-          const __m256 sy = _mm256_cvtepi32_ps(_mm256_srli_epi32(sq, 16));
-          qx = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(sx, _mm256_set1_ps(pcx)), _mm256_set1_ps(ifx)), zq);
-          qy = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(sy, _mm256_set1_ps(pcy)), _mm256_set1_ps(ify)), zq);
-        } else {  // stored
-          const size_t o = size_t(cy) * size_t(w) + size_t(cx);
-          qx = ring_ps(pyr.point_x[size_t(k)].data.data() + o, w);
-          qy = ring_ps(pyr.point_y[size_t(k)].data.data() + o, w);
-        }
-        const __m256 dx = _mm256_sub_ps(qx, _mm256_set1_ps(p.x));
-        const __m256 dy = _mm256_sub_ps(qy, _mm256_set1_ps(p.y));
-        const __m256 dz = _mm256_sub_ps(zq, _mm256_set1_ps(p.z));
-        const __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
-                                        _mm256_mul_ps(dz, dz));
-        const __m256 dot = _mm256_add_ps(
-            _mm256_add_ps(_mm256_mul_ps(dx, _mm256_set1_ps(ex)), _mm256_mul_ps(dy, _mm256_set1_ps(ey))),
-            _mm256_mul_ps(dz, _mm256_set1_ps(ez)));
-        const __m256 one = _mm256_set1_ps(1.0f);
-        const __m256 op = _mm256_sub_ps(one, _mm256_div_ps(dot, _mm256_sqrt_ps(d2)));
-        const __m256 valid = _mm256_and_ps(_mm256_cmp_ps(zq, _mm256_set1_ps(INFINITY), _CMP_LT_OQ),
-                                           _mm256_cmp_ps(d2, _mm256_setzero_ps(), _CMP_GT_OQ));
-        const __m256 open = _mm256_blendv_ps(one, op, valid);
-        // min_ps(a, b) is a < b ? a : b, as the loop below.
-        _mm256_store_ps(sector, _mm256_min_ps(open, _mm256_load_ps(sector)));
-        continue;
-      }
-#endif
       alignas(32) float open[8];
       auto openness = [&](auto source) {
 #pragma omp simd

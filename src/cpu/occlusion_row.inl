@@ -1,11 +1,11 @@
 // The occlusion test of a row, S::n pixels at a time, one per lane, one
 // sector at a time; included by occlusion.cpp once per width through
-// at_each_width.inl (`S`: the width, from lanes.hpp). The per-pixel test
-// (occluded_at) does 8 sectors in a vector but then spends as much on
-// building each level's ring of cells as on the arithmetic, where here the
-// lanes' rings come from three row loads and a permute per sector. Every lane
-// runs the per-pixel test's operations in the same order (no contraction), so
-// the results are the same bits.
+// at_each_width.inl (`S`: the width, from lanes.hpp). The lanes' rings come
+// from three row loads and a permute per sector (a test of 8 sectors in a
+// vector spent as much on building each pixel's ring as on the arithmetic).
+// Every lane runs the per-pixel test's operations (occluded_at, the portable
+// build's) in the same order (no contraction), so the results are the same
+// bits.
 
 // No include guard: included once per width.
 
