@@ -232,12 +232,13 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
     }
   }
 
-  // The push from level 1's four parents (all inside): columns px = x >> 1
-  // and qx = px -+ 1 of rows py and qy, within the texels from
-  // (x0 >> 1) - 1; weights to lanes by one permute, the r g b z texels
-  // (over three registers) by a pick per channel.
-  // At x0 = 0 the texels are read from column 0 and lane 0's column -1 is
-  // garbage; at the right edge the load stops at level 1's last column.
+  // The push from level 1's four parents (the interior rule, sb = 1):
+  // columns px = x >> 1 and qx = px -+ 1 of rows py and qy, within the
+  // texels from (x0 >> 1) - 1; weights to lanes by one permute, the r g b z
+  // texels (over three registers) by a pick per channel. At x0 = 0 the
+  // texels are read from column 0 and lane 0's column -1 is garbage; at the
+  // right edge the load stops at level 1's last column (those lanes are
+  // written again by fill_row_rest).
   const int base = std::max((x0 >> 1) - 1, 0), shift = (x0 >> 1) - 1 - base;
   const int span = std::min((x0 + n) >> 1, c.pw_width - 1) - base + 1;
   const I cp = S::addi(S::srli(lane, 1), S::set1i(1 + shift));
