@@ -116,8 +116,8 @@ struct ChunkPass {
 
 // project()'s first pass over a chunk of cn points from c0, 16 at a time:
 // the same operations in the same order as its loops (no contraction), so
-// the same pixels and keys. `checked` as there. Calls take(16) after each
-// 16 points: 16 minima of the chunk before (see project()). Returns the
+// the same pixels and keys. `checked` as there. Calls take(16, j) after each
+// 16 points, j the points done: 16 minima of the chunk before (see project()). Returns the
 // points that land in the band.
 template <class Take>
 int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPass& c, uint32_t* pix,
@@ -190,7 +190,7 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
       else
         _mm512_mask_storeu_epi64(kk + j0 + 8 * h, __mmask8(live >> (8 * h)), key);
     }
-    take(16);
+    take(16, j0 + n);
   }
   return valid;
 }
@@ -468,12 +468,29 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     // read-min-write chains and the transform's arithmetic overlap (the
     // projection 3.6 -> 3.4 ms; in blocks of 16 or 64, GCC's vectorized
     // loops ran slower). The minima do not depend on the order they are
-    // taken in.
-    constexpr int kChunk = 512;
+    // taken in. take(count, done) also prefetches the key lines of this
+    // chunk's pixels up to `done`, every 4th point's (neighbours mostly
+    // share a line): they are read a chunk later. Without, the scatter's
+    // loads waited on the key image (41% of chunk_wide's samples on the
+    // compare after the load). In a driver that alternated the two frame
+    // by frame on the bench path, the projection's mean 4.59 -> 4.20 ms
+    // (every 2nd point 4.41, 8th 4.25); in another run 4.41 -> 4.02 (every
+    // 8th 4.08, 16th 4.19); in faster minutes 3.41 -> 3.11 and 3.32 -> 3.25.
+    // The seventh round's prefetch, each point's line 32 points ahead in the
+    // same chunk, was slower.
+    constexpr int kChunk = 512, kPrefetchStride = 4;
     uint32_t pix[2][kChunk];
     uint64_t kk[2][kChunk];
-    int cur = 0, pending = 0, taken = 0;  // the other buffer's points; those already taken
-    auto take = [&](int count) {
+    // The other buffer's points and those already taken; this buffer's
+    // points whose key lines are prefetched.
+    int cur = 0, pending = 0, taken = 0, fetched = 0;
+    auto take = [&](int count, int done) {
+      // (A local count: `fetched`, an int, may alias the uint32_t pixels,
+      // which kept it in memory.)
+      const uint32_t* q = pix[cur];
+      int f = fetched;
+      for (; f < done; f += kPrefetchStride) __builtin_prefetch(keys + q[f], 1, 3);
+      fetched = f;
       const uint32_t* p = pix[cur ^ 1];
       const uint64_t* k = kk[cur ^ 1];
       const int end = std::min(pending, taken + count);
@@ -524,11 +541,11 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
         else
           valid = chunk_narrow<Payload::Index>(pts, carried, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp, ck);
         landed += size_t(valid);
-        take(kChunk);  // the chunk before (all of it after these loops, or its rest)
-        cur ^= 1, pending = cn, taken = 0;
+        take(kChunk, cn);  // the chunk before (all of it after these loops, or its rest)
+        cur ^= 1, pending = cn, taken = 0, fetched = 0;
       }
     }
-    take(kChunk);  // the last chunk
+    take(kChunk, 0);  // the last chunk
     std::fill(keys + dummy, keys + dummy + kDummySlots, UINT64_MAX);  // the culled points' slots hold no point
     // Resolve the band's keys into depth and index or color (every pixel written, so
     // the images need no clearing).
