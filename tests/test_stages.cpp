@@ -370,6 +370,97 @@ TEST(Project, BatchesWithoutFinerRunsGiveTheSameKeys) {
   EXPECT_LT(tested(p), tested_whole);
 }
 
+// make_batches groups kGroupRuns batches under the union of their boxes
+// (finite where each of them is). project() skips a group out of view
+// without its batches' tests and takes the batches of a group wholly inside
+// without their view tests: the units, and so the keys, are those of the
+// same batches without groups, on views where groups fall out of view,
+// wholly inside and across the edges.
+TEST(Project, GroupsOfBatchesGiveTheSameUnits) {
+  PointCloud c = morton_slab(80003, 4, 9);
+  c.positions[5000] = {NAN, 0.0f, 3.0f};
+  c.positions[60000].y = INFINITY;  // its group's box bounds nothing
+  const PointBatches grouped = make_batches(c, 256);
+  ASSERT_EQ(grouped.group_bounds.size(), (grouped.bounds.size() + kGroupRuns - 1) / kGroupRuns);
+  ASSERT_EQ(grouped.group_finite.size(), grouped.group_bounds.size());
+  for (size_t g = 0; g < grouped.group_bounds.size(); ++g) {
+    std::array<float, 6> all{INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY};
+    uint8_t finite = 1;
+    for (size_t b = g * kGroupRuns; b < std::min(grouped.bounds.size(), (g + 1) * kGroupRuns); ++b) {
+      for (size_t k = 0; k < 3; ++k) {
+        all[k] = std::min(all[k], grouped.bounds[b][k]);
+        all[k + 3] = std::max(all[k + 3], grouped.bounds[b][k + 3]);
+      }
+      finite &= grouped.finite[b];
+    }
+    EXPECT_EQ(grouped.group_bounds[g], all) << "group " << g;
+    EXPECT_EQ(grouped.group_finite[g], finite) << "group " << g;
+  }
+  EXPECT_EQ(grouped.group_finite[5000 / 256 / kGroupRuns], 0);
+  EXPECT_EQ(grouped.group_finite[0], 1);
+  PointBatches plain = grouped;
+  plain.group_bounds.clear(), plain.group_finite.clear();
+  size_t out = 0, inside = 0;
+  for (const Camera& cam : {axis_camera(90, 70, 60), look_at({0.5, 0.5, -1}, {2, 1, 3}, {0, -1, 0}, 40, 64, 48),
+                            look_at({0.3, 0.2, -12}, {0, 0, 3}, {0, -1, 0}, 32, 90, 70)}) {
+    const ViewTransform v = view_transform(c, cam);
+    for (size_t g = 0; g < grouped.group_bounds.size(); ++g) {
+      const bool in = group_in_view(grouped.group_bounds[g], v);
+      out += !in;
+      inside += in && grouped.group_finite[g] && box_inside(grouped.group_bounds[g], v);
+    }
+    for (int threads : {1, 2}) {
+      set_thread_count(threads);
+      PointImage a, b;
+      project(c, cam, a, nullptr, &grouped);
+      project(c, cam, b, nullptr, &plain);
+      EXPECT_EQ(a.units, b.units) << threads << " threads";
+      EXPECT_EQ(a.key.data, b.key.data) << threads << " threads";
+    }
+    set_thread_count(0);
+  }
+  EXPECT_GT(out, 4u);
+  EXPECT_GT(inside, 5u);
+}
+
+// group_in_view is false only where box_in_view is false for every box
+// within: random boxes about the view's edges and the near plane, and random
+// boxes within them; false for an empty box, true for an infinite one.
+TEST(Project, GroupInViewHoldsEveryBoxWithin) {
+  const ViewTransform v = view_transform(PointCloud{}, look_at({1, 2, 3}, {1.5, 2.2, 5}, {0, -1, 0}, 50, 80, 60));
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> centre(-6, 10), size(0, 1), part(0, 1);
+  size_t out = 0;
+  for (int i = 0; i < 200000; ++i) {
+    std::array<float, 6> box;
+    for (size_t k = 0; k < 3; ++k) {
+      const float a = centre(rng), e = size(rng) * size(rng) * 2;
+      box[k] = a, box[k + 3] = a + e;
+    }
+    std::array<float, 6> sub;
+    for (size_t k = 0; k < 3; ++k) {
+      const float a = box[k] + part(rng) * (box[k + 3] - box[k]);
+      sub[k] = a, sub[k + 3] = a + part(rng) * (box[k + 3] - a);
+    }
+    if (group_in_view(box, v)) continue;
+    ++out;
+    ASSERT_FALSE(box_in_view(box, v)) << i;
+    ASSERT_FALSE(box_in_view(sub, v)) << i;
+  }
+  EXPECT_GT(out, 50000u);
+  EXPECT_FALSE(group_in_view({INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY}, v));
+  EXPECT_FALSE(group_in_view({0, 0, 1, -1, 1, 2}, v));  // empty in x
+  EXPECT_TRUE(group_in_view({100, 100, 100, 101, INFINITY, 101}, v));
+  EXPECT_FALSE(box_in_view({100, 100, 100, 101, 101, 101}, v));
+  // Widened: a box 1e-5 beyond the left side plane (x >= -cx z / fx) is
+  // out of view, and in view as a group's box.
+  const ViewTransform a = view_transform(PointCloud{}, axis_camera(80, 60, 50));
+  const float edge = -40.0f * 3.0f / 50.0f - 1e-5f;
+  const std::array<float, 6> beyond{edge - 0.5f, -0.1f, 2.0f, edge, 0.1f, 3.0f};
+  EXPECT_FALSE(box_in_view(beyond, a));
+  EXPECT_TRUE(group_in_view(beyond, a));
+}
+
 // The chunks' first pass 16 points at a time (AVX-512) against 8 or 1 at a
 // time: the same keys and counts, with culled, non-finite, behind-the-eye
 // and border points, chunks that do not divide by 16 (60001 points, batches

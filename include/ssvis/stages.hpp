@@ -129,6 +129,11 @@ constexpr size_t kDefaultBatch = 2048;
 // tests (8 by measurement: the projection 4-5% faster with 4, 2% with 16,
 // 7-9% with 8).
 constexpr size_t kFineRuns = 8;
+// Consecutive runs are grouped kGroupRuns at a time under one box (their
+// union), so that the box tests skip a group out of view with one test
+// (group_in_view) and take a group wholly inside without its runs' own
+// view tests.
+constexpr size_t kGroupRuns = 16;
 struct PointBatches {
   size_t size = kDefaultBatch;
   std::vector<std::array<float, 6>> bounds;  // min x y z, max x y z per run (of its finite points)
@@ -136,6 +141,8 @@ struct PointBatches {
   size_t fine_size = 0;                      // points of a finer run: size / kFineRuns, rounded up
   std::vector<std::array<float, 6>> fine_bounds;  // kFineRuns per run (run b's from b * kFineRuns)
   std::vector<uint8_t> fine_finite;
+  std::vector<std::array<float, 6>> group_bounds;  // the union of runs g kGroupRuns .. (g + 1) kGroupRuns - 1
+  std::vector<uint8_t> group_finite;               // 1 where each of them is finite
 };
 // `fine`: the finer runs' bounds too (the CPU projection splits batches by
 // them; without, it projects whole batches).
@@ -154,6 +161,12 @@ ViewTransform view_transform(const PointCloud& cloud, const Camera& camera);
 // False when the box (min x y z, max x y z, relative to the offset) lies
 // wholly behind the near plane or beyond one side plane of the view.
 bool box_in_view(const std::array<float, 6>& box, const ViewTransform& view);
+// box_in_view for a box widened by 1e-4 x (1 + its largest coordinate + the
+// view's largest translation), so that it is false only where box_in_view
+// is false for every box within it, whatever the rounding of their
+// corners; false for an empty box (min > max, as the bounds of a run with no
+// finite point), true for one with an infinite coordinate.
+bool group_in_view(const std::array<float, 6>& box, const ViewTransform& view);
 // Rows lo..hi (inclusive, within 0..H-1) that points of the box can land
 // on, conservatively; lo > hi when none can. The projection gives each
 // thread the batches that reach its band of rows.

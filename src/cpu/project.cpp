@@ -32,6 +32,18 @@ Vec3f corner_in_camera(const std::array<float, 6>& b, int c, const ViewTransform
   return Vec3f{R[0] * px + R[1] * py + R[2] * pz + t[0], R[3] * px + R[4] * py + R[5] * pz + t[1],
                R[6] * px + R[7] * py + R[8] * pz + t[2]};
 }
+using Corners = std::array<Vec3f, 8>;
+Corners corners_in_camera(const std::array<float, 6>& b, const ViewTransform& v) {
+  Corners q;
+  for (int c = 0; c < 8; ++c) q[size_t(c)] = corner_in_camera(b, c, v);
+  return q;
+}
+// The three box tests on a box's corners in camera space (see box_in_view,
+// box_rows, box_inside), so that project() transforms each box's corners
+// once for all three.
+bool corners_in_view(const Corners& q, const ViewTransform& v);
+void corners_rows(const Corners& q, const ViewTransform& v, int H, int& lo, int& hi);
+bool corners_inside(const Corners& q, const ViewTransform& v);
 // project()'s first pass over a chunk of cn points from c0 without the
 // 16-lane path: each point's pixel, or one of the thread's dummy slots when
 // it is culled or lands outside the band, and its key, whose low word is
@@ -223,10 +235,10 @@ ViewTransform view_transform(const PointCloud& cloud, const Camera& camera) {
 // The side planes pass through the eye: fx x + cx z >= 0 is "right of the
 // left edge", and so on. Each test is linear, so testing the 8 corners
 // suffices.
-bool box_in_view(const std::array<float, 6>& b, const ViewTransform& v) {
+namespace {
+bool corners_in_view(const Corners& q, const ViewTransform& v) {
   bool any_front = false, any_l = false, any_r = false, any_t = false, any_b = false;
-  for (int c = 0; c < 8; ++c) {
-    const auto [x, y, z] = corner_in_camera(b, c, v);
+  for (const auto& [x, y, z] : q) {
     any_front |= z > v.near;
     any_l |= v.fx * x + v.cx * z >= 0;
     any_r |= v.fx * x + v.cx * z < v.width * z;
@@ -236,15 +248,58 @@ bool box_in_view(const std::array<float, 6>& b, const ViewTransform& v) {
   return any_front && any_l && any_r && any_t && any_b;
 }
 
-bool box_inside(const std::array<float, 6>& b, const ViewTransform& v) {
+bool corners_inside(const Corners& q, const ViewTransform& v) {
   const float zmin = 2.0f * v.near + 1e-3f;
   bool inside = true;
-  for (int c = 0; c < 8; ++c) {
-    const auto [x, y, z] = corner_in_camera(b, c, v);
+  for (const auto& [x, y, z] : q) {
     const float u = v.fx * x / z + v.cx, w = v.fy * y / z + v.cy;
     inside &= (z > zmin) & (u >= 2.0f) & (u <= v.width - 2.0f) & (w >= 2.0f) & (w <= v.height - 2.0f);
   }
   return inside;
+}
+
+// From the 8 corners' projections, 2 rows wider for rounding; the whole
+// image when a corner is not in front of the eye (the projection of the box
+// is then not bounded by its corners').
+void corners_rows(const Corners& q, const ViewTransform& v, int H, int& lo, int& hi) {
+  float vmin = INFINITY, vmax = -INFINITY;
+  bool front = true;
+  for (const Vec3f& c : q) {
+    front &= c.z > 0;
+    const float r = v.fy * c.y / c.z + v.cy;
+    vmin = std::min(vmin, r), vmax = std::max(vmax, r);
+  }
+  if (!front || !std::isfinite(vmin) || !std::isfinite(vmax)) {
+    lo = 0, hi = H - 1;
+    return;
+  }
+  // Clamped in float first: a corner just in front of the eye can project
+  // far beyond any int.
+  lo = int(std::clamp(std::floor(vmin) - 2.0f, 0.0f, float(H)));
+  hi = int(std::clamp(std::floor(vmax) + 2.0f, -1.0f, float(H - 1)));
+}
+}  // namespace
+
+bool box_in_view(const std::array<float, 6>& b, const ViewTransform& v) {
+  return corners_in_view(corners_in_camera(b, v), v);
+}
+
+bool group_in_view(const std::array<float, 6>& b, const ViewTransform& v) {
+  float m = 0;
+  for (int k = 0; k < 3; ++k) {
+    if (!(b[size_t(k)] <= b[size_t(k) + 3])) return false;  // empty: no point with finite bounds
+    m = std::max({m, std::abs(b[size_t(k)]), std::abs(b[size_t(k) + 3]), std::abs(v.t[k])});
+  }
+  // An infinite coordinate (a point at +-inf on one axis) bounds nothing:
+  // the box's runs are tested one by one.
+  if (!std::isfinite(m)) return true;
+  m = 1e-4f * (1.0f + m);
+  const std::array<float, 6> w{b[0] - m, b[1] - m, b[2] - m, b[3] + m, b[4] + m, b[5] + m};
+  return box_in_view(w, v);
+}
+
+bool box_inside(const std::array<float, 6>& b, const ViewTransform& v) {
+  return corners_inside(corners_in_camera(b, v), v);
 }
 
 namespace {
@@ -292,29 +347,20 @@ PointBatches make_batches(const PointCloud& cloud, size_t size, bool fine) {
     b.bounds[size_t(k)] = bb;
     b.finite[size_t(k)] = finite ? 1 : 0;
   }
+  const size_t ng = (nb + kGroupRuns - 1) / kGroupRuns;
+  b.group_bounds.assign(ng, {INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY});
+  b.group_finite.assign(ng, 1);
+  for (size_t k = 0; k < nb; ++k) {
+    auto& gb = b.group_bounds[k / kGroupRuns];
+    for (size_t c = 0; c < 3; ++c)
+      gb[c] = std::min(gb[c], b.bounds[k][c]), gb[c + 3] = std::max(gb[c + 3], b.bounds[k][c + 3]);
+    b.group_finite[k / kGroupRuns] &= b.finite[k];
+  }
   return b;
 }
 
-// From the 8 corners' projections, 2 rows wider for rounding; the whole
-// image when a corner is not in front of the eye (the projection of the box
-// is then not bounded by its corners').
 void box_rows(const std::array<float, 6>& b, const ViewTransform& v, int H, int& lo, int& hi) {
-  float vmin = INFINITY, vmax = -INFINITY;
-  bool front = true;
-  for (int c = 0; c < 8; ++c) {
-    const Vec3f q = corner_in_camera(b, c, v);
-    front &= q.z > 0;
-    const float r = v.fy * q.y / q.z + v.cy;
-    vmin = std::min(vmin, r), vmax = std::max(vmax, r);
-  }
-  if (!front || !std::isfinite(vmin) || !std::isfinite(vmax)) {
-    lo = 0, hi = H - 1;
-    return;
-  }
-  // Clamped in float first: a corner just in front of the eye can project
-  // far beyond any int.
-  lo = int(std::clamp(std::floor(vmin) - 2.0f, 0.0f, float(H)));
-  hi = int(std::clamp(std::floor(vmax) + 2.0f, -1.0f, float(H - 1)));
+  corners_rows(corners_in_camera(b, v), v, H, lo, hi);
 }
 
 void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
@@ -357,23 +403,47 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     std::vector<std::array<int32_t, 3>>& fine_rows = out.fine_rows;  // lo, hi, inside
     slots.resize(size_t(nb));
     if (fine) fine_rows.resize(size_t(nb * F));
+    // The three box tests on one transform of the box's corners.
     auto rows_of = [&](const std::array<float, 6>& box, bool finite, int& lo, int& hi) {
       lo = 0, hi = -1;
-      if (box_in_view(box, view)) box_rows(box, view, H, lo, hi);
-      return lo <= hi && finite && box_inside(box, view);
+      const Corners q = corners_in_camera(box, view);
+      if (!corners_in_view(q, view)) return false;
+      corners_rows(q, view, H, lo, hi);
+      return lo <= hi && finite && corners_inside(q, view);
     };
-#pragma omp parallel for schedule(static)
-    for (int64_t b = 0; b < nb; ++b) {
-      const int64_t i0 = b * bs, i1 = std::min(n, i0 + bs);
-      int lo, hi;
-      const bool inside = rows_of(batches->bounds[size_t(b)], batches->finite[size_t(b)], lo, hi);
-      slots[size_t(b)] = {i0, i1, lo, hi, inside};
-      if (!fine || lo > hi || inside) continue;  // out of view, or no tests needed
-      for (int64_t f = 0; f < F; ++f) {
-        const size_t k = size_t(b * F + f);
-        int flo, fhi;
-        const bool fin = rows_of(batches->fine_bounds[k], batches->fine_finite[k], flo, fhi);
-        fine_rows[k] = {flo, fhi, fin};
+    // The groups of batches first: a group out of view skips its batches'
+    // tests, and in a group wholly inside (and finite) each batch needs only
+    // its rows (its points all land, as the group's do).
+    const int64_t G = int64_t(kGroupRuns);
+    const bool grouped = batches->group_bounds.size() == size_t((nb + G - 1) / G);
+    const int64_t ng = grouped ? (nb + G - 1) / G : nb;
+#pragma omp parallel for schedule(dynamic, 4)
+    for (int64_t g = 0; g < ng; ++g) {
+      const int64_t b0 = grouped ? g * G : g, b1 = grouped ? std::min(nb, b0 + G) : g + 1;
+      bool group_in = true, group_inside = false;
+      if (grouped) {
+        const auto& gb = batches->group_bounds[size_t(g)];
+        group_in = group_in_view(gb, view);
+        group_inside = group_in && batches->group_finite[size_t(g)] && box_inside(gb, view);
+      }
+      for (int64_t b = b0; b < b1; ++b) {
+        const int64_t i0 = b * bs, i1 = std::min(n, i0 + bs);
+        int lo = 0, hi = -1;
+        bool inside = false;
+        if (group_inside) {
+          box_rows(batches->bounds[size_t(b)], view, H, lo, hi);
+          inside = lo <= hi;
+        } else if (group_in) {
+          inside = rows_of(batches->bounds[size_t(b)], batches->finite[size_t(b)], lo, hi);
+        }
+        slots[size_t(b)] = {i0, i1, lo, hi, inside};
+        if (!fine || lo > hi || inside) continue;  // out of view, or no tests needed
+        for (int64_t f = 0; f < F; ++f) {
+          const size_t k = size_t(b * F + f);
+          int flo, fhi;
+          const bool fin = rows_of(batches->fine_bounds[k], batches->fine_finite[k], flo, fhi);
+          fine_rows[k] = {flo, fhi, fin};
+        }
       }
     }
     for (int64_t b = 0; b < nb; ++b) {

@@ -261,10 +261,15 @@ void GlRenderer::Impl::set_level_uniforms(GLuint prog) const {
 
 void GlRenderer::Impl::stage_project(const Camera& cam) {
   // Whole batches out of view are skipped (the CPU's test, so both cull the
-  // same points); the flags are a few kB a frame.
+  // same points; a group of batches out of view skips its batches' tests);
+  // the flags are a few kB a frame.
   const ViewTransform view = view_transform(cloud, cam);
-  for (size_t b = 0; b < batches.bounds.size(); ++b)
-    visible[b] = box_in_view(batches.bounds[b], view) ? 1u : 0u;
+  const size_t nb = batches.bounds.size();
+  for (size_t g = 0; g * kGroupRuns < nb; ++g) {
+    const size_t b0 = g * kGroupRuns, b1 = std::min(nb, b0 + kGroupRuns);
+    const bool group = group_in_view(batches.group_bounds[g], view);
+    for (size_t b = b0; b < b1; ++b) visible[b] = group && box_in_view(batches.bounds[b], view) ? 1u : 0u;
+  }
   if (!visible.empty()) visible_buf.upload(visible.data(), visible.size() * 4);
   depth_bits.fill_u32(SSVIS_NO_POINT, pixels() * 4);
   index.fill_u32(SSVIS_NO_POINT, pixels() * 4);
