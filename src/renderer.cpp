@@ -185,7 +185,7 @@ size_t bytes(const std::vector<Image<T>>& levels) {
 size_t Renderer::memory_bytes() const {
   const FillScratch& f = fill_scratch_;
   return bytes(batches_.bounds) + bytes(batches_.finite) + bytes(batches_.fine_bounds) +
-         bytes(batches_.fine_finite) + bytes(points_.key) + bytes(points_.depth) + bytes(points_.index) +
+         bytes(batches_.fine_finite) + bytes(batches_.group_bounds) + bytes(batches_.group_finite) + bytes(points_.key) + bytes(points_.depth) + bytes(points_.index) +
          bytes(points_.units) + bytes(points_.unit_slots) + bytes(points_.fine_rows) +
          bytes(points_.row_points) + bytes(points_.row_cost) + bytes(points_.band_rows) +
          bytes(points_.band_rate) +
