@@ -106,27 +106,32 @@ void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, doub
 }
 
 void median_filter_levels(const Image<int8_t>& in, Image<int8_t>& out) {
-  out.resize(in.width, in.height, -1);
-  for (int y = 0; y < in.height; ++y) {
-    for (int x = 0; x < in.width; ++x) {
-      if (in.at(x, y) < 0) continue;
-      int8_t v[9];
-      int n = 0;
-      for (int dy = -1; dy <= 1; ++dy) {
-        const int yy = y + dy;
-        if (yy < 0 || yy >= in.height) continue;
-        for (int dx = -1; dx <= 1; ++dx) {
-          const int xx = x + dx;
-          if (xx < 0 || xx >= in.width) continue;
-          if (in.at(xx, yy) >= 0) v[n++] = in.at(xx, yy);
+  out.reshape(in.width, in.height);  // every cell written below
+  // Rows in parallel: serial, the other thread waited for it (0.4% of a
+  // frame's samples at 64 x 64 cells).
+  StealSegments steal(in.height, 4);
+#pragma omp parallel num_threads(steal.threads())
+  for (StealRange r(steal); r.next();)
+    for (int y = int(r.begin); y < int(r.end); ++y)
+      for (int x = 0; x < in.width; ++x) {
+        out.at(x, y) = -1;
+        if (in.at(x, y) < 0) continue;
+        int8_t v[9];
+        int n = 0;
+        for (int dy = -1; dy <= 1; ++dy) {
+          const int yy = y + dy;
+          if (yy < 0 || yy >= in.height) continue;
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int xx = x + dx;
+            if (xx < 0 || xx >= in.width) continue;
+            if (in.at(xx, yy) >= 0) v[n++] = in.at(xx, yy);
+          }
         }
+        // Insertion sort of at most 9 values.
+        for (int a = 1; a < n; ++a)
+          for (int b = a; b > 0 && v[b - 1] > v[b]; --b) std::swap(v[b - 1], v[b]);
+        out.at(x, y) = v[(n - 1) / 2];
       }
-      // Insertion sort of at most 9 values.
-      for (int a = 1; a < n; ++a)
-        for (int b = a; b > 0 && v[b - 1] > v[b]; --b) std::swap(v[b - 1], v[b]);
-      out.at(x, y) = v[(n - 1) / 2];
-    }
-  }
 }
 
 void level_map_density(const DepthPyramid& pyramid, const DensityOptions& o, DensityGrid& g,
