@@ -554,7 +554,17 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     // The other buffer's points and those already taken; this buffer's
     // points whose key lines are prefetched.
     int cur = 0, pending = 0, taken = 0, fetched = 0;
+    // The next chunk's positions still to prefetch (see below), a few lines
+    // per take().
+    const char *ahead = nullptr, *ahead_end = nullptr;
+    auto stream = [&](int64_t lines) {
+      const char* a = ahead;
+      for (int64_t i = 0; i < lines && a < ahead_end; ++i, a += 64) __builtin_prefetch(a, 0, 3);
+      ahead = a;
+    };
+    constexpr int kStreamLines = 4;  // 128 a chunk of 512 points, for its 96 lines of positions
     auto take = [&](int count, int done) {
+      stream(kStreamLines);
       // (A local count: `fetched`, an int, may alias the uint32_t pixels,
       // which kept it in memory.)
       const uint32_t* q = pix[cur];
@@ -584,7 +594,16 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
         const int cn = int(std::min<int64_t>(kChunk, unit[1] - c0));
         // The points of this thread's next chunk (in this unit or the
         // next), into the cache while this one is transformed and the
-        // one before scattered (the stream would stall otherwise).
+        // one before scattered (the stream would stall otherwise). With
+        // AVX-512 a few lines per 16 points (take()): all at once here,
+        // the prefetches filled the queue of misses and the transform
+        // waited behind them (41% of the samples of project()'s own code
+        // on the loop's add): the projection 3.00 -> 2.84 ms (median) and
+        // 3.64 -> 3.52 in a driver alternating the two frame by frame (2
+        // lines a take 3.49, 3 lines 3.49, 8 lines 3.55); whole frames
+        // alternating, 8.34 -> 8.09 and 8.32 -> 8.15 ms (their projection
+        // 3.23 -> 3.04, 3.27 -> 3.08). The narrow path's take() runs once a
+        // chunk, after it: all at once there.
         {
           int64_t a0 = c0 + kChunk, a1 = unit[1];
           if (a0 >= unit[1]) {
@@ -592,8 +611,12 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
             a0 = more ? units[next][0] : 0, a1 = more ? units[next][1] : 0;
           }
           a1 = std::min(a1, a0 + kChunk);
-          const char* to = reinterpret_cast<const char*>(pts + a1);
-          for (const char* q = reinterpret_cast<const char*>(pts + a0); q < to; q += 64) __builtin_prefetch(q, 0, 3);
+          stream(INT64_MAX);  // what is left of the chunk before's
+          ahead = reinterpret_cast<const char*>(pts + a0), ahead_end = reinterpret_cast<const char*>(pts + a1);
+#if SSVIS_WIDE
+          if (!wide)
+#endif
+            stream(INT64_MAX);
         }
         uint32_t* const cp = pix[cur];
         uint64_t* const ck = kk[cur];
