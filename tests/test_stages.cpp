@@ -962,27 +962,29 @@ TEST(LevelMap, MedianKeepsAStepAndSkipsEmpty) {
 
 // Every cell against the rule written out (the lower middle of the sorted
 // levels of the 3 x 3 cells that have one; -1 where the cell has none), on
-// a random grid with empty cells, one and two threads, `out` stale before.
+// random grids with empty cells (one narrower than a run of 64 cells, one
+// of three runs), one and two threads, `out` stale before.
 TEST(LevelMap, MedianIsTheLowerMiddleOfTheCellsWithALevel) {
   std::mt19937 rng(5);
   std::uniform_int_distribution<int> level(-1, 7);
-  Image<int8_t> in(37, 23);
-  for (int8_t& v : in.data) v = int8_t(level(rng));
-  for (int threads : {1, 2}) {
-    set_thread_count(threads);
-    Image<int8_t> out(37, 23, 99);
-    median_filter_levels(in, out);
-    for (int y = 0; y < in.height; ++y)
-      for (int x = 0; x < in.width; ++x) {
-        std::vector<int> v;
-        for (int yy = std::max(0, y - 1); yy <= std::min(in.height - 1, y + 1); ++yy)
-          for (int xx = std::max(0, x - 1); xx <= std::min(in.width - 1, x + 1); ++xx)
-            if (in.at(xx, yy) >= 0) v.push_back(in.at(xx, yy));
-        std::sort(v.begin(), v.end());
-        const int want = in.at(x, y) < 0 ? -1 : v[(v.size() - 1) / 2];
-        ASSERT_EQ(out.at(x, y), want) << x << "," << y << ", " << threads << " threads";
-      }
-  }
+  for (const auto& [w, h] : {std::pair{37, 23}, std::pair{150, 7}})
+    for (int threads : {1, 2}) {
+      Image<int8_t> in(w, h);
+      for (int8_t& v : in.data) v = int8_t(level(rng));
+      set_thread_count(threads);
+      Image<int8_t> out(w, h, 99);
+      median_filter_levels(in, out);
+      for (int y = 0; y < in.height; ++y)
+        for (int x = 0; x < in.width; ++x) {
+          std::vector<int> v;
+          for (int yy = std::max(0, y - 1); yy <= std::min(in.height - 1, y + 1); ++yy)
+            for (int xx = std::max(0, x - 1); xx <= std::min(in.width - 1, x + 1); ++xx)
+              if (in.at(xx, yy) >= 0) v.push_back(in.at(xx, yy));
+          std::sort(v.begin(), v.end());
+          const int want = in.at(x, y) < 0 ? -1 : v[(v.size() - 1) / 2];
+          ASSERT_EQ(out.at(x, y), want) << w << "x" << h << " at " << x << "," << y << ", " << threads << " threads";
+        }
+    }
   set_thread_count(0);
 }
 

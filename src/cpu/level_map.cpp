@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include "ssvis/stages.hpp"
@@ -106,31 +107,46 @@ void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, doub
 }
 
 void median_filter_levels(const Image<int8_t>& in, Image<int8_t>& out) {
-  out.reshape(in.width, in.height);  // every cell written below
-  // Rows in parallel: serial, the other thread waited for it (0.4% of a
-  // frame's samples at 64 x 64 cells).
-  StealSegments steal(in.height, 4);
+  const int W = in.width, H = in.height;
+  out.reshape(W, H);  // every cell written below
+  int top = 0;  // the largest level
+  for (const int8_t v : in.data) top = std::max(top, int(v));
+  // Without branches on the levels (a sort of the 9 values ran at 24 ns a
+  // cell, mispredicted): in runs of up to 64 cells of a row, the count n of
+  // the 3 x 3 cells that have a level, then for each t below the largest
+  // level the count of those at or below t. The median (the lower middle,
+  // index (n - 1) / 2 of the sorted levels) is the number of t whose count
+  // is at most (n - 1) / 2, as the counts only grow with t. Rows in
+  // parallel (serial, the other thread waited for it).
+  StealSegments steal(H, 4);
 #pragma omp parallel num_threads(steal.threads())
   for (StealRange r(steal); r.next();)
     for (int y = int(r.begin); y < int(r.end); ++y)
-      for (int x = 0; x < in.width; ++x) {
-        out.at(x, y) = -1;
-        if (in.at(x, y) < 0) continue;
-        int8_t v[9];
-        int n = 0;
-        for (int dy = -1; dy <= 1; ++dy) {
-          const int yy = y + dy;
-          if (yy < 0 || yy >= in.height) continue;
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int xx = x + dx;
-            if (xx < 0 || xx >= in.width) continue;
-            if (in.at(xx, yy) >= 0) v[n++] = in.at(xx, yy);
-          }
+      for (int x0 = 0; x0 < W; x0 += 64) {
+        const int n = std::min(64, W - x0);
+        int8_t v[9][64];  // the 3 x 3 cells' levels, -1 outside the grid
+        for (int k = 0; k < 9; ++k) {
+          const int yy = y + k / 3 - 1, dx = k % 3 - 1;
+          // Cells i in [lo, hi) lie inside the grid.
+          const int lo = yy < 0 || yy >= H ? n : std::max(0, -(x0 + dx)), hi = std::max(lo, std::min(n, W - x0 - dx));
+          for (int i = 0; i < lo; ++i) v[k][i] = -1;
+          if (lo < hi) std::memcpy(&v[k][lo], &in.at(x0 + lo + dx, yy), size_t(hi - lo));
+          for (int i = hi; i < n; ++i) v[k][i] = -1;
         }
-        // Insertion sort of at most 9 values.
-        for (int a = 1; a < n; ++a)
-          for (int b = a; b > 0 && v[b - 1] > v[b]; --b) std::swap(v[b - 1], v[b]);
-        out.at(x, y) = v[(n - 1) / 2];
+        int8_t half[64], median[64];
+        for (int i = 0; i < n; ++i) {
+          int c = 0;
+          for (int k = 0; k < 9; ++k) c += v[k][i] >= 0;
+          half[i] = int8_t((c - 1) / 2);  // c >= 1 where the cell has a level
+          median[i] = 0;
+        }
+        for (int t = 0; t < top; ++t)
+          for (int i = 0; i < n; ++i) {
+            int c = 0;
+            for (int k = 0; k < 9; ++k) c += (v[k][i] >= 0) & (v[k][i] <= t);
+            median[i] = int8_t(median[i] + (c <= half[i]));
+          }
+        for (int i = 0; i < n; ++i) out.at(x0 + i, y) = v[4][i] < 0 ? int8_t(-1) : median[i];
       }
 }
 
