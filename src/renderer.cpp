@@ -190,7 +190,7 @@ size_t Renderer::memory_bytes() const {
          bytes(points_.row_points) + bytes(points_.row_cost) + bytes(points_.band_rows) +
          bytes(points_.band_rate) +
          bytes(pyramid_.z) + bytes(pyramid_.src) + bytes(pyramid_.point_x) + bytes(pyramid_.point_y) +
-         bytes(levels_.level) + bytes(grid_.zmin) + bytes(grid_.front_count) + bytes(grid_.sigma) +
+         bytes(levels_.level) + bytes(levels_.cells) + bytes(mask_.row_levels) + bytes(grid_.zmin) + bytes(grid_.front_count) + bytes(grid_.sigma) +
          bytes(grid_.raw_level) + bytes(grid_.cell_level) + bytes(mask_.code) + bytes(albedo_.word) + bytes(f.w) +
          bytes(f.v) + bytes(f.occupied) + bytes(f.neighbours) + bytes(f.background) +
          bytes(f.rows_weight) + bytes(f.rows_color) +
@@ -261,6 +261,7 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
         d.cell = o.density_cell;
         d.median = o.median;
         d.max_level = o.max_level;
+        d.per_pixel = false;  // the occlusion test reads the cells' levels
         level_map_density(pyramid_, d, grid_, levels_);
         break;
       }

@@ -155,7 +155,7 @@ void expect_same(const PointCloud& cloud, GlRenderer& gl, const Camera& cam, con
     }
     LevelMap lg;
     gl.read_levels(lg);
-    EXPECT_EQ(diff_exact(cpu.levels().level, lg.level, "level"), "");
+    EXPECT_EQ(diff_exact(per_pixel_levels(cpu.levels(), cpu.pyramid()), lg.level, "level"), "");
     if (o.method == Method::Density) {
       DensityGrid gg;
       gl.read_density_grid(gg);

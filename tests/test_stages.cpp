@@ -1227,6 +1227,60 @@ TEST(Occlusion, WidePathMatchesThePlainRuleExactly) {
   expect_plain_rule(250, 170, 8, 9, 5);
 }
 
+// The density rule's level map in its per-cell form (the renderer's)
+// against its per-pixel form: per_pixel_levels() gives the per-pixel map,
+// and the occlusion test the same codes and counts from either, for cells
+// of 16, 12 and 5 pixels (the last two not dividing the width), on each
+// lane width and 1 and 2 threads. A map of the wrong size is an error.
+TEST(Occlusion, PerCellLevelsGiveThePerPixelLevelsMask) {
+  const PointCloud c = random_cube(131 * 97 * 3, -1, 1, 21, true);
+  const Camera cam = look_at({0.1, -2.6, 0.4}, {0, 0, 0}, {0, 0, 1}, 60, 131, 97);
+  PointImage img;
+  project(c, cam, img);
+  DepthPyramid pyr;
+  build_depth_pyramid(img, cam, 6, pyr);
+  for (int cell : {16, 12, 5}) {
+    DensityOptions o;
+    o.cell = cell;
+    o.p = 12;  // levels 0 to 4 here
+    DensityGrid g;
+    LevelMap per, cells;
+    level_map_density(pyr, o, g, per);
+    o.per_pixel = false;
+    level_map_density(pyr, o, g, cells);
+    EXPECT_EQ(per.cell, 0);
+    EXPECT_EQ(cells.cell, cell);
+    EXPECT_EQ(cells.level.size(), 0u);
+    EXPECT_EQ(per_pixel_levels(cells, pyr).data, per.level.data) << "cells of " << cell;
+    EXPECT_EQ(per_pixel_levels(per, pyr).data, per.level.data);
+    std::set<uint8_t> distinct(per.level.data.begin(), per.level.data.end());
+    EXPECT_GE(distinct.size(), 3u) << "cells of " << cell;
+    for (bool wide : {false, true}) {
+      if (wide && !wide_simd_supported()) continue;
+      const WideSimd lanes(wide);
+      for (int threads : {1, 2}) {
+        set_thread_count(threads);
+        OcclusionMask a, b;
+        b.code.resize(cam.width, cam.height, kMaskRemoved);  // stale codes
+        estimate_occlusion(pyr, per, 0.2, a);
+        estimate_occlusion(pyr, cells, 0.2, b);
+        EXPECT_EQ(a.code.data, b.code.data) << "cells of " << cell << ", " << threads << " threads";
+        EXPECT_EQ(a.removed, b.removed);
+        EXPECT_EQ(a.kept, b.kept);
+        EXPECT_GT(a.removed, 100u);
+      }
+      set_thread_count(0);
+    }
+  }
+  LevelMap small;
+  small.level.resize(10, 10, 0);
+  OcclusionMask m;
+  EXPECT_THROW(estimate_occlusion(pyr, small, 0.2, m), Error);
+  small.cell = 16;
+  small.cells.resize(2, 2, 0);
+  EXPECT_THROW(estimate_occlusion(pyr, small, 0.2, m), Error);
+}
+
 // ---- fill
 
 namespace {

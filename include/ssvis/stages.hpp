@@ -234,7 +234,16 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
 // are absorbed by the parameters p and p'.)
 struct LevelMap {
   Image<uint8_t> level;  // per pixel; 0 where no point (never tested)
+  // Or, where cell > 0 (level_map_density with DensityOptions::per_pixel
+  // false), per cell: a pixel (x, y) with a point has level
+  // cells.at(x / cell, y / cell), and `level` is empty. The occlusion test
+  // reads either form; per_pixel_levels() gives the first from the second.
+  int cell = 0;
+  Image<uint8_t> cells;
 };
+// The per-pixel form of `levels` for the pixels with a point in `pyramid`
+// (level 0 finite): `levels.level` itself when it has that form.
+Image<uint8_t> per_pixel_levels(const LevelMap& levels, const DepthPyramid& pyramid);
 
 // Level l >= j exactly when side_px >= 3 x 2^(j - 1/2) (in double), which
 // is l = round(log2(side_px / 3)) written without log2, so that it is
@@ -282,6 +291,10 @@ struct DensityOptions {
   int cell = 16;         // cell side, pixels
   bool median = true;    // 3x3 median over the cell levels
   int max_level = 7;
+  // false: the LevelMap in its per-cell form (the renderer's: the occlusion
+  // test expands each row's cells as it reads them, and no pass writes a
+  // level per pixel).
+  bool per_pixel = true;
 };
 
 struct DensityGrid {
@@ -310,6 +323,8 @@ struct OcclusionMask {
   Image<uint8_t> code;  // MaskCode per pixel
   size_t removed = 0;
   size_t kept = 0;
+  // Scratch: a row of levels per thread, for a LevelMap in its per-cell form.
+  std::vector<uint8_t> row_levels;
 };
 
 // The pyramidal 8-sector horizon test (Bouchiba et al. 2018, after Pintus et

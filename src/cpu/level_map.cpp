@@ -44,6 +44,16 @@ float largest_float(Pred pred) {
 
 }  // namespace
 
+Image<uint8_t> per_pixel_levels(const LevelMap& levels, const DepthPyramid& pyramid) {
+  if (levels.cell <= 0) return levels.level;
+  const Image<float>& z0 = pyramid.z[0];
+  Image<uint8_t> out(z0.width, z0.height);
+  for (int y = 0; y < z0.height; ++y)
+    for (int x = 0; x < z0.width; ++x)
+      out.at(x, y) = z0.at(x, y) < INFINITY ? levels.cells.at(x / levels.cell, y / levels.cell) : uint8_t(0);
+  return out;
+}
+
 int level_from_side(double side_px, int max_level) {
   int l = 0;
   while (l < max_level && side_px >= side_bound(l + 1)) ++l;  // false for NaN
@@ -67,6 +77,7 @@ std::array<float, kMaxLevels> density_level_bounds(double p, int max_level) {
 
 void level_map_fixed(const PointImage& points, int level, LevelMap& out) {
   const int W = points.depth.width, H = points.depth.height;
+  out.cell = 0;
   out.level.reshape(W, H);  // every pixel written below
   const uint8_t l = uint8_t(std::clamp(level, 0, 255));
   // Raw pointers: through the images, the byte stores (which may alias any
@@ -81,6 +92,7 @@ void level_map_fixed(const PointImage& points, int level, LevelMap& out) {
 void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, double p,
                      int max_level, LevelMap& out) {
   const int W = points.depth.width, H = points.depth.height;
+  out.cell = 0;
   out.level.reshape(W, H);  // every pixel written below
   const int k = std::min(3, pyramid.levels() - 1);
   const Image<float>& zs = pyramid.z[size_t(k)];
@@ -219,8 +231,23 @@ void level_map_density(const DepthPyramid& pyramid, const DensityOptions& o, Den
   else
     g.cell_level = g.raw_level;
 
+  if (!o.per_pixel) {
+    // The per-cell form: the cells' levels, 0 for a cell without one (its
+    // pixels have no point). Without the pass below (a read of level 0 and
+    // a write of every pixel's level: 0.17 of the stage's 0.46 ms a frame on
+    // the bench path), the occlusion test expands each row's cells: whole
+    // frames alternating in one process, the levels 0.44 -> 0.25 ms, the
+    // frame 8.49 -> 8.34 (and 9.30 -> 9.23 in a slower minute).
+    out.cell = c;
+    out.level.reshape(0, 0);
+    out.cells.reshape(gw, gh);
+    for (size_t i = 0; i < out.cells.size(); ++i)
+      out.cells.data[i] = uint8_t(std::max<int8_t>(0, g.cell_level.data[i]));
+    return;
+  }
   // Each pixel with a point takes its cell's level: cell by cell along each
   // row (no division per pixel); every pixel is written.
+  out.cell = 0;
   out.level.reshape(W, H);
   {
     StealSegments steal(H, kStealRows);

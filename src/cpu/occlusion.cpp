@@ -1,11 +1,14 @@
 // Stage 4: the pyramidal 8-sector occlusion test (Bouchiba, Deschaud,
 // Goulette 2018, after the horizon-based visibility of Pintus, Gobbetti,
 // Agus 2011). See stages.hpp for the exact rule.
+#include <omp.h>
+
 #include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstring>
 
+#include "ssvis/error.hpp"
 #include "ssvis/stages.hpp"
 #include "steal.hpp"
 #include "lanes.hpp"
@@ -20,7 +23,6 @@ constexpr int kDy[8] = {-1, -1, -1, 0, 1, 1, 1, 0};
 // and per-group tests below (inlined, so the loops keep them in registers).
 struct Test {
   const DepthPyramid& pyr;
-  const LevelMap& levels;
   const Image<float>& z0;
   int top;  // the pyramid's top level
   float thr8;  // threshold x 8: the sectors' sum is compared with it
@@ -33,7 +35,8 @@ struct Test {
 // of stages.hpp one pixel at a time, its 8 sectors in one vector where all 8
 // cells lie inside the level. The portable build's test (the AVX2 and
 // AVX-512 builds test every pixel in the row kernels, edges included).
-[[gnu::always_inline]] inline bool occluded_at(const Test& t, int x, int y) {
+// `level`: the pixel's (LevelMap).
+[[gnu::always_inline]] inline bool occluded_at(const Test& t, int x, int y, int level) {
   const DepthPyramid& pyr = t.pyr;
   const float pcx = t.pcx, pcy = t.pcy, ifx = t.ifx, ify = t.ify;
   const size_t i = size_t(y) * size_t(t.z0.width) + size_t(x);
@@ -42,7 +45,7 @@ struct Test {
   const float il = 1.0f / std::sqrt(p.x * p.x + p.y * p.y + p.z * p.z);
   const float ex = -p.x * il, ey = -p.y * il, ez = -p.z * il;  // toward the eye
   alignas(32) float sector[8] = {1, 1, 1, 1, 1, 1, 1, 1};  // a vector register
-  const int l = std::min(int(t.levels.level.data[i]), t.top);
+  const int l = std::min(level, t.top);
   for (int k = 0; k <= l; ++k) {
     const Image<float>& zk = pyr.z[size_t(k)];
     const Image<uint32_t>& sk = pyr.src[size_t(k)];
@@ -98,9 +101,9 @@ struct Test {
 
 // Tests pixel (x, y) (not background) and writes its code (branch-free:
 // whether a point is occluded is hard to predict) and counts.
-[[gnu::always_inline]] inline void test_pixel(const Test& t, int x, int y, uint8_t& code, size_t& removed,
-                                              size_t& kept) {
-  const bool occluded = occluded_at(t, x, y);
+[[gnu::always_inline]] inline void test_pixel(const Test& t, int x, int y, int level, uint8_t& code,
+                                              size_t& removed, size_t& kept) {
+  const bool occluded = occluded_at(t, x, y, level);
   code = occluded ? kMaskRemoved : kMaskKept;
   removed += size_t(occluded);
   kept += size_t(!occluded);
@@ -117,34 +120,54 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
   const Image<float>& z0 = pyr.z[0];
   const int W = z0.width, H = z0.height;
   out.code.reshape(W, H);  // every pixel written below (a serial fill of it cost the other thread's time)
-  const Test t{pyr, levels, z0, pyr.levels() - 1, float(threshold * 8.0),
+  const Test t{pyr, z0, pyr.levels() - 1, float(threshold * 8.0),
                pyr.cx - 0.5f, pyr.cy - 0.5f, pyr.inv_fx, pyr.inv_fy};
+  const int cell = levels.cell;
+  if (cell > 0 && (levels.cells.width < (W + cell - 1) / cell || levels.cells.height < (H + cell - 1) / cell))
+    fail_usage("estimate_occlusion: the level map's cells do not cover the image");
+  if (cell <= 0 && (levels.level.width != W || levels.level.height != H))
+    fail_usage("estimate_occlusion: the level map is not the image's size");
   size_t removed = 0, kept = 0;
 #if SSVIS_WIDE
   const bool wide = wide_simd();
 #endif
   StealSegments steal(H, kStealRows);
+  // A per-cell level map is expanded row by row into a row of the thread's
+  // own (each pixel's cell's level; background pixels are not tested).
+  if (cell > 0) out.row_levels.resize(size_t(W) * size_t(steal.threads()));
 #pragma omp parallel num_threads(steal.threads()) reduction(+ : removed, kept)
-  for (StealRange r(steal); r.next();)
-    for (int y = int(r.begin); y < int(r.end); ++y) {
+  {
+    uint8_t* own = cell > 0 ? out.row_levels.data() + size_t(W) * size_t(omp_get_thread_num()) : nullptr;
+    for (StealRange r(steal); r.next();)
+      for (int y = int(r.begin); y < int(r.end); ++y) {
+        const uint8_t* lv;
+        if (cell > 0) {
+          const uint8_t* cells = &levels.cells.at(0, y / cell);
+          for (int x0 = 0, cx = 0; x0 < W; x0 += cell, ++cx)
+            std::memset(own + x0, cells[cx], size_t(std::min(cell, W - x0)));
+          lv = own;
+        } else {
+          lv = &levels.level.at(0, y);
+        }
 #if SSVIS_WIDE
-      if (wide) {
-        at16::occlusion_row(t, y, out.code, removed, kept);
-        continue;
-      }
+        if (wide) {
+          at16::occlusion_row(t, y, lv, out.code, removed, kept);
+          continue;
+        }
 #endif
 #if defined(__AVX2__)
-      at8::occlusion_row(t, y, out.code, removed, kept);
+        at8::occlusion_row(t, y, lv, out.code, removed, kept);
 #else
-      const float* z = &z0.at(0, y);
-      uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address
-      for (int x = 0; x < W; ++x)
-        if (z[x] < INFINITY)
-          test_pixel(t, x, y, code[x], removed, kept);
-        else
-          code[x] = kMaskEmpty;  // background: not tested
+        const float* z = &z0.at(0, y);
+        uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address
+        for (int x = 0; x < W; ++x)
+          if (z[x] < INFINITY)
+            test_pixel(t, x, y, lv[x], code[x], removed, kept);
+          else
+            code[x] = kMaskEmpty;  // background: not tested
 #endif
-    }
+      }
+  }
   out.removed = removed;
   out.kept = kept;
 }

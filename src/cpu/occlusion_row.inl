@@ -23,7 +23,8 @@
                     S::set1(fill));
 }
 
-void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, size_t& kept) {
+// `lv`: row y's levels (LevelMap), from column 0.
+void occlusion_row(const Test& t, int y, const uint8_t* lv, Image<uint8_t>& code, size_t& removed, size_t& kept) {
   using F = S::F;
   using I = S::I;
   using M = S::M;
@@ -46,7 +47,7 @@ void occlusion_row(const Test& t, int y, Image<uint8_t>& code, size_t& removed, 
       std::memset(code.data.data() + i0, kMaskEmpty, size_t(n));
       continue;
     }
-    const I l = S::mini(S::load_u8(t.levels.level.data.data() + i0, n), S::set1i(t.top));
+    const I l = S::mini(S::load_u8(lv + x0, n), S::set1i(t.top));
     const int lmax = S::max_where(tested, l);
     // Each lane's point and direction toward the eye.
     const F xf = S::to_float(S::addi(S::set1i(x0), lane));
