@@ -235,9 +235,9 @@ void level_map_density(const DepthPyramid& pyramid, const DensityOptions& o, Den
     // The per-cell form: the cells' levels, 0 for a cell without one (its
     // pixels have no point). Without the pass below (a read of level 0 and
     // a write of every pixel's level: 0.17 of the stage's 0.46 ms a frame on
-    // the bench path), the occlusion test expands each row's cells: whole
-    // frames alternating in one process, the levels 0.44 -> 0.25 ms, the
-    // frame 8.49 -> 8.34 (and 9.30 -> 9.23 in a slower minute).
+    // the bench path), the occlusion test reads the cells (see
+    // estimate_occlusion): whole frames alternating in one process, the
+    // levels 0.51 -> 0.29 ms, the frame 10.53 -> 10.25 (a slow minute).
     out.cell = c;
     out.level.reshape(0, 0);
     out.cells.reshape(gw, gh);

@@ -99,6 +99,15 @@ struct Test {
   return sum < t.thr8;
 }
 
+// A row's levels (LevelMap): its cells' (per-cell form), and where each
+// cell spans whole groups of 16 pixels, `whole` is the cell's side;
+// otherwise `pixels` has each pixel's.
+struct RowLevels {
+  const uint8_t* cells;
+  int whole;
+  const uint8_t* pixels;
+};
+
 // Tests pixel (x, y) (not background) and writes its code (branch-free:
 // whether a point is occluded is hard to predict) and counts.
 [[gnu::always_inline]] inline void test_pixel(const Test& t, int x, int y, int level, uint8_t& code,
@@ -132,23 +141,24 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
   const bool wide = wide_simd();
 #endif
   StealSegments steal(H, kStealRows);
-  // A per-cell level map is expanded row by row into a row of the thread's
-  // own (each pixel's cell's level; background pixels are not tested).
-  if (cell > 0) out.row_levels.resize(size_t(W) * size_t(steal.threads()));
+  // A per-cell level map is read from its cells: where a cell spans whole
+  // groups of 16 pixels (cells of 16, the default, 32, ...), the row kernels
+  // take each group's level from its cell; else each row's cells are
+  // expanded into a row of the thread's own (each pixel's cell's level;
+  // background pixels are not tested). (Expanded for cells of 16 too, by a
+  // memset a cell, the occlusion test took 0.1-0.2 ms more a frame.)
+  const bool whole = cell > 0 && cell % 16 == 0;
+  if (cell > 0 && !whole) out.row_levels.resize(size_t(W) * size_t(steal.threads()));
 #pragma omp parallel num_threads(steal.threads()) reduction(+ : removed, kept)
   {
-    uint8_t* own = cell > 0 ? out.row_levels.data() + size_t(W) * size_t(omp_get_thread_num()) : nullptr;
+    uint8_t* own = cell > 0 && !whole ? out.row_levels.data() + size_t(W) * size_t(omp_get_thread_num()) : nullptr;
     for (StealRange r(steal); r.next();)
       for (int y = int(r.begin); y < int(r.end); ++y) {
-        const uint8_t* lv;
-        if (cell > 0) {
-          const uint8_t* cells = &levels.cells.at(0, y / cell);
+        const RowLevels lv{cell > 0 ? &levels.cells.at(0, y / cell) : nullptr, whole ? cell : 0,
+                           cell > 0 ? own : &levels.level.at(0, y)};
+        if (cell > 0 && !whole)
           for (int x0 = 0, cx = 0; x0 < W; x0 += cell, ++cx)
-            std::memset(own + x0, cells[cx], size_t(std::min(cell, W - x0)));
-          lv = own;
-        } else {
-          lv = &levels.level.at(0, y);
-        }
+            std::memset(own + x0, lv.cells[cx], size_t(std::min(cell, W - x0)));
 #if SSVIS_WIDE
         if (wide) {
           at16::occlusion_row(t, y, lv, out.code, removed, kept);
@@ -162,7 +172,7 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
         uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address
         for (int x = 0; x < W; ++x)
           if (z[x] < INFINITY)
-            test_pixel(t, x, y, lv[x], code[x], removed, kept);
+            test_pixel(t, x, y, lv.whole ? lv.cells[x / lv.whole] : lv.pixels[x], code[x], removed, kept);
           else
             code[x] = kMaskEmpty;  // background: not tested
 #endif

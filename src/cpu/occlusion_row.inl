@@ -23,8 +23,9 @@
                     S::set1(fill));
 }
 
-// `lv`: row y's levels (LevelMap), from column 0.
-void occlusion_row(const Test& t, int y, const uint8_t* lv, Image<uint8_t>& code, size_t& removed, size_t& kept) {
+// `lv`: row y's levels (RowLevels).
+void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& code, size_t& removed,
+                   size_t& kept) {
   using F = S::F;
   using I = S::I;
   using M = S::M;
@@ -47,7 +48,8 @@ void occlusion_row(const Test& t, int y, const uint8_t* lv, Image<uint8_t>& code
       std::memset(code.data.data() + i0, kMaskEmpty, size_t(n));
       continue;
     }
-    const I l = S::mini(S::load_u8(lv + x0, n), S::set1i(t.top));
+    const I l = S::mini(lv.whole ? S::set1i(lv.cells[x0 / lv.whole]) : S::load_u8(lv.pixels + x0, n),
+                        S::set1i(t.top));
     const int lmax = S::max_where(tested, l);
     // Each lane's point and direction toward the eye.
     const F xf = S::to_float(S::addi(S::set1i(x0), lane));
