@@ -76,11 +76,27 @@ void BM_LevelsDepth(benchmark::State& st) {
 }
 BENCHMARK(BM_LevelsDepth)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// Arg 1: the level map per pixel; 0: per cell, as the renderer asks for it.
 void BM_LevelsDensity(benchmark::State& st) {
   Setup& s = setup();
-  for (auto _ : st) level_map_density(s.pyramid, DensityOptions{}, s.grid, s.levels);
+  DensityOptions o;
+  o.per_pixel = st.range(0) != 0;
+  LevelMap levels;
+  for (auto _ : st) level_map_density(s.pyramid, o, s.grid, levels);
 }
-BENCHMARK(BM_LevelsDensity)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_LevelsDensity)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The occlusion test on the density rule's levels, per pixel (Arg 1) or per
+// cell (0, the renderer's).
+void BM_OcclusionDensity(benchmark::State& st) {
+  Setup& s = setup();
+  DensityOptions o;
+  o.per_pixel = st.range(0) != 0;
+  LevelMap levels;
+  level_map_density(s.pyramid, o, s.grid, levels);
+  for (auto _ : st) estimate_occlusion(s.pyramid, levels, kDefaultThreshold, s.mask);
+}
+BENCHMARK(BM_OcclusionDensity)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_Occlusion(benchmark::State& st) {
   Setup& s = setup();
