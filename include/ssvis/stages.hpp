@@ -238,6 +238,8 @@ struct LevelMap {
   // false), per cell: a pixel (x, y) with a point has level
   // cells.at(x / cell, y / cell), and `level` is empty. The occlusion test
   // reads either form; per_pixel_levels() gives the first from the second.
+  // (The density rule fills `cells` in either form; they are read only
+  // where cell > 0.)
   int cell = 0;
   Image<uint8_t> cells;
 };

@@ -44,13 +44,33 @@ float largest_float(Pred pred) {
 
 }  // namespace
 
+namespace {
+// Each pixel with a point (level 0 finite) takes its cell's level, 0
+// elsewhere: cell by cell along each row (no division per pixel); every
+// pixel of `level` is written.
+void expand_levels(const Image<uint8_t>& cells, int c, const Image<float>& z0, Image<uint8_t>& level) {
+  const int W = z0.width, H = z0.height, gw = cells.width;
+  level.reshape(W, H);
+  StealSegments steal(H, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+  for (StealRange r(steal); r.next();)
+    for (int y = int(r.begin); y < int(r.end); ++y) {
+      const uint8_t* row = &cells.at(0, y / c);
+      const float* z = &z0.at(0, y);
+      uint8_t* out = &level.at(0, y);
+      for (int cx = 0; cx < gw; ++cx) {
+        const uint8_t l = row[cx];
+        const int x0 = cx * c, x1 = std::min(W, x0 + c);
+        for (int x = x0; x < x1; ++x) out[x] = z[x] < INFINITY ? l : uint8_t(0);
+      }
+    }
+}
+}  // namespace
+
 Image<uint8_t> per_pixel_levels(const LevelMap& levels, const DepthPyramid& pyramid) {
   if (levels.cell <= 0) return levels.level;
-  const Image<float>& z0 = pyramid.z[0];
-  Image<uint8_t> out(z0.width, z0.height);
-  for (int y = 0; y < z0.height; ++y)
-    for (int x = 0; x < z0.width; ++x)
-      out.at(x, y) = z0.at(x, y) < INFINITY ? levels.cells.at(x / levels.cell, y / levels.cell) : uint8_t(0);
+  Image<uint8_t> out;
+  expand_levels(levels.cells, levels.cell, pyramid.z[0], out);
   return out;
 }
 
@@ -231,39 +251,22 @@ void level_map_density(const DepthPyramid& pyramid, const DensityOptions& o, Den
   else
     g.cell_level = g.raw_level;
 
+  // The cells' levels, 0 for a cell without one (its pixels have no point).
+  out.cells.reshape(gw, gh);
+  for (size_t i = 0; i < out.cells.size(); ++i)
+    out.cells.data[i] = uint8_t(std::max<int8_t>(0, g.cell_level.data[i]));
   if (!o.per_pixel) {
-    // The per-cell form: the cells' levels, 0 for a cell without one (its
-    // pixels have no point). Without the pass below (a read of level 0 and
+    // The per-cell form. Without the per-pixel pass (a read of level 0 and
     // a write of every pixel's level: 0.17 of the stage's 0.46 ms a frame on
     // the bench path), the occlusion test reads the cells (see
     // estimate_occlusion): whole frames alternating in one process, the
     // levels 0.51 -> 0.29 ms, the frame 10.53 -> 10.25 (a slow minute).
     out.cell = c;
     out.level.reshape(0, 0);
-    out.cells.reshape(gw, gh);
-    for (size_t i = 0; i < out.cells.size(); ++i)
-      out.cells.data[i] = uint8_t(std::max<int8_t>(0, g.cell_level.data[i]));
     return;
   }
-  // Each pixel with a point takes its cell's level: cell by cell along each
-  // row (no division per pixel); every pixel is written.
   out.cell = 0;
-  out.level.reshape(W, H);
-  {
-    StealSegments steal(H, kStealRows);
-#pragma omp parallel num_threads(steal.threads())
-    for (StealRange r(steal); r.next();)
-      for (int y = int(r.begin); y < int(r.end); ++y) {
-        const int8_t* cells = &g.cell_level.at(0, y / c);
-        const float* z = &z0.at(0, y);
-        uint8_t* level = &out.level.at(0, y);
-        for (int cx = 0; cx < gw; ++cx) {
-          const uint8_t l = uint8_t(std::max<int8_t>(0, cells[cx]));
-          const int x0 = cx * c, x1 = std::min(W, x0 + c);
-          for (int x = x0; x < x1; ++x) level[x] = z[x] < inf ? l : uint8_t(0);
-        }
-      }
-  }
+  expand_levels(out.cells, c, z0, out.level);
 }
 
 }  // namespace ssvis
