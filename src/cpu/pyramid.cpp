@@ -103,46 +103,37 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
             const float* z1 = &cz.at(0, 2 * y + 1);
             float* zo = &z.at(0, y);
             uint32_t* so = &sr.at(0, y);
-            // Which child (0..3 in x, then y order) is nearest.
-            auto pick = [&](int x) {
+            // The nearest of the block's four children (in x, then y order),
+            // into zo[x]; returns the source of that child among the four given.
+            // The sources are given and picked by selects: with the child's
+            // index picked first and its source loaded from it (or the loads
+            // under the selects), GCC left the loop of levels 2 and up scalar
+            // and branchy, mispredicted on the depths' order (28% of the
+            // pyramid's samples, for a third as many texels as level 1's).
+            // Whole frames alternating in one process: the pyramid 0.55 ->
+            // 0.37 ms, the frame 8.45 -> 8.21.
+            auto pick = [&](int x, uint32_t sa, uint32_t sb, uint32_t sc, uint32_t sd) {
               float m = z0[2 * x];
-              int which = 0;
+              uint32_t from = sa;
               const float b = z0[2 * x + 1], c = z1[2 * x], d = z1[2 * x + 1];
-              which = b < m ? 1 : which, m = b < m ? b : m;
-              which = c < m ? 2 : which, m = c < m ? c : m;
-              which = d < m ? 3 : which, m = d < m ? d : m;
+              from = b < m ? sb : from, m = b < m ? b : m;
+              from = c < m ? sc : from, m = c < m ? c : m;
+              from = d < m ? sd : from, m = d < m ? d : m;
               zo[x] = m;
-              return which;
+              return from;
             };
             if (from_pixels) {
-              const uint32_t row = uint32_t(2 * y) << 16;
+              const uint32_t row = uint32_t(2 * y) << 16, next = row + (1u << 16);
 #pragma omp simd
               for (int x = 0; x < full_w; ++x) {
-                const int which = pick(x);
-                so[x] = (row + (uint32_t(which >> 1) << 16)) | uint32_t(2 * x + (which & 1));
+                const uint32_t c0 = uint32_t(2 * x), c1 = c0 + 1;
+                so[x] = pick(x, row | c0, row | c1, next | c0, next | c1);
               }
             } else {
-              // The sources loaded and picked along with the depths, by
-              // selects: with the child's index picked first and its source
-              // loaded from it (or the loads under the selects), GCC left
-              // this loop scalar and branchy, mispredicted on the depths'
-              // order (28% of the pyramid's samples, for a third as many
-              // texels as level 1's). Whole frames alternating in one
-              // process: the pyramid 0.55 -> 0.37 ms, the frame 8.45 -> 8.21.
               const uint32_t* s0 = &cs.at(0, 2 * y);
               const uint32_t* s1 = &cs.at(0, 2 * y + 1);
 #pragma omp simd
-              for (int x = 0; x < full_w; ++x) {
-                float m = z0[2 * x];
-                uint32_t from = s0[2 * x];
-                const float b = z0[2 * x + 1], c = z1[2 * x], d = z1[2 * x + 1];
-                const uint32_t sb = s0[2 * x + 1], sc = s1[2 * x], sd = s1[2 * x + 1];
-                from = b < m ? sb : from, m = b < m ? b : m;
-                from = c < m ? sc : from, m = c < m ? c : m;
-                from = d < m ? sd : from, m = d < m ? d : m;
-                zo[x] = m;
-                so[x] = from;
-              }
+              for (int x = 0; x < full_w; ++x) so[x] = pick(x, s0[2 * x], s0[2 * x + 1], s1[2 * x], s1[2 * x + 1]);
             }
           }
           for (int x = full_w; x < w; ++x) {
