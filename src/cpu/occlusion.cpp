@@ -147,16 +147,16 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
   // expanded into a row of the thread's own (each pixel's cell's level;
   // background pixels are not tested). (Expanded for cells of 16 too, by a
   // memset a cell, the occlusion test took 0.1-0.2 ms more a frame.)
-  const bool whole = cell > 0 && cell % 16 == 0;
-  if (cell > 0 && !whole) out.row_levels.resize(size_t(W) * size_t(steal.threads()));
+  const bool whole = cell > 0 && cell % 16 == 0, expand = cell > 0 && !whole;
+  if (expand) out.row_levels.resize(size_t(W) * size_t(steal.threads()));
 #pragma omp parallel num_threads(steal.threads()) reduction(+ : removed, kept)
   {
-    uint8_t* own = cell > 0 && !whole ? out.row_levels.data() + size_t(W) * size_t(omp_get_thread_num()) : nullptr;
+    uint8_t* own = expand ? out.row_levels.data() + size_t(W) * size_t(omp_get_thread_num()) : nullptr;
     for (StealRange r(steal); r.next();)
       for (int y = int(r.begin); y < int(r.end); ++y) {
         const RowLevels lv{cell > 0 ? &levels.cells.at(0, y / cell) : nullptr, whole ? cell : 0,
                            cell > 0 ? own : &levels.level.at(0, y)};
-        if (cell > 0 && !whole)
+        if (expand)
           for (int x0 = 0, cx = 0; x0 < W; x0 += cell, ++cx)
             std::memset(own + x0, lv.cells[cx], size_t(std::min(cell, W - x0)));
 #if SSVIS_WIDE
