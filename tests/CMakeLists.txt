@@ -7,6 +7,7 @@ add_executable(ssvis_tests
   test_cli.cpp
   test_real.cpp
   test_eval.cpp
+  test_lanes.cpp
 )
 if(SSVIS_GL)
   target_sources(ssvis_tests PRIVATE test_gl.cpp)

@@ -9,8 +9,9 @@
 //
 // F: n floats; I: n 32-bit ints; M: a mask of n lanes. Each operation is the
 // one IEEE operation its name says, lane by lane (no contraction), so both
-// widths give the same bits as the scalar code they mirror. min(a, b) is
-// a < b ? a : b, as x86's min.
+// widths give the same bits as the scalar code they mirror, except
+// rsqrt_approx (an estimate, see Lanes8's). min(a, b) is a < b ? a : b, as
+// x86's min.
 #pragma once
 
 #include "wide.hpp"
@@ -40,6 +41,13 @@ struct Lanes8 {
   static F mul(F a, F b) { return _mm256_mul_ps(a, b); }
   static F div(F a, F b) { return _mm256_div_ps(a, b); }
   static F sqrt(F a) { return _mm256_sqrt_ps(a); }
+  // An approximation of 1 / sqrt(a), within a relative error of
+  // kRsqrtError (the bound Intel and AMD document) for normal a > 0; 0 for
+  // +inf, +inf for 0, and +inf or within the bound for a denormal. The
+  // only operation here that is not IEEE-exact: its bits differ between
+  // CPUs, so what uses it must not depend on them (see occlusion_row.inl).
+  static F rsqrt_approx(F a) { return _mm256_rsqrt_ps(a); }
+  static constexpr float kRsqrtError = 1.5f * 0x1p-12f;
   static F neg(F a) { return _mm256_xor_ps(a, _mm256_set1_ps(-0.0f)); }
   static F min(F a, F b) { return _mm256_min_ps(a, b); }
   static F to_float(I a) { return _mm256_cvtepi32_ps(a); }
@@ -329,6 +337,8 @@ struct Lanes16 {
   static F mul(F a, F b) { return _mm512_mul_ps(a, b); }
   static F div(F a, F b) { return _mm512_div_ps(a, b); }
   static F sqrt(F a) { return _mm512_sqrt_ps(a); }
+  static F rsqrt_approx(F a) { return _mm512_rsqrt14_ps(a); }
+  static constexpr float kRsqrtError = 0x1p-14f;
   static F neg(F a) { return _mm512_xor_ps(a, _mm512_set1_ps(-0.0f)); }
   static F min(F a, F b) { return _mm512_min_ps(a, b); }
   static F to_float(I a) { return _mm512_cvtepi32_ps(a); }

@@ -108,6 +108,14 @@ struct RowLevels {
   const uint8_t* pixels;
 };
 
+// The per-pixel test of pixel (x, y) of a row with levels `lv`, out of
+// line: the row kernels' second test of the lanes near the threshold
+// (occlusion_row.inl), 2 to 6 groups in ten thousand. (Inlined there,
+// BM_Occlusion/2 took 2.40-2.55 ms, out of line 2.33-2.51.)
+[[gnu::noinline]] bool occluded_again(const Test& t, int x, int y, const RowLevels& lv) {
+  return occluded_at(t, x, y, lv.whole ? lv.cells[x / lv.whole] : lv.pixels[x]);
+}
+
 // Tests pixel (x, y) (not background) and writes its code (branch-free:
 // whether a point is occluded is hard to predict) and counts.
 [[gnu::always_inline]] inline void test_pixel(const Test& t, int x, int y, int level, uint8_t& code,

@@ -3,9 +3,31 @@
 // at_each_width.inl (`S`: the width, from lanes.hpp). The lanes' rings come
 // from three row loads and a permute per sector (a test of 8 sectors in a
 // vector spent as much on building each pixel's ring as on the arithmetic).
-// Every lane runs the per-pixel test's operations (occluded_at, the portable
-// build's) in the same order (no contraction), so the results are the same
-// bits.
+//
+// The verdicts are those of the per-pixel test (occluded_at, the portable
+// build's), to the bit, but the kernel gets there by a filter:
+// - Every lane runs occluded_at's operations in the same order (no
+//   contraction), except that a neighbour's cosine d.e / sqrt(|d|^2) is
+//   estimated as d.e * rsqrt_approx(|d|^2), which costs a fraction of a
+//   square root and a division (BM_Occlusion/2 2.65-2.74 -> 2.33-2.51 ms).
+// - The estimated sum of the 8 sectors' openness is within `band` (below)
+//   of the exact one. A lane whose estimate is farther than that from the
+//   threshold has the exact test's verdict; the others (on the bench's
+//   frames, 2 groups in ten thousand at 16 lanes, 6 at 8) are tested again
+//   by occluded_at, one by one.
+//
+// The band. d.e and |d|^2 are the same floats in both. With t = d.e /
+// sqrt(|d|^2) in reals, |t| <= 1 + 2^-20 (|e| <= 1 + 5u, and the rounding
+// of d.e and |d|^2, with u = 2^-24). The exact cosine is t (1 + 2u), the
+// estimate t (1 + E)(1 + u), E = S::kRsqrtError, so they differ by at most
+// r = (1 + 2^-20)(E + 3u). A sector's largest cosine (a max over the same
+// candidates) differs by at most r too, its openness 1 - c by r + 4u, and
+// the sum of 8 by 8 (r + 4u) + 14 * 8u (each path's 7 additions of partial
+// sums below 8). band is twice that: 1.0e-3 at 16 lanes, 5.9e-3 at 8.
+// rsqrt_approx is +inf for a denormal |d|^2 on some CPUs: the estimate is
+// then +inf for d.e > 0 (the exact cosine is finite), so the sum is -inf,
+// which the kernel also tests again; for d.e <= 0 the sector is left as it
+// is in both (cosines start at 0).
 
 // No include guard: included once per width.
 
@@ -39,6 +61,9 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
   const F pcx = S::set1(t.pcx), pcy = S::set1(t.pcy);
   const F ifx = S::set1(t.ifx), ify = S::set1(t.ify);
   const F one = S::set1(1.0f), inf = S::set1(INFINITY), zero = S::set1(0.0f);
+  // (See the top: E = kRsqrtError.)
+  constexpr float u = 0x1p-24f, r = (1.0f + 0x1p-20f) * (S::kRsqrtError + 3 * u);
+  constexpr float band = 2 * (8 * (r + 4 * u) + 14 * 8 * u);
   for (int x0 = 0; x0 < W; x0 += L) {
     const int n = std::min(L, W - x0);
     const size_t i0 = size_t(y) * size_t(W) + size_t(x0);
@@ -74,7 +99,7 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
       const F dz = S::sub(zq, pz);
       const F d2 = S::add(S::add(S::mul(dx, dx), S::mul(dy, dy)), S::mul(dz, dz));
       const F dot = S::add(S::add(S::mul(dx, ex), S::mul(dy, ey)), S::mul(dz, ez));
-      cosine[s] = S::max_where(cosine[s], S::gt(active, d2, zero), S::div(dot, S::sqrt(d2)));
+      cosine[s] = S::max_where(cosine[s], S::gt(active, d2, zero), S::mul(dot, S::rsqrt_approx(d2)));
     };
     // The sector loops below are unrolled (left to itself, GCC kept them as
     // loops, with the 8 sectors in memory and the offsets loaded from
@@ -126,9 +151,24 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
     }
     F open[8];
     for (int s = 0; s < 8; ++s) open[s] = S::sub(one, cosine[s]);
-    const M occluded = S::lt(tested, S::sum8(open), S::set1(t.thr8));
-    S::store_u8(code.data.data() + i0, n, tested, occluded, kMaskRemoved, kMaskKept);  // 0: kMaskEmpty
-    removed += size_t(std::popcount(S::bits(occluded)));
+    const F sum = S::sum8(open);
+    const M occluded = S::lt(tested, sum, S::set1(t.thr8));
+    uint8_t* out = code.data.data() + i0;
+    S::store_u8(out, n, tested, occluded, kMaskRemoved, kMaskKept);  // 0: kMaskEmpty
+    const unsigned verdict = S::bits(occluded);
+    removed += size_t(std::popcount(verdict));
     kept += size_t(std::popcount(S::bits(S::but(tested, occluded))));
+    // The lanes within the band of the threshold, or whose sum is -inf or
+    // NaN, tested again.
+    const unsigned sure = S::bits(S::gt(tested, sum, S::set1(t.thr8 + band))) |
+                          S::bits(S::both(S::lt(tested, sum, S::set1(t.thr8 - band)), S::gt(sum, S::neg(inf))));
+    for (unsigned again = S::bits(tested) & ~sure; again; again &= again - 1) {
+      const int j = std::countr_zero(again);
+      const bool exact = occluded_again(t, x0 + j, y, lv);
+      if (exact == bool(verdict >> j & 1)) continue;
+      out[j] = exact ? kMaskRemoved : kMaskKept;
+      removed += exact ? 1 : size_t(-1);
+      kept += exact ? size_t(-1) : 1;
+    }
   }
 }
