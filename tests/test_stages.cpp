@@ -4,6 +4,7 @@
 #include <omp.h>
 
 #include <atomic>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -24,6 +25,19 @@ using ssvis::test::random_cube;
 using ssvis::test::expect_sums_exactly;
 using ssvis::test::PixelSum;
 using ssvis::test::plain_occlusion_sum;
+
+namespace {
+
+// A projection's keys, rebuilt from its depth and index images (the key
+// image itself is all UINT64_MAX after the stage): what tests compare.
+std::vector<uint64_t> keys_of(const PointImage& p) {
+  std::vector<uint64_t> k(p.index.size(), UINT64_MAX);
+  for (size_t i = 0; i < k.size(); ++i)
+    if (p.index.data[i] != kNoPoint) k[i] = uint64_t(std::bit_cast<uint32_t>(p.depth.data[i])) << 32 | p.index.data[i];
+  return k;
+}
+
+}  // namespace
 
 // ---- project
 
@@ -108,7 +122,7 @@ TEST(Project, SameResultForAnyThreadCount) {
   set_thread_count(2);
   project(c, axis_camera(64, 64, 40), b);
   set_thread_count(0);
-  EXPECT_EQ(a.key.data, b.key.data);
+  EXPECT_EQ(keys_of(a), keys_of(b));
 }
 
 // Projects c with batches on each of `counts` threads and expects the keys
@@ -126,7 +140,7 @@ ProjectStats expect_batched_keys(const PointCloud& c, const PointBatches& batche
     PointImage p;
     ProjectStats ps;
     project(c, cam, p, &ps, &batches);
-    EXPECT_EQ(p.key.data, ref.key.data) << threads << " threads";
+    EXPECT_EQ(keys_of(p), keys_of(ref)) << threads << " threads";
     EXPECT_EQ(ps.projected, rs.projected);
     EXPECT_EQ(ps.culled, rs.culled);
     EXPECT_EQ(ps.pixels, rs.pixels);
@@ -171,7 +185,7 @@ TEST(Project, MeasuredRatesMoveTheBandsNotTheResult) {
   project(c, cam, p, nullptr, &batches);
   EXPECT_LT(p.band_rows[1], fresh.band_rows[1]);
   EXPECT_LT(p.band_rows[2], fresh.band_rows[2]);
-  EXPECT_EQ(p.key.data, fresh.key.data);
+  EXPECT_EQ(keys_of(p), keys_of(fresh));
   EXPECT_EQ(p.depth.data, fresh.depth.data);
   EXPECT_EQ(p.index.data, fresh.index.data);
   // Another thread count: the rates start over.
@@ -181,7 +195,7 @@ TEST(Project, MeasuredRatesMoveTheBandsNotTheResult) {
   p.band_rate = {4.0, 0.25, 1.0};
   project(c, cam, p, nullptr, &batches);
   EXPECT_EQ(p.band_rows, fresh2.band_rows);
-  EXPECT_EQ(p.key.data, fresh.key.data);
+  EXPECT_EQ(keys_of(p), keys_of(fresh));
   set_thread_count(0);
 }
 
@@ -415,7 +429,7 @@ TEST(Project, GroupsOfBatchesGiveTheSameUnits) {
       project(c, cam, a, nullptr, &grouped);
       project(c, cam, b, nullptr, &plain);
       EXPECT_EQ(a.units, b.units) << threads << " threads";
-      EXPECT_EQ(a.key.data, b.key.data) << threads << " threads";
+      EXPECT_EQ(keys_of(a), keys_of(b)) << threads << " threads";
     }
     set_thread_count(0);
   }
@@ -490,7 +504,7 @@ TEST(Project, WidePathGivesTheSameKeys) {
         const WideSimd mode(true);
         project(c, cam, wide, &ws, b);
       }
-      EXPECT_EQ(wide.key.data, narrow.key.data);
+      EXPECT_EQ(keys_of(wide), keys_of(narrow));
       EXPECT_EQ(wide.depth.data, narrow.depth.data);
       EXPECT_EQ(wide.index.data, narrow.index.data);
       EXPECT_EQ(ws.projected, ns.projected);
@@ -615,10 +629,36 @@ TEST(Project, ReusedBuffersGiveFreshResults) {
     PointImage fresh;
     project(c, cam, reused, nullptr, &batches);
     project(c, cam, fresh, nullptr, &batches);
-    ASSERT_EQ(reused.key.data, fresh.key.data) << "frame " << f;
+    ASSERT_EQ(keys_of(reused), keys_of(fresh)) << "frame " << f;
     ASSERT_EQ(reused.index.data, fresh.index.data) << "frame " << f;
+    // The keys left clear for the next frame (which clears none).
+    ASSERT_TRUE(reused.keys_clear);
+    ASSERT_TRUE(std::all_of(reused.key.data.begin(), reused.key.data.end(), [](uint64_t k) { return k == UINT64_MAX; }))
+        << "frame " << f;
   }
   set_thread_count(0);
+}
+
+// Keys written between frames (keys_clear false, as stages.hpp asks) are
+// cleared by the next frame; with keys_clear left true they would win their
+// pixels (the nearest key: depth 0).
+TEST(Project, ClearsKeysWrittenBetweenFrames) {
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<float> u(-1, 1), z(1, 3);
+  PointCloud c;
+  for (int i = 0; i < 20000; ++i) c.positions.push_back({u(rng), u(rng), z(rng)});
+  const Camera cam = axis_camera(64, 48, 30);
+  PointImage p, fresh;
+  project(c, cam, fresh);
+  project(c, cam, p);
+  std::fill(p.key.data.begin(), p.key.data.end(), 7);
+  p.keys_clear = false;
+  project(c, cam, p);
+  EXPECT_EQ(keys_of(p), keys_of(fresh));
+  p.key.data[5] = 7;  // not said: the next frame takes it for a point
+  project(c, cam, p);
+  EXPECT_EQ(p.index.data[5], 7u);
+  EXPECT_EQ(p.depth.data[5], 0.0f);
 }
 
 // ---- pyramid
@@ -2306,7 +2346,7 @@ TEST(PointOrder, BatchesBoundTheirPointsAndCullingChangesNothing) {
   ProjectStats sa, sd;
   project(c, cam, a, &sa, &b);
   project(c, cam, d, &sd);
-  EXPECT_EQ(a.key.data, d.key.data);
+  EXPECT_EQ(keys_of(a), keys_of(d));
   EXPECT_EQ(sa.culled, sd.culled);
   EXPECT_GT(sa.culled, c.size() / 2);
 }

@@ -83,13 +83,17 @@ inline const uint32_t* carried_words(const PointCloud& cloud, Payload payload) {
 }
 
 struct PointImage {
-  // (bits of the float depth) << 32 | payload; UINT64_MAX where no point.
-  // Positive floats order like their bits, so the smallest key is the nearest
-  // point, then, at exactly the same depth, the lowest index (Index), color
-  // word (Color) or intensity's bits (Intensity). Holds a few slots per
-  // thread (up to kProjectThreads threads) past the last row, where each
-  // thread's culled points go; UINT64_MAX after the stage.
+  // Scratch of the stage: (bits of the float depth) << 32 | payload, and
+  // UINT64_MAX where no point. Positive floats order like their bits, so
+  // the smallest key is the nearest point, then, at exactly the same depth,
+  // the lowest index (Index), color word (Color) or intensity's bits
+  // (Intensity). Holds a few slots per thread (up to kProjectThreads
+  // threads) past the last row, where each thread's culled points go. All
+  // UINT64_MAX after the stage (depth and index hold the result), and
+  // keys_clear says so: the next frame then needs no clear. Whoever writes
+  // to `key` between frames sets keys_clear to false.
   Image<uint64_t> key;
+  bool keys_clear = false;
   Image<float> depth;       // view-space z of the winning point, 0 where none
   // Its index in the cloud (payload Index), color word (Color) or
   // intensity's bits (Intensity), which never equal kNoPoint; kNoPoint where
