@@ -138,6 +138,13 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
       for (int x = x0; x < x0 + n; ++x) texel(x, y);
       continue;
     }
+    // A group whose texels all have weight 1 keeps them as they are (most
+    // of level 1's: in a driver alternating the two frame by frame, the
+    // fill 2.07 -> 1.97 ms and 2.04 -> 1.97, the push's loads and
+    // arithmetic skipped for 89% of the groups).
+    const size_t k = size_t(y) * size_t(w) + size_t(x0);
+    const F w0_raw = S::load(cwt + k, n);
+    if (!S::bits(S::lt(S::first(n), w0_raw, one))) continue;
     const int cols = last - base + 1;
     F swb = zero, acc = zero;
     const float bw[2][2] = {{0.5625f, 0.1875f}, {0.1875f, 0.0625f}};  // 0.75 and 0.25, multiplied
@@ -157,8 +164,7 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
         swb = S::add_where(pos, swb, bwp);
       }
     }
-    const size_t k = size_t(y) * size_t(w) + size_t(x0);
-    const F w0 = S::permute(S::load(cwt + k, n), t);
+    const F w0 = S::permute(w0_raw, t);
     const F v = S::load(cvt + 4 * k, 4 * n);
     const S::M update = S::gt(S::lt(S::first(S::n), w0, one), swb, zero);
     // All four parents inside: sb = 1, and x / 1 is x exactly, so the
