@@ -1621,13 +1621,54 @@ FillInputs fill_inputs(int w, int h, int per, unsigned seed) {
   estimate_occlusion(pyr, lm, kDefaultThreshold, in.mask);
   return in;
 }
+
+// The fill of `in` from its albedo words at 16 lanes (where the CPU has
+// them) and 8 (pixel by pixel in a portable build) against pixel by pixel
+// from an albedo image of the same colors (which takes the per-pixel path
+// in every build): every bit of depth, weight, color, the background flags
+// and the pull-push pyramid. `sb` and `b`: the last lane path's.
+void expect_fill_paths_agree(const FillInputs& in, AlbedoSource source, int sectors, int levels, FillScratch& sb,
+                             FilledImage& b) {
+  const PointCloud& c = in.cloud;
+  const PointImage& img = in.img;
+  PixelAlbedo albedo;
+  pixel_albedo(c, img, source, 0, 1, albedo);
+  // The words of pixels without a point are unspecified: garbage there
+  // must not reach the fill.
+  if (source != AlbedoSource::Gray)
+    for (size_t i = 0; i < img.index.size(); ++i)
+      if (img.index.data[i] == kNoPoint) albedo.word.data[i] = 0x7fc0dead;
+  Image<Vec3f> colors;
+  pixel_albedo(c, img, source, 0, 1, colors);
+  FillOptions o;
+  o.background_sectors = sectors;
+  o.levels = levels;
+  FillScratch sa;
+  FilledImage a;
+  {
+    const WideSimd narrow(false);
+    fill(img, in.mask, colors, o, sa, a);  // pixel by pixel
+  }
+  for (bool wide : {false, true}) {
+    if (wide && !wide_simd_supported()) continue;
+    SCOPED_TRACE(wide ? "16 lanes" : "8 lanes (pixel by pixel in a portable build)");
+    const WideSimd mode(wide);
+    fill(img, in.mask, albedo, o, sb, b);
+    EXPECT_TRUE(same_bits(a.depth.data, b.depth.data));
+    EXPECT_TRUE(same_bits(a.weight.data, b.weight.data));
+    EXPECT_TRUE(same_bits(a.color.data, b.color.data));
+    EXPECT_TRUE(same_bits(sa.background.data, sb.background.data));
+    for (size_t k = 1; k < sa.w.size(); ++k) {  // the pyramid too
+      EXPECT_TRUE(same_bits(sa.w[k].data, sb.w[k].data)) << "level " << k;
+      EXPECT_TRUE(same_bits(sa.v[k].data, sb.v[k].data)) << "level " << k;
+    }
+  }
+}
 }  // namespace
 
 // Level 1 of the pull and the level-0 pass 16 (AVX-512) or 8 (AVX2) pixels
-// at a time, from the albedo words, against pixel by pixel from an albedo
-// image of the same colors (which takes the per-pixel path in every build):
-// every bit of depth, weight, color, the background flags and the
-// pull-push pyramid, for each albedo source, with and without the
+// at a time, from the albedo words, against pixel by pixel
+// (expect_fill_paths_agree), for each albedo source, with and without the
 // background test, at widths that are and are not multiples of 8 and 16,
 // with kept, removed and empty pixels, holes and background.
 TEST(Fill, EveryPathGivesThePixelByPixelBits) {
@@ -1636,8 +1677,6 @@ TEST(Fill, EveryPathGivesThePixelByPixelBits) {
   for (int per : {2, 24})
   for (const auto& [w, h] : std::vector<std::pair<int, int>>{{131, 97}, {256, 160}, {203, 120}}) {
     const FillInputs in = fill_inputs(w, h, per, 7);
-    const PointCloud& c = in.cloud;
-    const PointImage& img = in.img;
     const OcclusionMask& mask = in.mask;
     for (AlbedoSource source : {AlbedoSource::Color, AlbedoSource::Intensity, AlbedoSource::Gray})
       for (int sectors : {7, 0})
@@ -1645,38 +1684,9 @@ TEST(Fill, EveryPathGivesThePixelByPixelBits) {
         SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h) + ", 1/" + std::to_string(per) + " point a pixel, source " +
                      std::to_string(int(source)) + ", sectors " + std::to_string(sectors) + ", levels " +
                      std::to_string(levels));
-        PixelAlbedo albedo;
-        pixel_albedo(c, img, source, 0, 1, albedo);
-        // The words of pixels without a point are unspecified: garbage
-        // there must not reach the fill.
-        if (source != AlbedoSource::Gray)
-          for (size_t i = 0; i < img.index.size(); ++i)
-            if (img.index.data[i] == kNoPoint) albedo.word.data[i] = 0x7fc0dead;
-        Image<Vec3f> colors;
-        pixel_albedo(c, img, source, 0, 1, colors);
-        FillOptions o;
-        o.background_sectors = sectors;
-        o.levels = levels;
-        FillScratch sa, sb;
-        FilledImage a, b;
-        {
-          const WideSimd narrow(false);
-          fill(img, mask, colors, o, sa, a);  // pixel by pixel
-        }
-        for (bool wide : {false, true}) {
-          if (wide && !wide_simd_supported()) continue;
-          SCOPED_TRACE(wide ? "16 lanes" : "8 lanes (pixel by pixel in a portable build)");
-          const WideSimd mode(wide);
-          fill(img, mask, albedo, o, sb, b);
-          EXPECT_TRUE(same_bits(a.depth.data, b.depth.data));
-          EXPECT_TRUE(same_bits(a.weight.data, b.weight.data));
-          EXPECT_TRUE(same_bits(a.color.data, b.color.data));
-          EXPECT_TRUE(same_bits(sa.background.data, sb.background.data));
-          for (size_t k = 1; k < sa.w.size(); ++k) {  // the pyramid too
-            EXPECT_TRUE(same_bits(sa.w[k].data, sb.w[k].data)) << "level " << k;
-            EXPECT_TRUE(same_bits(sa.v[k].data, sb.v[k].data)) << "level " << k;
-          }
-        }
+        FillScratch sb;
+        FilledImage b;
+        expect_fill_paths_agree(in, source, sectors, levels, sb, b);
         // Every case occurs: kept, removed, filled holes, background.
         size_t removed = 0, filled = 0, background = 0, unreached = 0;
         for (size_t i = 0; i < mask.code.size(); ++i) {
@@ -1701,6 +1711,70 @@ TEST(Fill, EveryPathGivesThePixelByPixelBits) {
         EXPECT_GT(filled, size_t(w * h / 4));
         if (sectors > 0) {
           EXPECT_GT(background, size_t(w * h / 50));
+        }
+      }
+  }
+}
+
+// A plane in front of the cloud, a point on every pixel of its part of
+// the image: groups of pixels all kept (which the level-0 pass takes
+// without the push), beside groups with holes, empty pixels and
+// background, each as pixel by pixel.
+TEST(Fill, GroupsOfKeptPixelsGiveThePixelByPixelBits) {
+  for (const auto& [w, h] : std::vector<std::pair<int, int>>{{131, 97}, {256, 160}}) {
+    SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h));
+    FillInputs in;
+    PointCloud& c = in.cloud;
+    c = random_cube(size_t(w) * size_t(h) / 2, -1, 1, 5, true);
+    for (Vec3f& p : c.positions) p.z += 3;  // depths 2 to 4
+    const Camera cam = axis_camera(w, h, w);
+    add_plane(c, cam, 1.5, 1, 3, 5, w / 2, h - 7);  // (its colors pushed too)
+    std::mt19937 rng(5);
+    c.colors.resize(c.size());
+    for (auto& col : c.colors) col = pack_rgb(uint8_t(rng()), uint8_t(rng()), uint8_t(rng()));
+    for (size_t i = 0; i < c.size(); ++i) c.intensity.push_back(float(rng() % 1000) / 999.0f);
+    project(c, cam, in.img);
+    DepthPyramid pyr;
+    build_depth_pyramid(in.img, cam, 4, pyr);
+    LevelMap lm;
+    level_map_fixed(in.img, 1, lm);
+    estimate_occlusion(pyr, lm, kDefaultThreshold, in.mask);
+    size_t all_kept = 0, mixed = 0;
+    for (int y = 0; y < h; ++y)
+      for (int x0 = 0; x0 + 16 <= w; x0 += 16) {
+        const uint8_t* g = &in.mask.code.at(x0, y);
+        const auto k = std::count(g, g + 16, uint8_t(kMaskKept));
+        all_kept += k == 16;
+        mixed += k > 0 && k < 16;
+      }
+    EXPECT_GT(all_kept, size_t(w * h / 16 / 5));
+    EXPECT_GT(mixed, size_t(w * h / 16 / 5));
+    for (AlbedoSource source : {AlbedoSource::Color, AlbedoSource::Intensity, AlbedoSource::Gray})
+      for (int sectors : {7, 0}) {
+        SCOPED_TRACE("source " + std::to_string(int(source)) + ", sectors " + std::to_string(sectors));
+        FillScratch sb;
+        FilledImage b;
+        expect_fill_paths_agree(in, source, sectors, FillOptions{}.levels, sb, b);
+        // Shaded in the same pass (the groups all kept shaded from their
+        // registers): shade()'s bytes from fill()'s output.
+        PixelAlbedo albedo;
+        pixel_albedo(c, in.img, source, 0, 1, albedo);
+        FillOptions fo;
+        fo.background_sectors = sectors;
+        ShadeOptions so;
+        so.background = Rgb8{20, 200, 90};
+        for (bool wide : {false, true}) {
+          if (wide && !wide_simd_supported()) continue;
+          const WideSimd mode(wide);
+          FillScratch s1, s2;
+          FilledImage f1, f2;
+          Image<float> l1, l2;
+          Image<Rgb8> want, got;
+          fill(in.img, in.mask, albedo, fo, s1, f1);
+          shade(f1, so, l1, want);
+          fill_and_shade(in.img, in.mask, albedo, fo, so, s2, l2, f2, got);
+          EXPECT_EQ(got.data, want.data) << (wide ? "16 lanes" : "8 lanes");
+          EXPECT_TRUE(same_bits(f1.depth.data, f2.depth.data));
         }
       }
   }

@@ -208,6 +208,27 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   const I code = S::load_u8(c.code + i0, n);
   const M kept = S::eq(in_row, code, S::set1i(kMaskKept));
   const F one = S::set1(1.0f), zero = S::set1(0.0f);
+  // Kept pixels: their point's depth and albedo.
+  auto point_albedo = [&](F albedo[3]) {
+    decode_albedo(c.albedo.kind, c.albedo.word ? S::load(c.albedo.word + i0, n) : S::set1i(0), albedo);
+  };
+  if (S::bits(kept) == S::bits(in_row)) {
+    // Every pixel kept: what the selects below would give, without the
+    // background test and the push (a fifth of the groups on the bench
+    // path; in a driver alternating the two frame by frame, the fill 2.34
+    // -> 2.26 ms and 2.36 -> 2.28).
+    F rgb[3];
+    point_albedo(rgb);
+    S::store(c.depth_out + i0, n, S::load(c.depth + i0, n));
+    S::store_u8(c.background + i0, n, kept, kept, 0, 0);
+    if (shade) {
+      mix_lanes(one, rgb, shade->c, shade->bytes, n, nullptr, shaded + x0);
+    } else {
+      S::store(weight + x0, n, one);
+      S::store3(color + 3 * size_t(x0), n, rgb);
+    }
+    return;
+  }
 
   // The background test (away from the borders: closed sectors fewer than
   // `sectors` of 8), for pixels with no point.
@@ -287,10 +308,9 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
     r[ch] = S::select(pushed, S::div(a, swb), zero);  // (a / sb) / total with sb = 1, total = swb
   }
 
-  // Kept pixels: their point's depth and albedo.
   const F z = S::load(c.depth + i0, n);
   F albedo[3];
-  decode_albedo(c.albedo.kind, c.albedo.word ? S::load(c.albedo.word + i0, n) : S::set1i(0), albedo);
+  point_albedo(albedo);
 
   const F w = S::select(kept, one, S::select(pushed, S::min(swb, one), zero));
   S::store(c.depth_out + i0, n, S::select(kept, z, r[3]));
