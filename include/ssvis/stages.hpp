@@ -347,9 +347,10 @@ struct OcclusionMask {
 // position(k, ...) (DepthPyramid), d = y - x, |d|^2 = (d.x d.x + d.y d.y) +
 // d.z d.z, d.e likewise, openness = 1 - d.e / sqrt(|d|^2); an empty cell
 // (+inf) or |d|^2 = 0 (the same point) leaves the sector as it is. (The
-// AVX2 and AVX-512 kernels estimate each cosine with an approximate
-// reciprocal square root and test again, in these operations, every pixel
-// whose estimated sum lies near the threshold: the same verdicts.)
+// AVX2 and AVX-512 kernels estimate each cosine, with a fused d.e and an
+// approximate reciprocal square root, and test again, in these operations,
+// every pixel whose estimated sum lies near the threshold: the same
+// verdicts.)
 void estimate_occlusion(const DepthPyramid& pyramid, const LevelMap& levels,
                         double threshold, OcclusionMask& out);
 

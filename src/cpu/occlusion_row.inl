@@ -7,27 +7,41 @@
 // The verdicts are those of the per-pixel test (occluded_at, the portable
 // build's), to the bit, but the kernel gets there by a filter:
 // - Every lane runs occluded_at's operations in the same order (no
-//   contraction), except that a neighbour's cosine d.e / sqrt(|d|^2) is
-//   estimated as d.e * rsqrt_approx(|d|^2), which costs a fraction of a
-//   square root and a division (BM_Occlusion/2 2.65-2.74 -> 2.33-2.51 ms).
+//   contraction), except for a neighbour's cosine d.e / sqrt(|d|^2): d.e is
+//   taken with two fused multiply-adds, and the cosine estimated as d.e *
+//   rsqrt_approx(|d|^2), which costs a fraction of a square root and a
+//   division. (BM_Occlusion/2 2.65-2.74 -> 2.33-2.51 ms for the estimate;
+//   the fused d.e, in a driver alternating frame by frame, the occlusion
+//   test 1.72 -> 1.56 ms and 1.73 -> 1.56.)
 // - The estimated sum of the 8 sectors' openness is within `band` (below)
 //   of the exact one. A lane whose estimate is farther than that from the
 //   threshold has the exact test's verdict; the others (on the bench's
 //   frames, 2 groups in ten thousand at 16 lanes, 6 at 8) are tested again
 //   by occluded_at, one by one.
 //
-// The band. d.e and |d|^2 are the same floats in both. With t = d.e /
-// sqrt(|d|^2) in reals, |t| <= 1 + 2^-20 (|e| <= 1 + 5u, and the rounding
-// of d.e and |d|^2, with u = 2^-24). The exact cosine is t (1 + 2u), the
-// estimate t (1 + E)(1 + u), E = S::kRsqrtError, so they differ by at most
-// r = (1 + 2^-20)(E + 3u). A sector's largest cosine (a max over the same
-// candidates) differs by at most r too, its openness 1 - c by r + 4u, and
-// the sum of 8 by 8 (r + 4u) + 14 * 8u (each path's 7 additions of partial
-// sums below 8). band is twice that: 1.0e-3 at 16 lanes, 5.9e-3 at 8.
-// rsqrt_approx is +inf for a denormal |d|^2 on some CPUs: the estimate is
-// then +inf for d.e > 0 (the exact cosine is finite), so the sum is -inf,
-// which the kernel also tests again; for d.e <= 0 the sector is left as it
-// is in both (cosines start at 0).
+// The band, with u = 2^-24 and E = S::kRsqrtError. d = q - p, e and |d|^2
+// are the same floats in both. Let t = d.e / |d| in reals, of those floats:
+// |t| <= |e| <= 1 + 5u. The exact test's d.e differs from the real one by
+// at most 3u (|d.x e.x| + |d.y e.y| + |d.z e.z|) <= 3u |d| |e|, and so does
+// the fused one; its |d|^2 is |d|^2 (1 + 3u) at most, and its square root
+// and division round once each: its cosine is within 10u of t. The
+// estimate's is within (E + 9u) |e| of t (the same d.e bound, |d|^2, E, and
+// the product's rounding). So the two differ by at most r = (1 + 2^-20)(E +
+// 20u). A sector's largest cosine (a max over the same candidates) differs
+// by at most r too, its openness 1 - c by r + 4u, and the sum of 8 by 8 (r
+// + 4u) + 14 * 8u (each path's 7 additions of partial sums below 8). band
+// is twice that: 1.0e-3 at 16 lanes, 5.9e-3 at 8.
+// Where an operand leaves the normal range:
+// - |d|^2 = 0 (the same point; or each square below the smallest float):
+//   the exact test leaves the sector as it is. rsqrt_approx(0) is +inf, so
+//   the estimate is NaN (d.e = 0) or -inf, left out too, or +inf, for which
+//   see the next case.
+// - rsqrt_approx is +inf for a denormal |d|^2 on some CPUs. The estimate is
+//   then +inf where d.e > 0, and the sum -inf, which the kernel also tests
+//   again; where d.e <= 0 the estimate is left out, and the exact cosine is
+//   at most 7u (its d.e within 6u |d| |e| of the fused one): within r.
+// - |d|^2 = +inf: both cosines are 0 or NaN (d.e finite or not), and leave
+//   the sector as it is (cosines start at 0).
 
 // No include guard: included once per width.
 
@@ -62,7 +76,7 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
   const F ifx = S::set1(t.ifx), ify = S::set1(t.ify);
   const F one = S::set1(1.0f), inf = S::set1(INFINITY), zero = S::set1(0.0f);
   // (See the top: E = kRsqrtError.)
-  constexpr float u = 0x1p-24f, r = (1.0f + 0x1p-20f) * (S::kRsqrtError + 3 * u);
+  constexpr float u = 0x1p-24f, r = (1.0f + 0x1p-20f) * (S::kRsqrtError + 20 * u);
   constexpr float band = 2 * (8 * (r + 4 * u) + 14 * 8 * u);
   for (int x0 = 0; x0 < W; x0 += L) {
     const int n = std::min(L, W - x0);
@@ -91,15 +105,16 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
     // One sector's cell (its point qx, qy, zq) for the lanes in `active`:
     // an empty cell or the same point leaves the sector as it is. An empty
     // cell needs no test of its own: its depth is +inf, so d.z is +inf,
-    // d.e is -inf or NaN (e.z < 0) and |d|^2 +inf or NaN, and the cosine is
-    // NaN, which max_where leaves out, as the per-pixel test's zq < inf does.
+    // d.e is -inf or NaN (e.z < 0) and |d|^2 +inf or NaN, and the estimate
+    // is NaN, which max_where leaves out, as the per-pixel test's zq < inf
+    // does. The same point (|d|^2 = 0) needs none either (see the top).
     auto close = [&](int s, F qx, F qy, F zq, M active) {
       const F dx = S::sub(qx, px);
       const F dy = S::sub(qy, py);
       const F dz = S::sub(zq, pz);
       const F d2 = S::add(S::add(S::mul(dx, dx), S::mul(dy, dy)), S::mul(dz, dz));
-      const F dot = S::add(S::add(S::mul(dx, ex), S::mul(dy, ey)), S::mul(dz, ez));
-      cosine[s] = S::max_where(cosine[s], S::gt(active, d2, zero), S::mul(dot, S::rsqrt_approx(d2)));
+      const F dot = S::fma(dx, ex, S::fma(dy, ey, S::mul(dz, ez)));
+      cosine[s] = S::max_where(cosine[s], active, S::mul(dot, S::rsqrt_approx(d2)));
     };
     // The sector loops below are unrolled (left to itself, GCC kept them as
     // loops, with the 8 sectors in memory and the offsets loaded from
@@ -172,3 +187,4 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
     }
   }
 }
+
