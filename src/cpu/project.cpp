@@ -565,12 +565,21 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     // points whose key lines are prefetched.
     int cur = 0, pending = 0, taken = 0, fetched = 0;
     // The next chunk's positions still to prefetch (see below), a few lines
-    // per take().
+    // per take(), and their payload words (colors or intensities), a line
+    // for each 4 of positions (a word a point: 4 bytes to the positions' 12). Without,
+    // the load of the words took 9% of chunk_wide's samples; in a driver
+    // alternating the two frame by frame, the projection 3.11 -> 2.88 ms
+    // and 3.18 -> 2.97 (a line for each 2: the same).
     const char *ahead = nullptr, *ahead_end = nullptr;
+    const char *words_ahead = nullptr, *words_end = nullptr;
     auto stream = [&](int64_t lines) {
       const char* a = ahead;
       for (int64_t i = 0; i < lines && a < ahead_end; ++i, a += 64) __builtin_prefetch(a, 0, 3);
       ahead = a;
+      const int64_t word_lines = lines == INT64_MAX ? lines : (lines + 3) / 4;
+      const char* b = words_ahead;
+      for (int64_t i = 0; i < word_lines && b < words_end; ++i, b += 64) __builtin_prefetch(b, 0, 3);
+      words_ahead = b;
     };
     constexpr int kStreamLines = 4;  // 128 a chunk of 512 points, for its 96 lines of positions
     auto take = [&](int count, int done) {
@@ -623,6 +632,9 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
           a1 = std::min(a1, a0 + kChunk);
           stream(INT64_MAX);  // what is left of the chunk before's
           ahead = reinterpret_cast<const char*>(pts + a0), ahead_end = reinterpret_cast<const char*>(pts + a1);
+          if (carried)
+            words_ahead = reinterpret_cast<const char*>(carried + a0),
+            words_end = reinterpret_cast<const char*>(carried + a1);
 #if SSVIS_WIDE
           if (!wide)
 #endif
