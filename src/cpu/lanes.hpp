@@ -10,8 +10,9 @@
 // F: n floats; I: n 32-bit ints; M: a mask of n lanes. Each operation is the
 // one IEEE operation its name says, lane by lane (no contraction), so both
 // widths give the same bits as the scalar code they mirror, except
-// rsqrt_approx (an estimate, see Lanes8's). min(a, b) is a < b ? a : b, as
-// x86's min.
+// rsqrt_approx (an estimate) and fma (written out, where the scalar code
+// has none), which only estimates use: see Lanes8's. min(a, b) is a < b ?
+// a : b, as x86's min.
 #pragma once
 
 #include "wide.hpp"
@@ -40,7 +41,7 @@ struct Lanes8 {
   static F sub(F a, F b) { return _mm256_sub_ps(a, b); }
   static F mul(F a, F b) { return _mm256_mul_ps(a, b); }
   // a b + c, rounded once (a fused multiply-add: written out, never by
-  // contraction).
+  // contraction; for estimates only, see occlusion_row.inl).
   static F fma(F a, F b, F c) { return _mm256_fmadd_ps(a, b, c); }
   static F div(F a, F b) { return _mm256_div_ps(a, b); }
   static F sqrt(F a) { return _mm256_sqrt_ps(a); }

@@ -566,10 +566,10 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     int cur = 0, pending = 0, taken = 0, fetched = 0;
     // The next chunk's positions still to prefetch (see below), a few lines
     // per take(), and their payload words (colors or intensities), a line
-    // for each 4 of positions (a word a point: 4 bytes to the positions' 12). Without,
-    // the load of the words took 9% of chunk_wide's samples; in a driver
-    // alternating the two frame by frame, the projection 3.11 -> 2.88 ms
-    // and 3.18 -> 2.97 (a line for each 2: the same).
+    // for each 4 of positions (a word a point: 4 bytes to the positions'
+    // 12). Without, the load of the words took 9% of chunk_wide's samples;
+    // in a driver alternating the two frame by frame, the projection 3.11
+    // -> 2.88 ms and 3.18 -> 2.97 (a line for each 2: the same).
     const char *ahead = nullptr, *ahead_end = nullptr;
     const char *words_ahead = nullptr, *words_end = nullptr;
     auto stream = [&](int64_t lines) {
