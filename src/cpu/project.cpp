@@ -508,9 +508,9 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   // kDummySlots slots per thread past the image take its culled points.
   // The key image is left clear by the frame before (its resolve clears
   // what it reads): cleared here only on a first frame, a new size or
-  // after a frame that did not end. (A clear of its own each frame was 1.8%
-  // of the bench's samples; in a driver alternating the two frame by frame,
-  // the projection's mean 4.09 -> 4.02 ms, 4.13 -> 3.98, 4.08 -> 3.97.)
+  // after a frame that did not end. (In a driver alternating this with a
+  // clear each frame, the projection's mean 4.09 -> 4.02 ms, 4.13 -> 3.98,
+  // 4.08 -> 3.97.)
   const size_t key_slots = size_t(W) * size_t(H) + size_t(kProjectThreads) * kDummySlots;
   const bool clear = out.keys_clear && out.key.width == W && out.key.height == H && out.key.data.size() == key_slots;
   out.keys_clear = false;
