@@ -1603,23 +1603,27 @@ struct FillInputs {
   PointImage img;
   OcclusionMask mask;
 };
-FillInputs fill_inputs(int w, int h, int per, unsigned seed) {
+// `c` seen by `cam`: its point image and mask (the fixed rule at level 1).
+FillInputs fill_inputs_of(PointCloud c, const Camera& cam) {
   FillInputs in;
-  PointCloud& c = in.cloud;
-  c = random_cube(size_t(w) * size_t(h) / size_t(per), -1, 1, 5, true);
-  std::mt19937 rng(seed);
-  for (size_t i = 0; i < c.size(); ++i) {
-    c.colors.push_back(pack_rgb(uint8_t(rng()), uint8_t(rng()), uint8_t(rng())));
-    c.intensity.push_back(float(rng() % 1000) / 999.0f);
-  }
-  const Camera cam = look_at({0.2, -2.2, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, w, h);
-  project(c, cam, in.img);
+  in.cloud = std::move(c);
+  project(in.cloud, cam, in.img);
   DepthPyramid pyr;
   build_depth_pyramid(in.img, cam, 4, pyr);
   LevelMap lm;
   level_map_fixed(in.img, 1, lm);
   estimate_occlusion(pyr, lm, kDefaultThreshold, in.mask);
   return in;
+}
+
+FillInputs fill_inputs(int w, int h, int per, unsigned seed) {
+  PointCloud c = random_cube(size_t(w) * size_t(h) / size_t(per), -1, 1, 5, true);
+  std::mt19937 rng(seed);
+  for (size_t i = 0; i < c.size(); ++i) {
+    c.colors.push_back(pack_rgb(uint8_t(rng()), uint8_t(rng()), uint8_t(rng())));
+    c.intensity.push_back(float(rng() % 1000) / 999.0f);
+  }
+  return fill_inputs_of(std::move(c), look_at({0.2, -2.2, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, w, h));
 }
 
 // The fill of `in` from its albedo words at 16 lanes (where the CPU has
@@ -1723,22 +1727,16 @@ TEST(Fill, EveryPathGivesThePixelByPixelBits) {
 TEST(Fill, GroupsOfKeptPixelsGiveThePixelByPixelBits) {
   for (const auto& [w, h] : std::vector<std::pair<int, int>>{{131, 97}, {256, 160}}) {
     SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h));
-    FillInputs in;
-    PointCloud& c = in.cloud;
-    c = random_cube(size_t(w) * size_t(h) / 2, -1, 1, 5, true);
-    for (Vec3f& p : c.positions) p.z += 3;  // depths 2 to 4
+    PointCloud cube = random_cube(size_t(w) * size_t(h) / 2, -1, 1, 5, true);
+    for (Vec3f& p : cube.positions) p.z += 3;  // depths 2 to 4
     const Camera cam = axis_camera(w, h, w);
-    add_plane(c, cam, 1.5, 1, 3, 5, w / 2, h - 7);  // (its colors pushed too)
+    add_plane(cube, cam, 1.5, 1, 3, 5, w / 2, h - 7);  // (its colors pushed too)
     std::mt19937 rng(5);
-    c.colors.resize(c.size());
-    for (auto& col : c.colors) col = pack_rgb(uint8_t(rng()), uint8_t(rng()), uint8_t(rng()));
-    for (size_t i = 0; i < c.size(); ++i) c.intensity.push_back(float(rng() % 1000) / 999.0f);
-    project(c, cam, in.img);
-    DepthPyramid pyr;
-    build_depth_pyramid(in.img, cam, 4, pyr);
-    LevelMap lm;
-    level_map_fixed(in.img, 1, lm);
-    estimate_occlusion(pyr, lm, kDefaultThreshold, in.mask);
+    cube.colors.resize(cube.size());
+    for (auto& col : cube.colors) col = pack_rgb(uint8_t(rng()), uint8_t(rng()), uint8_t(rng()));
+    for (size_t i = 0; i < cube.size(); ++i) cube.intensity.push_back(float(rng() % 1000) / 999.0f);
+    const FillInputs in = fill_inputs_of(std::move(cube), cam);
+    const PointCloud& c = in.cloud;
     size_t all_kept = 0, mixed = 0;
     for (int y = 0; y < h; ++y)
       for (int x0 = 0; x0 + 16 <= w; x0 += 16) {
