@@ -106,6 +106,8 @@ struct RowLevels {
   const uint8_t* cells;
   int whole;
   const uint8_t* pixels;
+  // Pixel x's level.
+  uint8_t at(int x) const { return whole ? cells[x / whole] : pixels[x]; }
 };
 
 // The per-pixel test of pixel (x, y) of a row with levels `lv`, out of
@@ -113,7 +115,7 @@ struct RowLevels {
 // (occlusion_row.inl), 2 to 6 groups in ten thousand. (Inlined there,
 // BM_Occlusion/2 took 2.40-2.55 ms, out of line 2.33-2.51.)
 [[gnu::noinline]] bool occluded_again(const Test& t, int x, int y, const RowLevels& lv) {
-  return occluded_at(t, x, y, lv.whole ? lv.cells[x / lv.whole] : lv.pixels[x]);
+  return occluded_at(t, x, y, lv.at(x));
 }
 
 // Tests pixel (x, y) (not background) and writes its code (branch-free:
@@ -180,7 +182,7 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
         uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address
         for (int x = 0; x < W; ++x)
           if (z[x] < INFINITY)
-            test_pixel(t, x, y, lv.whole ? lv.cells[x / lv.whole] : lv.pixels[x], code[x], removed, kept);
+            test_pixel(t, x, y, lv.at(x), code[x], removed, kept);
           else
             code[x] = kMaskEmpty;  // background: not tested
 #endif
