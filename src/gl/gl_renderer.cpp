@@ -265,9 +265,12 @@ void GlRenderer::Impl::stage_project(const Camera& cam) {
   // the flags are a few kB a frame.
   const ViewTransform view = view_transform(cloud, cam);
   const size_t nb = batches.bounds.size();
+  // (Batches without their groups' bounds are tested one by one, as
+  // project() does.)
+  const bool grouped = batches.group_bounds.size() == (nb + kGroupRuns - 1) / kGroupRuns;
   for (size_t g = 0; g * kGroupRuns < nb; ++g) {
     const size_t b0 = g * kGroupRuns, b1 = std::min(nb, b0 + kGroupRuns);
-    const bool group = group_in_view(batches.group_bounds[g], view);
+    const bool group = !grouped || group_in_view(batches.group_bounds[g], view);
     for (size_t b = b0; b < b1; ++b) visible[b] = group && box_in_view(batches.bounds[b], view) ? 1u : 0u;
   }
   if (!visible.empty()) visible_buf.upload(visible.data(), visible.size() * 4);
