@@ -622,8 +622,9 @@ TEST(Project, ReusedBuffersGiveFreshResults) {
   c.positions.push_back({0, 0, -1});  // culled: lands in the extra slot
   const PointBatches batches = make_batches(c, 512);
   PointImage reused;
-  const int sizes[][3] = {{64, 48, 2}, {64, 48, 2}, {31, 17, 2}, {64, 48, 1}, {64, 48, 2}, {80, 80, 2}};
-  for (int f = 0; f < 6; ++f) {
+  // (48 x 64: another shape with as many key slots, which keep their clear.)
+  const int sizes[][3] = {{64, 48, 2}, {64, 48, 2}, {31, 17, 2}, {64, 48, 1}, {64, 48, 2}, {48, 64, 2}, {80, 80, 2}};
+  for (int f = 0; f < 7; ++f) {
     set_thread_count(sizes[f][2]);
     Camera cam = axis_camera(sizes[f][0], sizes[f][1], 30 + 5 * f);
     PointImage fresh;

@@ -128,9 +128,9 @@ struct ChunkPass {
 
 // project()'s first pass over a chunk of cn points from c0, 16 at a time:
 // the same operations in the same order as its loops (no contraction), so
-// the same pixels and keys. `checked` as there. Calls take(16, j) after each
-// 16 points, j the points done: 16 minima of the chunk before (see project()). Returns the
-// points that land in the band.
+// the same pixels and keys. `checked` as there. Calls take(16, j) after
+// each 16 points, j the points done: 16 minima of the chunk before (see
+// project()). Returns the points that land in the band.
 template <class Take>
 int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPass& c, uint32_t* pix,
                uint64_t* kk, Take& take) {
@@ -507,12 +507,12 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
 
   // kDummySlots slots per thread past the image take its culled points.
   // The key image is left clear by the frame before (its resolve clears
-  // what it reads): cleared here only on a first frame, a new size or
-  // after a frame that did not end. (In a driver alternating this with a
-  // clear each frame, the projection's mean 4.09 -> 4.02 ms, 4.13 -> 3.98,
-  // 4.08 -> 3.97.)
+  // what it reads): cleared here only on a first frame, a new number of
+  // slots (a new shape with as many needs none) or after a frame that did
+  // not end. (In a driver alternating this with a clear each frame, the
+  // projection's mean 4.09 -> 4.02 ms, 4.13 -> 3.98, 4.08 -> 3.97.)
   const size_t key_slots = size_t(W) * size_t(H) + size_t(kProjectThreads) * kDummySlots;
-  const bool clear = out.keys_clear && out.key.width == W && out.key.height == H && out.key.data.size() == key_slots;
+  const bool clear = out.keys_clear && out.key.data.size() == key_slots;
   out.keys_clear = false;
   out.key.width = W, out.key.height = H;
   out.key.data.resize(key_slots);
