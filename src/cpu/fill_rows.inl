@@ -34,14 +34,33 @@ void pull1_row(const uint8_t* code, const float* depth, WideAlbedo albedo, int W
   const int w = (W + 1) / 2;
   const F one = S::set1(1.0f), zero = S::set1(0.0f);
   const bool words = albedo.kind == WideAlbedo::Color || albedo.kind == WideAlbedo::Intensity;
+  const int rows = std::min(2, H - 2 * y);
   for (int x0 = 0; x0 < w; x0 += L) {
     const int n = std::min(L, w - x0), children = std::min(2 * L, W - 2 * x0);
+    const size_t j = size_t(y) * size_t(w) + size_t(x0);
+    // Byte pairs (even | odd << 8) of both rows; bytes past the edge load
+    // as 0 (empty).
+    I pairs[2] = {S::set1i(0), S::set1i(0)};
+    for (int dy = 0; dy < rows; ++dy)
+      pairs[dy] = S::load_u8_pairs(code + size_t(2 * y + dy) * size_t(W) + size_t(2 * x0), children);
+    // No child kept (most of the image around a scan): every sum is 0, and
+    // so is what is stored below. Of the codes only kept has bit 0 set.
+    // (With the same for the higher levels, pull_row: on the bench path of
+    // table_scene_lms400.pcd, where 85% of the pixels are background, the
+    // fill 2.72 -> 2.55 ms in a driver alternating the two frame by frame.)
+    static_assert((kMaskKept & 1) && !(kMaskRemoved & 1) && !(kMaskEmpty & 1));
+    const I low_bits = S::andi(S::ori(pairs[0], pairs[1]), S::set1i(0x0101));
+    if (S::bits(S::eq(S::first(L), low_bits, S::set1i(0))) == S::bits(S::first(L))) {
+      const F none[4] = {zero, zero, zero, zero};
+      S::store(pw + j, n, zero);
+      S::store4(pv + 4 * j, n, none);
+      continue;
+    }
     F sw = zero;
     F acc[4] = {zero, zero, zero, zero};
-    for (int dy = 0; dy < 2 && 2 * y + dy < H; ++dy) {
+    for (int dy = 0; dy < rows; ++dy) {
       const size_t i = size_t(2 * y + dy) * size_t(W) + size_t(2 * x0);
-      // Byte pairs (even | odd << 8); bytes past the edge load as 0 (empty).
-      const I pair = S::load_u8_pairs(code + i, children);
+      const I pair = pairs[dy];
       const F za = S::load(depth + i, children), zb = S::load(depth + i + L, children - L);
       I wa = S::set1i(0), wb = wa;
       if (words) {
@@ -62,7 +81,6 @@ void pull1_row(const uint8_t* code, const float* depth, WideAlbedo albedo, int W
     }
     const S::M some = S::gt(S::first(L), sw, zero);
     for (F& a : acc) a = S::div_where(some, a, sw);
-    const size_t j = size_t(y) * size_t(w) + size_t(x0);
     S::store(pw + j, n, S::min(sw, one));  // sw < 1 ? sw : 1
     S::store4(pv + 4 * j, n, acc);         // r, g, b, z per texel
   }
@@ -85,12 +103,23 @@ void pull_row(const float* cwt, const float* cvt, int cw, int ch, int y, float* 
   const I vi[2] = {S::addi(S::slli(wi[0], 2), c), S::addi(S::slli(wi[1], 2), c)};
   const I lane0 = S::slli(lane, 2);  // lane j from lane 4 j: texel j's weight
   const F zero = S::set1(0.0f), one = S::set1(1.0f);
+  const int rows = std::min(2, ch - 2 * y);
   for (int x0 = 0; x0 < w; x0 += T) {
     const int n = std::min(T, w - x0), children = std::min(2 * T, cw - 2 * x0);
+    const size_t j = size_t(y) * size_t(w) + size_t(x0);
+    F wts[2] = {zero, zero};
+    for (int dy = 0; dy < rows; ++dy) wts[dy] = S::load(cwt + size_t(2 * y + dy) * size_t(cw) + size_t(2 * x0), children);
+    // No child with weight (around a scan, most of the image): the sums
+    // are 0, and so is what is stored below.
+    if (!S::bits(S::gt(S::max(wts[0], wts[1]), zero))) {
+      S::store(pv + 4 * j, 4 * n, zero);
+      S::store_quarter(pw + j, n, zero);
+      continue;
+    }
     F acc = zero, sw = zero;
-    for (int dy = 0; dy < 2 && 2 * y + dy < ch; ++dy) {
+    for (int dy = 0; dy < rows; ++dy) {
       const size_t i = size_t(2 * y + dy) * size_t(cw) + size_t(2 * x0);
-      const F wt = S::load(cwt + i, children);
+      const F wt = wts[dy];
       const F a = S::load(cvt + 4 * i, 4 * children), b = S::load(cvt + 4 * i + S::n, 4 * children - S::n);
       for (int dx = 0; dx < 2; ++dx) {
         const F wc = S::permute(wt, wi[dx]);
@@ -100,7 +129,6 @@ void pull_row(const float* cwt, const float* cvt, int cw, int ch, int y, float* 
       }
     }
     acc = S::div_where(S::gt(sw, zero), acc, sw);
-    const size_t j = size_t(y) * size_t(w) + size_t(x0);
     S::store(pv + 4 * j, 4 * n, acc);
     // Plain stores where whole (a masked one does not forward to the loads
     // that read it back soon).
