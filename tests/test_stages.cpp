@@ -1633,7 +1633,7 @@ FillInputs fill_inputs(int w, int h, int per, unsigned seed) {
 // in every build): every bit of depth, weight, color, the background flags
 // and the pull-push pyramid. `sb` and `b`: the last lane path's.
 void expect_fill_paths_agree(const FillInputs& in, AlbedoSource source, int sectors, int levels, FillScratch& sb,
-                             FilledImage& b) {
+                             FilledImage& b, int background_levels = FillOptions{}.background_levels) {
   const PointCloud& c = in.cloud;
   const PointImage& img = in.img;
   PixelAlbedo albedo;
@@ -1648,6 +1648,7 @@ void expect_fill_paths_agree(const FillInputs& in, AlbedoSource source, int sect
   FillOptions o;
   o.background_sectors = sectors;
   o.levels = levels;
+  o.background_levels = background_levels;
   FillScratch sa;
   FilledImage a;
   {
@@ -1774,6 +1775,88 @@ TEST(Fill, GroupsOfKeptPixelsGiveThePixelByPixelBits) {
           fill_and_shade(in.img, in.mask, albedo, fo, so, s2, l2, f2, got);
           EXPECT_EQ(got.data, want.data) << (wide ? "16 lanes" : "8 lanes");
           EXPECT_TRUE(same_bits(f1.depth.data, f2.depth.data));
+        }
+      }
+  }
+}
+
+// A scan in a mostly empty image: three clusters of points, one behind a
+// plane with holes (so that some of its points are removed). The level-0
+// pass takes the groups whose level-1 cells are near no point as
+// background without their test, and the push leaves the texels that no
+// pixel that is filled reads (FillOptions::push_every_texel false): both
+// as pixel by pixel (expect_fill_paths_agree), and every output as with
+// every texel pushed, filled and shaded, for background tests that allow
+// the shortcuts and for those that do not (no test, a top level of 0, an
+// image whose top level is one cell).
+TEST(Fill, AroundAScanSkipsOnlyWhatNoPixelReads) {
+  for (const auto& [w, h] : std::vector<std::pair<int, int>>{{203, 150}, {256, 160}, {5, 3}}) {
+    const Camera cam = axis_camera(w, h, w);
+    PointCloud c;
+    const float cx[3] = {-0.6f, 0.5f, 0.0f}, cy[3] = {-0.4f, 0.1f, 0.45f}, cz[3] = {3.0f, 3.5f, 2.5f};
+    for (int k = 0; k < 3; ++k) {
+      const PointCloud q = random_cube(size_t(w) * size_t(h) / 40 + 10, -0.15f, 0.15f, 20u + unsigned(k), false);
+      for (const Vec3f& p : q.positions) c.positions.push_back(Vec3f{p.x + cx[k], p.y + cy[k], p.z + cz[k]});
+    }
+    // In front of cluster 0 (near pixel (0.3 w, h / 2 - 0.13 w)), a point on every 2nd pixel.
+    const int px = int(0.3 * w), py = int(h / 2.0 - 0.13 * w);
+    add_plane(c, cam, 1.5, 2, std::max(0, px - 12), std::max(0, py - 10), px + 12, py + 10);
+    std::mt19937 rng(9);
+    c.colors.resize(c.size());
+    for (auto& col : c.colors) col = pack_rgb(uint8_t(rng()), uint8_t(rng()), uint8_t(rng()));
+    for (size_t i = 0; i < c.size(); ++i) c.intensity.push_back(float(rng() % 1000) / 999.0f);
+    const FillInputs in = fill_inputs_of(std::move(c), cam);
+    for (AlbedoSource source : {AlbedoSource::Color, AlbedoSource::Intensity, AlbedoSource::Gray})
+      for (int sectors : {7, 1, 0})
+      for (int levels : {FillOptions{}.levels, 3})
+      for (int background_levels : {4, 1, 0}) {
+        SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h) + ", source " + std::to_string(int(source)) +
+                     ", sectors " + std::to_string(sectors) + ", levels " + std::to_string(levels) +
+                     ", background levels " + std::to_string(background_levels));
+        FillScratch sb;
+        FilledImage b;
+        expect_fill_paths_agree(in, source, sectors, levels, sb, b, background_levels);
+        PixelAlbedo albedo;
+        pixel_albedo(in.cloud, in.img, source, 0, 1, albedo);
+        FillOptions fo;
+        fo.background_sectors = sectors;
+        fo.levels = levels;
+        fo.background_levels = background_levels;
+        FillOptions every = fo;
+        every.push_every_texel = true;
+        ShadeOptions so;
+        so.background = Rgb8{20, 200, 90};
+        for (bool wide : {false, true}) {
+          if (wide && !wide_simd_supported()) continue;
+          SCOPED_TRACE(wide ? "16 lanes" : "8 lanes");
+          const WideSimd mode(wide);
+          FillScratch s1, s2;
+          FilledImage f1, f2;
+          fill(in.img, in.mask, albedo, every, s1, f1);
+          fill(in.img, in.mask, albedo, fo, s2, f2);
+          EXPECT_TRUE(same_bits(f1.depth.data, f2.depth.data));
+          EXPECT_TRUE(same_bits(f1.weight.data, f2.weight.data));
+          EXPECT_TRUE(same_bits(f1.color.data, f2.color.data));
+          EXPECT_EQ(s1.background.data, s2.background.data);
+          Image<float> l1, l2;
+          Image<Rgb8> shaded_every, shaded;
+          fill_and_shade(in.img, in.mask, albedo, every, so, s1, l1, f1, shaded_every);
+          fill_and_shade(in.img, in.mask, albedo, fo, so, s2, l2, f2, shaded);
+          EXPECT_EQ(shaded_every.data, shaded.data);
+          if (w != 203 || sectors != 7 || levels != FillOptions{}.levels || background_levels != 4) continue;
+          // The case the shortcuts are for: most pixels background, most
+          // level-1 cells near no point, most texels of level 1 not read,
+          // and the pyramid left as pulled where they are not.
+          size_t background = 0, open = 0, unread = 0, differ = 0;
+          for (uint8_t v : s2.background.data) background += v != 0;
+          for (uint8_t v : s2.near1.data) open += v == 0;
+          for (uint8_t v : s2.read[1].data) unread += v == 0;
+          for (size_t i = 0; i < s1.w[1].size(); ++i) differ += !same_bits(s1.w[1].data[i], s2.w[1].data[i]);
+          EXPECT_GT(background, size_t(w * h / 2));
+          EXPECT_GT(open, s2.near1.size() / 2);
+          EXPECT_GT(unread, s2.read[1].size() / 2);
+          EXPECT_GT(differ, s2.read[1].size() / 4);
+          EXPECT_GT(in.mask.removed, 20u);
         }
       }
   }

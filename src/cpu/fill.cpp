@@ -94,6 +94,10 @@ struct Level0 {
   const uint8_t* nb0;            // level 0's closed sectors, per pixel
   const uint8_t* nb1;            // levels 1..top's, ORed, per level-1 cell (null when top = 0)
   int nb1_width;
+  // Where a level-1 cell holds only background pixels (near1 0), and the
+  // level-1 rows that have such a cell (see s.near1 in fill_impl); else null.
+  const uint8_t* near1;
+  const uint8_t* open_rows;
   const float* pw;               // level 1's weights
   const float* pv;               // level 1's values, r g b z per texel
   int pw_width, pw_height;
@@ -336,6 +340,92 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     if (top >= 1) nb1 = s.neighbours[1].data.data(), nb1_width = s.neighbours[1].width;
   }
 
+  // Level-1 cells that hold a point or have one among their neighbours on
+  // levels 1 to top (s.near1: occupied or nb1 nonzero), and the level-1
+  // rows with a cell that has neither (s.open_rows). The pixels of such an
+  // open cell are empty with no sector closed (their level-0 neighbours lie
+  // in the cell's level-1 neighbours), which is background in every border
+  // case that occurs (all but that of a top level of 1 x 1 cell): around a
+  // scan, most of the image. Not without the background test, or with a
+  // top level of 0 (no nb1).
+  bool open_background = test_background && top >= 1 && levels > 1;
+  for (int f = 0; f < 16 && open_background; ++f) {
+    // Left and right at once only on a top level one cell wide, top and
+    // bottom only on one a cell high.
+    const bool occurs = !((f & 1) && (f & 2) && top_w > 1) && !((f & 4) && (f & 8) && top_h > 1);
+    if (occurs) open_background = decide[f][0] != 0;
+  }
+  if (open_background) {
+    const Image<uint8_t>& occupied = s.occupied[1];
+    s.near1.reshape(occupied.width, occupied.height);
+    s.open_rows.resize(size_t(occupied.height));
+    for (int y = 0; y < occupied.height; ++y) {
+      const uint8_t* o = &occupied.at(0, y);
+      const uint8_t* n = nb1 + size_t(y) * size_t(nb1_width);
+      uint8_t* near = &s.near1.at(0, y);
+      uint8_t all = 1;
+#pragma omp simd reduction(& : all)
+      for (int x = 0; x < occupied.width; ++x) {
+        near[x] = uint8_t((o[x] | n[x]) != 0);
+        all &= near[x];
+      }
+      s.open_rows[size_t(y)] = uint8_t(!all);
+    }
+  }
+
+  // The texels whose pushed value may be read (s.read, levels 1 to
+  // levels - 2), so that the push computes only those; the others are left
+  // as pulled, and no pixel's output reads them. A texel is read by the
+  // children of its 4 x 4 window below (child x reads parents x >> 1 and
+  // x >> 1 -+ 1), so the parents of a set of children lie within one texel
+  // of their 2 x 2 blocks: the blocks' OR, dilated by one, is a superset.
+  // On level 1 the children are the pixels that take the push (not kept,
+  // not background): a block has none unless it is near (s.near1). On the
+  // bench path of table_scene_lms400.pcd a quarter of level 1's texels are
+  // read, and the fill 2.11 -> 1.95 ms in a driver alternating the two
+  // frame by frame.
+  const bool prune = !options.push_every_texel && levels >= 3 && open_background;
+  if (prune) {
+    s.read.resize(size_t(levels - 1));
+    s.read[0] = Image<uint8_t>();
+    Image<uint8_t>& blocks = s.read_blocks;
+    for (int k = 1; k <= levels - 2; ++k) {
+      const int w = s.w[size_t(k)].width, h = s.w[size_t(k)].height;
+      if (k > 1) {
+        // Row y's blocks: the 2 x 2 ORs of level k - 1's read (a row or
+        // column past the edge reads the last one again).
+        blocks.reshape(w, h);
+        const Image<uint8_t>& below = s.read[size_t(k - 1)];
+        for (int y = 0; y < h; ++y) {
+          const uint8_t* r0 = &below.at(0, 2 * y);
+          const uint8_t* r1 = &below.at(0, std::min(2 * y + 1, below.height - 1));
+          uint8_t* o = &blocks.at(0, y);
+          const int pairs = below.width / 2;  // blocks with both columns inside
+#pragma omp simd
+          for (int x = 0; x < pairs; ++x) o[x] = r0[2 * x] | r0[2 * x + 1] | r1[2 * x] | r1[2 * x + 1];
+          if (w > pairs) o[pairs] = r0[2 * pairs] | r1[2 * pairs];
+        }
+      }
+      // The blocks dilated by one (on this thread: a third of a byte a
+      // pixel in all, less than a parallel region costs).
+      const Image<uint8_t>& b = k == 1 ? s.near1 : blocks;
+      Image<uint8_t>& read = s.read[size_t(k)];
+      read.reshape(w, h);
+      for (int y = 0; y < h; ++y) {
+        const uint8_t* up = &b.at(0, std::max(y - 1, 0));
+        const uint8_t* mid = &b.at(0, y);
+        const uint8_t* dn = &b.at(0, std::min(y + 1, h - 1));
+        uint8_t* o = &read.at(0, y);
+        auto at = [&](int x) { return uint8_t(up[x] | mid[x] | dn[x]); };
+        o[0] = uint8_t(at(0) | at(std::min(1, w - 1)));
+#pragma omp simd
+        for (int x = 1; x < w - 1; ++x)
+          o[x] = up[x - 1] | up[x] | up[x + 1] | mid[x - 1] | mid[x] | mid[x + 1] | dn[x - 1] | dn[x] | dn[x + 1];
+        if (w > 1) o[w - 1] = uint8_t(at(w - 2) | at(w - 1));
+      }
+    }
+  }
+
   // Push: blend each level with the bilinear interpolation of its parents.
   for (int k = levels - 2; k >= 1; --k) {
     const Image<float>& pw = s.w[size_t(k + 1)];
@@ -348,8 +438,10 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     float* const wd = cw.data.data();
     V4* const vd = cv.data.data();
     const int cww = cw.width;
+    const uint8_t* const read = prune ? s.read[size_t(k)].data.data() : nullptr;  // null: every texel
     auto texel = [=](int x, int y) {
       const size_t i = size_t(y) * size_t(cww) + size_t(x);
+      if (read && !read[i]) return;
       const float w0 = wd[i];
       if (w0 >= 1.0f) return;
       const Up u = gather_parents(*parent_w, *parent_v, x, y);
@@ -371,14 +463,14 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
 #if SSVIS_WIDE
           if (lanes16) {
             at16::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
-                             cv.data.data()->data(), cw.width, y, texel);
+                             cv.data.data()->data(), cw.width, y, read, texel);
             continue;
           }
 #endif
 #if defined(__AVX2__)
           if (lanes) {
             at8::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
-                            cv.data.data()->data(), cw.width, y, texel);
+                            cv.data.data()->data(), cw.width, y, read, texel);
             continue;
           }
 #endif
@@ -502,6 +594,8 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     l0.nb0 = nb0;
     l0.nb1 = nb1;
     l0.nb1_width = nb1_width;
+    l0.near1 = open_background ? s.near1.data.data() : nullptr;
+    l0.open_rows = open_background ? s.open_rows.data() : nullptr;
     l0.pw = pw1->data.data();
     l0.pv = pv1->data.data()->data();
     l0.pw_width = pw1->width;

@@ -139,10 +139,11 @@ void pull_row(const float* cwt, const float* cvt, int cw, int ch, int y, float* 
 // Push: row y of level k (weights cwt, values cvt, w texels wide) from its
 // parents on level k + 1 (pww x pwh). Groups of S::n / 4 texels whose four
 // parents all lie inside (sb = 1) go together, the others through
-// texel(x, y).
+// texel(x, y). `read` (level k's, or null: every texel): a texel where it
+// is 0 is left as it is, as texel() leaves it.
 template <class Texel>
 void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, float* cvt, int w, int y,
-              Texel& texel) {
+              const uint8_t* read, Texel& texel) {
   using F = S::F;
   using I = S::I;
   constexpr int T = S::n / 4;
@@ -162,6 +163,17 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   const F zero = S::set1(0.0f), one = S::set1(1.0f);
   for (int x0 = 0; x0 < w; x0 += T) {
     const int n = std::min(T, w - x0), base = (x0 >> 1) - 1, last = (x0 + n) >> 1;  // parent columns
+    // The group's texels' `read` (0 past the last): none read, nothing to do.
+    static_assert(T <= 4);
+    uint8_t reads[4] = {0, 0, 0, 0};
+    if (read) {
+      const uint8_t* r = read + size_t(y) * size_t(w) + size_t(x0);
+      if (n == T)
+        std::memcpy(reads, r, T);  // (a copy of a fixed size: no call)
+      else
+        for (int i = 0; i < n; ++i) reads[i] = r[i];
+      if (!(reads[0] | reads[1] | reads[2] | reads[3])) continue;
+    }
     if (!rows_inside || base < 0 || last >= pww) {
       for (int x = x0; x < x0 + n; ++x) texel(x, y);
       continue;
@@ -194,7 +206,8 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
     }
     const F w0 = S::permute(w0_raw, t);
     const F v = S::load(cvt + 4 * k, 4 * n);
-    const S::M update = S::gt(S::lt(S::first(S::n), w0, one), swb, zero);
+    S::M update = S::gt(S::lt(S::first(S::n), w0, one), swb, zero);
+    if (read) update = S::both(update, S::ne(S::first(S::n), S::permute(S::load_u8(reads, 4), t), S::set1i(0)));
     // All four parents inside: sb = 1, and x / 1 is x exactly, so the
     // texel path's divisions by sb drop out.
     const F rest = S::sub(one, w0);
@@ -232,10 +245,36 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
   const M in_row = S::first(n);
   const size_t i0 = size_t(y) * size_t(c.W) + size_t(x0);
+  const F one = S::set1(1.0f), zero = S::set1(0.0f);
+  // Nothing kept and nothing pushed: depth, weight and color 0 (`background`
+  // says which lanes are background).
+  auto unfilled = [&](M background) {
+    S::store(c.depth_out + i0, n, zero);
+    S::store_u8(c.background + i0, n, background, background, 1, 0);
+    const F none[3] = {zero, zero, zero};
+    if (shade) {
+      mix_lanes(zero, none, shade->c, shade->bytes, n, nullptr, shaded + x0);
+    } else {
+      S::store(weight + x0, n, zero);
+      S::store3(color + 3 * size_t(x0), n, none);
+    }
+  };
+  if (c.near1 && c.open_rows[py]) {
+    // Level-1 cells none of which is near: their pixels are all background
+    // (around a scan, most of the image; on the bench path of
+    // table_scene_lms400.pcd the fill 2.15 -> 1.91 ms in a driver
+    // alternating the two frame by frame). Rows without such a cell (most
+    // rows of a room) skip the test.
+    const int first = x0 >> 1, cells = ((x0 + n - 1) >> 1) - first + 1;
+    const I near = S::load_u8(c.near1 + size_t(py) * size_t(c.nb1_width) + size_t(first), cells);
+    if (!S::bits(S::ne(S::first(L), near, S::set1i(0)))) {
+      unfilled(in_row);
+      return;
+    }
+  }
   const I lane = S::iota();
   const I code = S::load_u8(c.code + i0, n);
   const M kept = S::eq(in_row, code, S::set1i(kMaskKept));
-  const F one = S::set1(1.0f), zero = S::set1(0.0f);
   // Kept pixels: their point's depth and albedo.
   auto point_albedo = [&](F albedo[3]) {
     decode_albedo(c.albedo.kind, c.albedo.word ? S::load(c.albedo.word + i0, n) : S::set1i(0), albedo);
@@ -311,15 +350,7 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   if (!S::bits(kept) && !S::bits(pushed)) {
     // Nothing kept and nothing pushed (background, or no parent with
     // weight): the zeros the selects below would give.
-    S::store(c.depth_out + i0, n, zero);
-    S::store_u8(c.background + i0, n, background, background, 1, 0);
-    const F none[3] = {zero, zero, zero};
-    if (shade) {
-      mix_lanes(zero, none, shade->c, shade->bytes, n, nullptr, shaded + x0);
-    } else {
-      S::store(weight + x0, n, zero);
-      S::store3(color + 3 * size_t(x0), n, none);
-    }
+    unfilled(background);
     return;
   }
   auto channel = [&](const F v[3], I col, int ch) { return S::pick3n(v, S::addi(S::slli(col, 2), S::set1i(ch))); };
