@@ -192,7 +192,8 @@ size_t Renderer::memory_bytes() const {
          bytes(pyramid_.z) + bytes(pyramid_.src) + bytes(pyramid_.point_x) + bytes(pyramid_.point_y) +
          bytes(levels_.level) + bytes(levels_.cells) + bytes(mask_.row_levels) + bytes(grid_.zmin) + bytes(grid_.front_count) + bytes(grid_.sigma) +
          bytes(grid_.raw_level) + bytes(grid_.cell_level) + bytes(mask_.code) + bytes(albedo_.word) + bytes(f.w) +
-         bytes(f.v) + bytes(f.occupied) + bytes(f.neighbours) + bytes(f.background) +
+         bytes(f.v) + bytes(f.occupied) + bytes(f.neighbours) + bytes(f.background) + bytes(f.near1) +
+         bytes(f.open_rows) + bytes(f.read) + bytes(f.read_blocks) +
          bytes(f.rows_weight) + bytes(f.rows_color) +
          bytes(filled_.depth) + bytes(filled_.weight) + bytes(filled_.color) + bytes(log_depth_) +
          bytes(frame_.color) + bytes(frame_.depth) + bytes(frame_.point_depth) + bytes(frame_.mask);

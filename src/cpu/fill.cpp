@@ -355,22 +355,29 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     const bool occurs = !((f & 1) && (f & 2) && top_w > 1) && !((f & 4) && (f & 8) && top_h > 1);
     if (occurs) open_background = decide[f][0] != 0;
   }
+  bool any_open = false;  // some level-1 cell is not near
   if (open_background) {
     const Image<uint8_t>& occupied = s.occupied[1];
     s.near1.reshape(occupied.width, occupied.height);
     s.open_rows.resize(size_t(occupied.height));
-    for (int y = 0; y < occupied.height; ++y) {
-      const uint8_t* o = &occupied.at(0, y);
-      const uint8_t* n = nb1 + size_t(y) * size_t(nb1_width);
-      uint8_t* near = &s.near1.at(0, y);
-      uint8_t all = 1;
+    {
+      StealSegments steal(occupied.height, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+      for (StealRange r(steal); r.next();)
+        for (int y = int(r.begin); y < int(r.end); ++y) {
+          const uint8_t* o = &occupied.at(0, y);
+          const uint8_t* n = nb1 + size_t(y) * size_t(nb1_width);
+          uint8_t* near = &s.near1.at(0, y);
+          uint8_t all = 1;
 #pragma omp simd reduction(& : all)
-      for (int x = 0; x < occupied.width; ++x) {
-        near[x] = uint8_t((o[x] | n[x]) != 0);
-        all &= near[x];
-      }
-      s.open_rows[size_t(y)] = uint8_t(!all);
+          for (int x = 0; x < occupied.width; ++x) {
+            near[x] = uint8_t((o[x] | n[x]) != 0);
+            all &= near[x];
+          }
+          s.open_rows[size_t(y)] = uint8_t(!all);
+        }
     }
+    for (uint8_t open : s.open_rows) any_open |= open != 0;
   }
 
   // The texels whose pushed value may be read (s.read, levels 1 to
@@ -384,7 +391,8 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   // bench path of table_scene_lms400.pcd a quarter of level 1's texels are
   // read, and the fill 2.11 -> 1.95 ms in a driver alternating the two
   // frame by frame.
-  const bool prune = !options.push_every_texel && levels >= 3 && open_background;
+  // (With no cell open, as in most frames of a room, every texel is read.)
+  const bool prune = !options.push_every_texel && levels >= 3 && any_open;
   if (prune) {
     s.read.resize(size_t(levels - 1));
     s.read[0] = Image<uint8_t>();
@@ -594,8 +602,8 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     l0.nb0 = nb0;
     l0.nb1 = nb1;
     l0.nb1_width = nb1_width;
-    l0.near1 = open_background ? s.near1.data.data() : nullptr;
-    l0.open_rows = open_background ? s.open_rows.data() : nullptr;
+    l0.near1 = any_open ? s.near1.data.data() : nullptr;
+    l0.open_rows = any_open ? s.open_rows.data() : nullptr;
     l0.pw = pw1->data.data();
     l0.pv = pv1->data.data()->data();
     l0.pw_width = pw1->width;

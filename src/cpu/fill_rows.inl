@@ -248,7 +248,7 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   const F one = S::set1(1.0f), zero = S::set1(0.0f);
   // Nothing kept and nothing pushed: depth, weight and color 0 (`background`
   // says which lanes are background).
-  auto unfilled = [&](M background) {
+  auto unfilled = [&](M background) __attribute__((always_inline)) {
     S::store(c.depth_out + i0, n, zero);
     S::store_u8(c.background + i0, n, background, background, 1, 0);
     const F none[3] = {zero, zero, zero};
