@@ -162,6 +162,39 @@ TEST(Project, BandsAndBatchesChangeNothing) {
   EXPECT_GT(rs.pixels, 3000u);
 }
 
+// A small object in a large image: the rows that no batch reaches are
+// resolved without their keys (depth 0, no point), the others as usual;
+// frame after frame in the same buffers, the camera moving the object over
+// rows that were left out before, on 1 and 2 threads: the keys of one
+// thread without batches, and the key image clear after each frame.
+TEST(Project, RowsNoBatchReachesAreEmpty) {
+  PointCloud c = random_cube(20000, -0.3f, 0.3f, 4, true);
+  for (Vec3f& p : c.positions) p.z += 4;
+  const PointBatches batches = make_batches(c, 256);
+  for (int threads : {1, 2}) {
+    PointImage p;
+    for (double dy : {-1.2, 0.0, 1.1, -0.4}) {
+      SCOPED_TRACE(std::to_string(threads) + " threads, object at " + std::to_string(dy));
+      Camera cam = axis_camera(150, 120, 120);
+      cam.cy += dy * 120 / 4;  // the object's rows move by dy / 4 of the focal length
+      set_thread_count(1);
+      PointImage ref;
+      project(c, cam, ref);
+      set_thread_count(threads);
+      project(c, cam, p, nullptr, &batches);
+      set_thread_count(0);
+      EXPECT_EQ(keys_of(p), keys_of(ref));
+      EXPECT_EQ(p.depth.data, ref.depth.data);  // 0 where no point, on the rows left out too
+      EXPECT_EQ(p.index.data, ref.index.data);
+      size_t unreached = 0, reached = 0;
+      for (int y = 0; y < cam.height; ++y) (p.row_units[size_t(y)] == 0 ? unreached : reached) += 1;
+      EXPECT_GT(unreached, 30u);
+      EXPECT_GT(reached, 20u);
+      EXPECT_TRUE(std::all_of(p.key.data.begin(), p.key.data.end(), [](uint64_t k) { return k == UINT64_MAX; }));
+    }
+  }
+}
+
 // The bands follow the time each took per point last frame (band_rate);
 // the keys do not.
 TEST(Project, MeasuredRatesMoveTheBandsNotTheResult) {

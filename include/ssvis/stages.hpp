@@ -109,6 +109,7 @@ struct PointImage {
   std::vector<std::array<int64_t, 5>> units, unit_slots;
   std::vector<std::array<int32_t, 3>> fine_rows;
   std::vector<double> row_points, row_cost;
+  std::vector<int> row_units;  // per row, the units that can reach it (the resolve skips the keys of rows with none)
   std::vector<int> band_rows;
   std::vector<double> band_rate;
 };

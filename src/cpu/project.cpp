@@ -480,11 +480,20 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   std::vector<double>& cost = out.row_cost;
   rows.assign(size_t(H) + 1, 0.0);  // first the change of points per row, at each unit's first row and after its last
   cost.resize(size_t(H) + 1);
+  // The units that reach each row, the same way (exact, in integers): no
+  // point lands on a row that none reaches (box_rows), so its keys stay
+  // clear and the resolve below writes its depth and index without reading
+  // them (around a scan, most rows).
+  std::vector<int>& reach = out.row_units;
+  reach.assign(size_t(H) + 1, 0);
   for (const auto& unit : units) {
     const double r = double(unit[1] - unit[0]) / double(unit[3] - unit[2] + 1);
     rows[size_t(unit[2])] += r;
     rows[size_t(unit[3]) + 1] -= r;
+    ++reach[size_t(unit[2])];
+    --reach[size_t(unit[3]) + 1];
   }
+  for (int y = 1; y <= H; ++y) reach[size_t(y)] += reach[size_t(y) - 1];
   {
     double per_row = 0, points = 0, weighed = 0;
     for (int y = 0, k = 0; y < H; ++y) {
@@ -667,13 +676,21 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     // next frame. The bands cover every row, so the whole image is clear
     // after the frame, whatever the next frame's bands.
     size_t found = 0;
-    for (size_t k = size_t(r0) * size_t(W); k < size_t(r1) * size_t(W); ++k) {
-      const uint64_t key = keys[k];
-      keys[k] = UINT64_MAX;
-      const bool has = key != UINT64_MAX;
-      out.depth.data[k] = has ? std::bit_cast<float>(uint32_t(key >> 32)) : 0.0f;
-      out.index.data[k] = has ? uint32_t(key) : kNoPoint;
-      found += has;
+    for (int y = r0; y < r1; ++y) {
+      const size_t k0 = size_t(y) * size_t(W), k1 = k0 + size_t(W);
+      if (reach[size_t(y)] == 0) {  // no unit reaches the row: its keys are clear
+        std::fill(out.depth.data.begin() + ptrdiff_t(k0), out.depth.data.begin() + ptrdiff_t(k1), 0.0f);
+        std::fill(out.index.data.begin() + ptrdiff_t(k0), out.index.data.begin() + ptrdiff_t(k1), kNoPoint);
+        continue;
+      }
+      for (size_t k = k0; k < k1; ++k) {
+        const uint64_t key = keys[k];
+        keys[k] = UINT64_MAX;
+        const bool has = key != UINT64_MAX;
+        out.depth.data[k] = has ? std::bit_cast<float>(uint32_t(key >> 32)) : 0.0f;
+        out.index.data[k] = has ? uint32_t(key) : kNoPoint;
+        found += has;
+      }
     }
     pixels += found;
     seconds[size_t(tid)] = omp_get_wtime() - start;
