@@ -409,9 +409,20 @@ int run_bench(const BenchArgs& a) {
   const BenchResult r = ssvis::run_bench(cloud, o);
   const BenchFloors& f = r.floors;
   std::printf("backend: %s\n", r.device.c_str());
-  std::printf("floors: stream the points %.2f ms (%.0f MB, %.1f GB/s); touch the frame buffers %.2f ms (%.0f MB)\n\n",
+  std::printf("floors: stream the points %.2f ms (%.0f MB, %.1f GB/s); touch the frame buffers %.2f ms (%.0f MB)\n",
               f.stream_ms, f.stream_bytes / 1e6, f.stream_bytes / 1e6 / f.stream_ms, f.framebuffer_ms,
               f.framebuffer_bytes / 1e6);
+  // The stream floor before and after the frames: one that moved says the
+  // machine's speed drifted during the run.
+  const double moved = f.stream_ms > 0 ? std::max(f.stream_ms_before, f.stream_ms_after) / f.stream_ms : 1.0;
+  const bool unsteady = moved > 1.10;
+  std::printf("        the stream's best before the frames %.2f ms, after them %.2f ms\n", f.stream_ms_before,
+              f.stream_ms_after);
+  if (unsteady)
+    std::printf("warning: the stream floor moved %.0f%% during the run (the machine's speed drifted): the\n"
+                "         ratios to it are uncertain; rerun to judge the floor targets\n",
+                (moved - 1) * 100);
+  std::printf("\n");
   if (f.thread_stream_ms.size() > 1) {
     const auto [lo, hi] = std::minmax_element(f.thread_stream_ms.begin(), f.thread_stream_ms.end());
     std::printf("threads: each one's share of the stream");
@@ -467,8 +478,9 @@ int run_bench(const BenchArgs& a) {
       std::printf("  density / depth <= 1.05:             %.3f  %s\n", ratio, verdict(ratio <= 1.05));
     }
     const double proj = m.project.median / f.stream_ms, frame = m.total.median / f.stream_ms;
-    std::printf("  projection <= 1.5 x stream floor:    %.2f  %s\n", proj, verdict(proj <= 1.5));
-    std::printf("  frame <= 3 x projection floor:       %.2f  %s\n", frame, verdict(frame <= 3));
+    const char* drift = unsteady ? " (floor unsteady: see above)" : "";
+    std::printf("  projection <= 1.5 x stream floor:    %.2f  %s%s\n", proj, verdict(proj <= 1.5), drift);
+    std::printf("  frame <= 3 x projection floor:       %.2f  %s%s\n", frame, verdict(frame <= 3), drift);
     if (r.buffers_mib > 0)
       std::printf("  frame state <= 64 MiB:               %.1f MiB  %s\n", r.buffers_mib,
                   verdict(r.buffers_mib <= 64));
@@ -486,7 +498,8 @@ int run_bench(const BenchArgs& a) {
     j["device"] = r.device;
     j["floors"] = {{"stream_ms", f.stream_ms}, {"stream_bytes", f.stream_bytes},
                    {"framebuffer_ms", f.framebuffer_ms}, {"framebuffer_bytes", f.framebuffer_bytes},
-                   {"thread_stream_ms", f.thread_stream_ms}};
+                   {"thread_stream_ms", f.thread_stream_ms}, {"stream_ms_before", f.stream_ms_before},
+                   {"stream_ms_after", f.stream_ms_after}};
     auto sp = [](const Spread& s) { return nlohmann::json{{"median", s.median}, {"p10", s.p10}, {"p90", s.p90}}; };
     j["methods"] = nlohmann::json::array();
     for (const BenchMethod& m : r.methods)

@@ -275,6 +275,16 @@ TEST(Cli, BenchRunsAndWritesJson) {
     EXPECT_LE(ms.get<double>(), j["floors"]["stream_ms"].get<double>());
   }
   EXPECT_EQ(r.out.find("threads: each one's share") != std::string::npos, shares.size() > 1) << r.out;
+  // The stream floor's best before and after the frames: the floor is the
+  // lower, and a warning comes with a move of more than 10%.
+  const double before = j["floors"]["stream_ms_before"].get<double>(), after = j["floors"]["stream_ms_after"].get<double>();
+  EXPECT_GT(before, 0.0);
+  EXPECT_GT(after, 0.0);
+  EXPECT_EQ(j["floors"]["stream_ms"].get<double>(), std::min(before, after));
+  EXPECT_NE(r.out.find("the stream's best before the frames"), std::string::npos) << r.out;
+  const bool moved = std::max(before, after) > 1.10 * std::min(before, after);
+  EXPECT_EQ(r.out.find("the stream floor moved") != std::string::npos, moved) << r.out;
+  EXPECT_EQ(r.out.find("(floor unsteady: see above)") != std::string::npos, moved) << r.out;
   r = run("bench --frames 2 --points 20000 --size 64x48 --methods none --threads 1 --json " + o);
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_EQ(nlohmann::json::parse(read_file(o))["floors"]["thread_stream_ms"].size(), 1u);

@@ -46,6 +46,10 @@ struct BenchFloors {
   // VM one vCPU was seen at 1.7x the other's time (another tenant on its
   // core): every evenly split stage then waits for the slower thread.
   std::vector<double> thread_stream_ms;
+  // run_bench: the stream floor's best before the frames and after them
+  // (stream_ms is the lower). The VM's memory slows more than its cores in
+  // its slow minutes, so the ratios to a floor that moved are uncertain.
+  double stream_ms_before = 0, stream_ms_after = 0;
 };
 
 struct BenchResult {

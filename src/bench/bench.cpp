@@ -210,6 +210,8 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   // The floors again, after the frames (and after the memory figures): the
   // VM's speed drifts, and the floor is the best the machine managed.
   const BenchFloors again = floors();
+  r.floors.stream_ms_before = r.floors.stream_ms;
+  r.floors.stream_ms_after = again.stream_ms;
   r.floors.stream_ms = std::min(r.floors.stream_ms, again.stream_ms);
   r.floors.framebuffer_ms = std::min(r.floors.framebuffer_ms, again.framebuffer_ms);
   if (again.thread_stream_ms.size() == r.floors.thread_stream_ms.size())
