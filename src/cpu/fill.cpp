@@ -133,6 +133,12 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   s.v.resize(size_t(levels));
   const uint8_t* code = mask.code.data.data();
   const float* depth = points.depth.data.data();
+  // Fewer than half the pixels with a point: the row kernels' tests for
+  // work that no pixel reads (the pull's groups with nothing to average,
+  // the near cells and what they spare) run; otherwise the kernels are
+  // those without the tests (template arguments: the tests' mere presence
+  // cost the room's fill 0.1 ms, see pull1_row).
+  [[maybe_unused]] const bool sparse = 2 * (mask.kept + mask.removed) < size_t(W) * size_t(H);
 
   // Pull: weighted mean of the 2x2 children, weight min(1, sum). Level 1
   // from the point image (children of weight 1 or 0: the same sums).
@@ -158,11 +164,17 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
         for (int y = int(r.begin); y < int(r.end); ++y) {
 #if SSVIS_WIDE
           if (lanes16) {
-            at16::pull1_row(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+            if (sparse)
+              at16::pull1_row<true>(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+            else
+              at16::pull1_row<false>(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
             continue;
           }
 #endif
-          at8::pull1_row(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+          if (sparse)
+            at8::pull1_row<true>(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+          else
+            at8::pull1_row<false>(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
         }
     }
   } else
@@ -191,13 +203,21 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
           for (int y = int(r.begin); y < int(r.end); ++y) {
 #if SSVIS_WIDE
             if (lanes16) {
-              at16::pull_row(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
-                               pv.data.data()->data());
+              if (sparse)
+                at16::pull_row<true>(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+                                     pv.data.data()->data());
+              else
+                at16::pull_row<false>(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+                                      pv.data.data()->data());
               continue;
             }
 #endif
-            at8::pull_row(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
-                            pv.data.data()->data());
+            if (sparse)
+              at8::pull_row<true>(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+                                  pv.data.data()->data());
+            else
+              at8::pull_row<false>(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+                                   pv.data.data()->data());
           }
       }
       continue;
@@ -347,8 +367,9 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   // in the cell's level-1 neighbours), which is background in every border
   // case that occurs (all but that of a top level of 1 x 1 cell): around a
   // scan, most of the image. Not without the background test, or with a
-  // top level of 0 (no nb1).
-  bool open_background = test_background && top >= 1 && levels > 1;
+  // top level of 0 (no nb1), nor for an image that is not sparse (the
+  // kernels' tests then compiled out: see pull1_row).
+  bool open_background = sparse && test_background && top >= 1 && levels > 1;
   for (int f = 0; f < 16 && open_background; ++f) {
     // Left and right at once only on a top level one cell wide, top and
     // bottom only on one a cell high.
@@ -470,15 +491,23 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
         for (int y = int(r.begin); y < int(r.end); ++y) {
 #if SSVIS_WIDE
           if (lanes16) {
-            at16::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
-                             cv.data.data()->data(), cw.width, y, read, texel);
+            if (read)
+              at16::push_row<true>(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+                                   cv.data.data()->data(), cw.width, y, read, texel);
+            else
+              at16::push_row<false>(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+                                    cv.data.data()->data(), cw.width, y, read, texel);
             continue;
           }
 #endif
 #if defined(__AVX2__)
           if (lanes) {
-            at8::push_row(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
-                            cv.data.data()->data(), cw.width, y, read, texel);
+            if (read)
+              at8::push_row<true>(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+                                  cv.data.data()->data(), cw.width, y, read, texel);
+            else
+              at8::push_row<false>(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+                                   cv.data.data()->data(), cw.width, y, read, texel);
             continue;
           }
 #endif
@@ -641,12 +670,16 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
             Rgb8* const srow = rows_only ? &shaded->at(0, y) : nullptr;
 #if SSVIS_WIDE
             if (lanes16) {
-              if (const unsigned rest = at16::fill_row(l0, y, fy, ow, &oc->x, rs, srow))
+              const bool open = l0.near1 && l0.open_rows[y >> 1];
+              if (const unsigned rest = open ? at16::fill_row<true>(l0, y, fy, ow, &oc->x, rs, srow)
+                                             : at16::fill_row<false>(l0, y, fy, ow, &oc->x, rs, srow))
                 at16::fill_row_rest(l0, y, rest, ow, &oc->x, rs, srow, one);
               continue;
             }
 #endif
-            if (const unsigned rest = at8::fill_row(l0, y, fy, ow, &oc->x, rs, srow))
+            const bool open = l0.near1 && l0.open_rows[y >> 1];
+            if (const unsigned rest = open ? at8::fill_row<true>(l0, y, fy, ow, &oc->x, rs, srow)
+                                           : at8::fill_row<false>(l0, y, fy, ow, &oc->x, rs, srow))
               at8::fill_row_rest(l0, y, rest, ow, &oc->x, rs, srow, one);
             continue;
           }

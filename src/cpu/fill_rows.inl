@@ -26,6 +26,8 @@ inline void decode_albedo(WideAlbedo::Kind kind, S::I word, S::F out[3]) {
 // the even and odd columns. The per-texel path's sums in its order (child
 // (0,0), (0,1), (1,0), (1,1); a child not kept adds nothing), so the same
 // bits; children past the image's right or bottom edge read as not kept.
+// `sparse`: test each group for children kept first (below).
+template <bool sparse>
 void pull1_row(const uint8_t* code, const float* depth, WideAlbedo albedo, int W, int H, int y, float* pw,
                float* pv) {
   using F = S::F;
@@ -34,33 +36,37 @@ void pull1_row(const uint8_t* code, const float* depth, WideAlbedo albedo, int W
   const int w = (W + 1) / 2;
   const F one = S::set1(1.0f), zero = S::set1(0.0f);
   const bool words = albedo.kind == WideAlbedo::Color || albedo.kind == WideAlbedo::Intensity;
-  const int rows = std::min(2, H - 2 * y);
   for (int x0 = 0; x0 < w; x0 += L) {
     const int n = std::min(L, w - x0), children = std::min(2 * L, W - 2 * x0);
-    const size_t j = size_t(y) * size_t(w) + size_t(x0);
-    // Byte pairs (even | odd << 8) of both rows; bytes past the edge load
-    // as 0 (empty).
-    I pairs[2] = {S::set1i(0), S::set1i(0)};
-    for (int dy = 0; dy < rows; ++dy)
-      pairs[dy] = S::load_u8_pairs(code + size_t(2 * y + dy) * size_t(W) + size_t(2 * x0), children);
-    // No child kept (most of the image around a scan): every sum is 0, and
-    // so is what is stored below. Of the codes only kept has bit 0 set.
-    // (With the same for the higher levels, pull_row: on the bench path of
-    // table_scene_lms400.pcd, where 85% of the pixels are background, the
-    // fill 2.72 -> 2.55 ms in a driver alternating the two frame by frame.)
-    static_assert((kMaskKept & 1) && !(kMaskRemoved & 1) && !(kMaskEmpty & 1));
-    const I low_bits = S::andi(S::ori(pairs[0], pairs[1]), S::set1i(0x0101));
-    if (S::bits(S::eq(S::first(L), low_bits, S::set1i(0))) == S::bits(S::first(L))) {
-      const F none[4] = {zero, zero, zero, zero};
-      S::store(pw + j, n, zero);
-      S::store4(pv + 4 * j, n, none);
-      continue;
+    if constexpr (sparse) {
+      // No child kept (most of the image around a scan): every sum is 0,
+      // and so is what is stored below. Of the codes only kept has bit 0
+      // set. (With the same for the higher levels, pull_row: on the bench
+      // path of table_scene_lms400.pcd, where 85% of the pixels are
+      // background, the fill 2.72 -> 2.55 ms in a driver alternating the
+      // two frame by frame.) Only for a sparse image (fill_impl): on the
+      // room's frames, which have few such groups, the test cost 0.1 ms of
+      // the fill, and so did its mere presence in the function, unrun (2.43
+      // -> 2.54 and 2.54 -> 2.66 ms, the old and the new library in one
+      // driver; as a template argument, the same as without).
+      static_assert((kMaskKept & 1) && !(kMaskRemoved & 1) && !(kMaskEmpty & 1));
+      const size_t i = size_t(2 * y) * size_t(W) + size_t(2 * x0);
+      I bits = S::load_u8_pairs(code + i, children);
+      if (2 * y + 1 < H) bits = S::ori(bits, S::load_u8_pairs(code + i + size_t(W), children));
+      if (S::bits(S::eq(S::first(L), S::andi(bits, S::set1i(0x0101)), S::set1i(0))) == S::bits(S::first(L))) {
+        const size_t j = size_t(y) * size_t(w) + size_t(x0);
+        const F none[4] = {zero, zero, zero, zero};
+        S::store(pw + j, n, zero);
+        S::store4(pv + 4 * j, n, none);
+        continue;
+      }
     }
     F sw = zero;
     F acc[4] = {zero, zero, zero, zero};
-    for (int dy = 0; dy < rows; ++dy) {
+    for (int dy = 0; dy < 2 && 2 * y + dy < H; ++dy) {
       const size_t i = size_t(2 * y + dy) * size_t(W) + size_t(2 * x0);
-      const I pair = pairs[dy];
+      // Byte pairs (even | odd << 8); bytes past the edge load as 0 (empty).
+      const I pair = S::load_u8_pairs(code + i, children);
       const F za = S::load(depth + i, children), zb = S::load(depth + i + L, children - L);
       I wa = S::set1i(0), wb = wa;
       if (words) {
@@ -81,6 +87,7 @@ void pull1_row(const uint8_t* code, const float* depth, WideAlbedo albedo, int W
     }
     const S::M some = S::gt(S::first(L), sw, zero);
     for (F& a : acc) a = S::div_where(some, a, sw);
+    const size_t j = size_t(y) * size_t(w) + size_t(x0);
     S::store(pw + j, n, S::min(sw, one));  // sw < 1 ? sw : 1
     S::store4(pv + 4 * j, n, acc);         // r, g, b, z per texel
   }
@@ -90,7 +97,9 @@ void pull1_row(const uint8_t* code, const float* depth, WideAlbedo albedo, int W
 // texel's r g b z in each group of 4 lanes, its weight broadcast there.
 
 // Pull: row y of the level above the cw x ch level (weights cwt, values
-// cvt); children past the right or bottom edge load as weight 0.
+// cvt); children past the right or bottom edge load as weight 0. `sparse`:
+// test each group for children with weight first.
+template <bool sparse>
 void pull_row(const float* cwt, const float* cvt, int cw, int ch, int y, float* pw, float* pv) {
   using F = S::F;
   using I = S::I;
@@ -103,23 +112,26 @@ void pull_row(const float* cwt, const float* cvt, int cw, int ch, int y, float* 
   const I vi[2] = {S::addi(S::slli(wi[0], 2), c), S::addi(S::slli(wi[1], 2), c)};
   const I lane0 = S::slli(lane, 2);  // lane j from lane 4 j: texel j's weight
   const F zero = S::set1(0.0f), one = S::set1(1.0f);
-  const int rows = std::min(2, ch - 2 * y);
   for (int x0 = 0; x0 < w; x0 += T) {
     const int n = std::min(T, w - x0), children = std::min(2 * T, cw - 2 * x0);
-    const size_t j = size_t(y) * size_t(w) + size_t(x0);
-    F wts[2] = {zero, zero};
-    for (int dy = 0; dy < rows; ++dy) wts[dy] = S::load(cwt + size_t(2 * y + dy) * size_t(cw) + size_t(2 * x0), children);
-    // No child with weight (around a scan, most of the image): the sums
-    // are 0, and so is what is stored below.
-    if (!S::bits(S::gt(S::max(wts[0], wts[1]), zero))) {
-      S::store(pv + 4 * j, 4 * n, zero);
-      S::store_quarter(pw + j, n, zero);
-      continue;
+    if constexpr (sparse) {
+      // No child with weight (around a scan, most of the image): the sums
+      // are 0, and so is what is stored below (the weights loaded again
+      // below; see pull1_row).
+      const size_t i = size_t(2 * y) * size_t(cw) + size_t(2 * x0);
+      F wt = S::load(cwt + i, children);
+      if (2 * y + 1 < ch) wt = S::max(wt, S::load(cwt + i + size_t(cw), children));
+      if (!S::bits(S::gt(wt, zero))) {
+        const size_t j = size_t(y) * size_t(w) + size_t(x0);
+        S::store(pv + 4 * j, 4 * n, zero);
+        S::store_quarter(pw + j, n, zero);
+        continue;
+      }
     }
     F acc = zero, sw = zero;
-    for (int dy = 0; dy < rows; ++dy) {
+    for (int dy = 0; dy < 2 && 2 * y + dy < ch; ++dy) {
       const size_t i = size_t(2 * y + dy) * size_t(cw) + size_t(2 * x0);
-      const F wt = wts[dy];
+      const F wt = S::load(cwt + i, children);
       const F a = S::load(cvt + 4 * i, 4 * children), b = S::load(cvt + 4 * i + S::n, 4 * children - S::n);
       for (int dx = 0; dx < 2; ++dx) {
         const F wc = S::permute(wt, wi[dx]);
@@ -129,6 +141,7 @@ void pull_row(const float* cwt, const float* cvt, int cw, int ch, int y, float* 
       }
     }
     acc = S::div_where(S::gt(sw, zero), acc, sw);
+    const size_t j = size_t(y) * size_t(w) + size_t(x0);
     S::store(pv + 4 * j, 4 * n, acc);
     // Plain stores where whole (a masked one does not forward to the loads
     // that read it back soon).
@@ -141,7 +154,9 @@ void pull_row(const float* cwt, const float* cvt, int cw, int ch, int y, float* 
 // parents all lie inside (sb = 1) go together, the others through
 // texel(x, y). `read` (level k's, or null: every texel): a texel where it
 // is 0 is left as it is, as texel() leaves it.
-template <class Texel>
+// (`pruned`: read is not null; a template argument, since the test's mere
+// presence slowed the kernels where it is not run, as in pull1_row.)
+template <bool pruned, class Texel>
 void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, float* cvt, int w, int y,
               const uint8_t* read, Texel& texel) {
   using F = S::F;
@@ -166,7 +181,7 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
     // The group's texels' `read` (0 past the last): none read, nothing to do.
     static_assert(T <= 4);
     uint8_t reads[4] = {0, 0, 0, 0};
-    if (read) {
+    if constexpr (pruned) {
       const uint8_t* r = read + size_t(y) * size_t(w) + size_t(x0);
       if (n == T)
         std::memcpy(reads, r, T);  // (a copy of a fixed size: no call)
@@ -207,7 +222,8 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
     const F w0 = S::permute(w0_raw, t);
     const F v = S::load(cvt + 4 * k, 4 * n);
     S::M update = S::gt(S::lt(S::first(S::n), w0, one), swb, zero);
-    if (read) update = S::both(update, S::ne(S::first(S::n), S::permute(S::load_u8(reads, 4), t), S::set1i(0)));
+    if constexpr (pruned)
+      update = S::both(update, S::ne(S::first(S::n), S::permute(S::load_u8(reads, 4), t), S::set1i(0)));
     // All four parents inside: sb = 1, and x / 1 is x exactly, so the
     // texel path's divisions by sb drop out.
     const F rest = S::sub(one, w0);
@@ -232,6 +248,9 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
 // pixel (fill_row_rest). With `shade`, the pixels are shaded from the
 // registers into `shaded` (row y's, from column 0), and the weight and color
 // are not stored.
+// `open`: the row's level-1 cells include some near no point (c.open_rows;
+// a template argument, as in push_row).
+template <bool open>
 [[gnu::always_inline]] inline void fill_group(const Level0& c, int x0, int y, int fy, float* weight, float* color,
                                               const Background* shade, Rgb8* shaded) {
   using F = S::F;
@@ -259,7 +278,7 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
       S::store3(color + 3 * size_t(x0), n, none);
     }
   };
-  if (c.near1 && c.open_rows[py]) {
+  if constexpr (open) {
     // Level-1 cells none of which is near: their pixels are all background
     // (around a scan, most of the image; on the bench path of
     // table_scene_lms400.pcd the fill 2.15 -> 1.91 ms in a driver
@@ -394,6 +413,7 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
 // called once per group from the AVX2 code, the 16-lane code ran slower
 // (see albedo_words).
 constexpr unsigned kLeftPixel = 1, kRightPixel = 2, kWholeRow = 4;
+template <bool open>
 unsigned fill_row(const Level0& c, int y, int fy, float* weight, float* color, const Background* shade,
                   Rgb8* shaded) {
   const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
@@ -403,7 +423,7 @@ unsigned fill_row(const Level0& c, int y, int fy, float* weight, float* color, c
     const int last = std::min(x0 + S::n, c.W) - 1;
     const unsigned edge = (x0 == 0 ? kLeftPixel : 0u) |
                           ((last & 1) && (last >> 1) + 1 >= c.pw_width ? kRightPixel : 0u);
-    fill_group(c, x0, y, fy, weight, color, edge ? nullptr : shade, shaded);
+    fill_group<open>(c, x0, y, fy, weight, color, edge ? nullptr : shade, shaded);
     rest |= edge;
   }
   return rest;
