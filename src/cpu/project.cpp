@@ -210,6 +210,21 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
 SSVIS_WIDE_END
 #endif  // SSVIS_WIDE
 
+// The keys [k0, k1) into depth and index (or color), every pixel written,
+// and cleared for the next frame; returns the pixels that hold a point.
+size_t resolve_keys(uint64_t* keys, float* depth, uint32_t* index, size_t k0, size_t k1) {
+  size_t found = 0;
+  for (size_t k = k0; k < k1; ++k) {
+    const uint64_t key = keys[k];
+    keys[k] = UINT64_MAX;
+    const bool has = key != UINT64_MAX;
+    depth[k] = has ? std::bit_cast<float>(uint32_t(key >> 32)) : 0.0f;
+    index[k] = has ? uint32_t(key) : kNoPoint;
+    found += has;
+  }
+  return found;
+}
+
 }  // namespace
 
 ViewTransform view_transform(const PointCloud& cloud, const Camera& camera) {
@@ -676,20 +691,22 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     // next frame. The bands cover every row, so the whole image is clear
     // after the frame, whatever the next frame's bands.
     size_t found = 0;
-    for (int y = r0; y < r1; ++y) {
-      const size_t k0 = size_t(y) * size_t(W), k1 = k0 + size_t(W);
-      if (reach[size_t(y)] == 0) {  // no unit reaches the row: its keys are clear
-        std::fill(out.depth.data.begin() + ptrdiff_t(k0), out.depth.data.begin() + ptrdiff_t(k1), 0.0f);
-        std::fill(out.index.data.begin() + ptrdiff_t(k0), out.index.data.begin() + ptrdiff_t(k1), kNoPoint);
-        continue;
-      }
-      for (size_t k = k0; k < k1; ++k) {
-        const uint64_t key = keys[k];
-        keys[k] = UINT64_MAX;
-        const bool has = key != UINT64_MAX;
-        out.depth.data[k] = has ? std::bit_cast<float>(uint32_t(key >> 32)) : 0.0f;
-        out.index.data[k] = has ? uint32_t(key) : kNoPoint;
-        found += has;
+    float* const depth = out.depth.data.data();
+    uint32_t* const index = out.index.data.data();
+    bool every_row = true;  // (a room's frames: the band in one pass)
+    for (int y = r0; y < r1; ++y) every_row &= reach[size_t(y)] != 0;
+    if (every_row) {
+      found = resolve_keys(keys, depth, index, size_t(r0) * size_t(W), size_t(r1) * size_t(W));
+    } else {
+      for (int y = r0; y < r1; ++y) {
+        const size_t k0 = size_t(y) * size_t(W), k1 = k0 + size_t(W);
+        if (reach[size_t(y)] != 0) {
+          found += resolve_keys(keys, depth, index, k0, k1);
+          continue;
+        }
+        // No unit reaches the row: its keys are clear.
+        std::fill(depth + k0, depth + k1, 0.0f);
+        std::fill(index + k0, index + k1, kNoPoint);
       }
     }
     pixels += found;
