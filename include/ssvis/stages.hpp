@@ -381,10 +381,11 @@ struct FillOptions {
   int levels = 8;              // pull-push levels above the image; larger fills larger holes
   int background_sectors = 7;  // 1..8 closed sectors make an empty pixel a hole; 0 fills all
   int background_levels = 4;   // levels the background test looks at (3 * 2^4 = 48 px)
-  // false: the push computes only the texels whose value a filled pixel
-  // may read (around a scan most of the image is background) and leaves
-  // the others in FillScratch as pulled; true: every texel. The outputs are
-  // the same (tested); true is for tests.
+  // false: in a sparse image (fewer than half the pixels with a point:
+  // around a scan most of the image is background) the push computes only
+  // the texels whose value a filled pixel may read, and leaves the others
+  // in FillScratch as pulled; true: every texel. The outputs are the same
+  // (tested); true is for tests.
   bool push_every_texel = false;
 };
 
@@ -401,9 +402,10 @@ struct FillScratch {
   std::vector<Image<uint8_t>> occupied;           // any projected point, per level from 1 (0: the mask)
   std::vector<Image<uint8_t>> neighbours;         // per level: bit d = neighbour d occupied
   Image<uint8_t> background;                      // 1 where an empty pixel is background
-  // Level 1: 1 where a cell holds a projected point or has one among its
-  // neighbours up to the background test's top level (else its pixels are
-  // all background); open_rows: 1 for a row with a cell that is not.
+  // Sparse images only (see push_every_texel). Level 1: 1 where a cell
+  // holds a projected point or has one among its neighbours up to the
+  // background test's top level (else its pixels are all background);
+  // open_rows: 1 for a row with a cell that is not.
   Image<uint8_t> near1;
   std::vector<uint8_t> open_rows;
   // Per level from 1: nonzero where the push's value may be read (a pixel
