@@ -164,17 +164,11 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
         for (int y = int(r.begin); y < int(r.end); ++y) {
 #if SSVIS_WIDE
           if (lanes16) {
-            if (sparse)
-              at16::pull1_row<true>(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
-            else
-              at16::pull1_row<false>(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+            at16::pull1_row_at(sparse, code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
             continue;
           }
 #endif
-          if (sparse)
-            at8::pull1_row<true>(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
-          else
-            at8::pull1_row<false>(code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+          at8::pull1_row_at(sparse, code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
         }
     }
   } else
@@ -203,21 +197,13 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
           for (int y = int(r.begin); y < int(r.end); ++y) {
 #if SSVIS_WIDE
             if (lanes16) {
-              if (sparse)
-                at16::pull_row<true>(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
-                                     pv.data.data()->data());
-              else
-                at16::pull_row<false>(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
-                                      pv.data.data()->data());
+              at16::pull_row_at(sparse, cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+                                pv.data.data()->data());
               continue;
             }
 #endif
-            if (sparse)
-              at8::pull_row<true>(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
-                                  pv.data.data()->data());
-            else
-              at8::pull_row<false>(cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
-                                   pv.data.data()->data());
+            at8::pull_row_at(sparse, cw.data.data(), cv.data.data()->data(), cw.width, cw.height, y, pw.data.data(),
+                             pv.data.data()->data());
           }
       }
       continue;
@@ -491,23 +477,15 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
         for (int y = int(r.begin); y < int(r.end); ++y) {
 #if SSVIS_WIDE
           if (lanes16) {
-            if (read)
-              at16::push_row<true>(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
-                                   cv.data.data()->data(), cw.width, y, read, texel);
-            else
-              at16::push_row<false>(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
-                                    cv.data.data()->data(), cw.width, y, read, texel);
+            at16::push_row_at(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+                              cv.data.data()->data(), cw.width, y, read, texel);
             continue;
           }
 #endif
 #if defined(__AVX2__)
           if (lanes) {
-            if (read)
-              at8::push_row<true>(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
-                                  cv.data.data()->data(), cw.width, y, read, texel);
-            else
-              at8::push_row<false>(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
-                                   cv.data.data()->data(), cw.width, y, read, texel);
+            at8::push_row_at(pw.data.data(), pv.data.data()->data(), pw.width, pw.height, cw.data.data(),
+                             cv.data.data()->data(), cw.width, y, read, texel);
             continue;
           }
 #endif

@@ -149,6 +149,21 @@ void pull_row(const float* cwt, const float* cvt, int cw, int ch, int y, float* 
   }
 }
 
+// pull1_row and pull_row with `sparse` chosen at run time.
+inline void pull1_row_at(bool sparse, const uint8_t* code, const float* depth, WideAlbedo albedo, int W, int H, int y,
+                         float* pw, float* pv) {
+  if (sparse)
+    pull1_row<true>(code, depth, albedo, W, H, y, pw, pv);
+  else
+    pull1_row<false>(code, depth, albedo, W, H, y, pw, pv);
+}
+inline void pull_row_at(bool sparse, const float* cwt, const float* cvt, int cw, int ch, int y, float* pw, float* pv) {
+  if (sparse)
+    pull_row<true>(cwt, cvt, cw, ch, y, pw, pv);
+  else
+    pull_row<false>(cwt, cvt, cw, ch, y, pw, pv);
+}
+
 // Push: row y of level k (weights cwt, values cvt, w texels wide) from its
 // parents on level k + 1 (pww x pwh). Groups of S::n / 4 texels whose four
 // parents all lie inside (sb = 1) go together, the others through
@@ -232,6 +247,16 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
     S::store(cvt + 4 * k, 4 * n, S::select(update, pushed, v));
     S::store_quarter(cwt + k, n, S::permute(S::select(update, total, w0), lane0));
   }
+}
+
+// push_row, pruned where `read` is given.
+template <class Texel>
+void push_row_at(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, float* cvt, int w, int y,
+                 const uint8_t* read, Texel& texel) {
+  if (read)
+    push_row<true>(pwt, pvt, pww, pwh, cwt, cvt, w, y, read, texel);
+  else
+    push_row<false>(pwt, pvt, pww, pwh, cwt, cvt, w, y, read, texel);
 }
 
 // The bits set in each lane's low byte.
