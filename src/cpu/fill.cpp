@@ -111,6 +111,17 @@ struct Level0 {
 #define SSVIS_KERNELS "fill_rows.inl"
 #include "at_each_width.inl"
 
+// A row of the 2 x 2 blocks' OR (1 or 0) of a level of bytes cw wide, from
+// its rows r0 and r1 (at the bottom edge the same row twice): whole blocks
+// without a clamp, so that the loop vectorizes, then the odd last column's
+// block, if any.
+inline void or_blocks_row(const uint8_t* r0, const uint8_t* r1, int cw, uint8_t* out) {
+  const int pairs = cw / 2;
+#pragma omp simd
+  for (int x = 0; x < pairs; ++x) out[x] = (r0[2 * x] | r0[2 * x + 1] | r1[2 * x] | r1[2 * x + 1]) != 0;
+  if (cw & 1) out[pairs] = (r0[2 * pairs] | r1[2 * pairs]) != 0;
+}
+
 // Level 0 of the pull-push is never stored: a kept pixel has weight 1 and
 // (albedo, depth), any other weight 0, so the first pull reads the point
 // image directly and the last push writes the output. `albedo(i)` gives
@@ -250,16 +261,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
           for (int y = int(r.begin); y < int(r.end); ++y) {
             // Row pointers: through the images, each byte store (which may
             // alias any memory) would reload their addresses.
-            const uint8_t* r0 = &c.at(0, 2 * y);
-            const uint8_t* r1 = &c.at(0, std::min(2 * y + 1, c.height - 1));
-            uint8_t* out_row = &p.at(0, y);
-            const int pw = p.width, pairs = c.width / 2;
-            // Whole 2x2 blocks without the clamp, so that the loop vectorizes;
-            // then the odd last column's block, if any.
-#pragma omp simd
-            for (int x = 0; x < pairs; ++x)
-              out_row[x] = (r0[2 * x] | r0[2 * x + 1] | r1[2 * x] | r1[2 * x + 1]) != 0;
-            for (int x = pairs; x < pw; ++x) out_row[x] = (r0[2 * x] | r1[2 * x]) != 0;
+            or_blocks_row(&c.at(0, 2 * y), &c.at(0, std::min(2 * y + 1, c.height - 1)), c.width, &p.at(0, y));
           }
       }
     }
@@ -407,19 +409,12 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     for (int k = 1; k <= levels - 2; ++k) {
       const int w = s.w[size_t(k)].width, h = s.w[size_t(k)].height;
       if (k > 1) {
-        // Row y's blocks: the 2 x 2 ORs of level k - 1's read (a row or
-        // column past the edge reads the last one again).
+        // The 2 x 2 blocks' OR of level k - 1's read.
         blocks.reshape(w, h);
         const Image<uint8_t>& below = s.read[size_t(k - 1)];
-        for (int y = 0; y < h; ++y) {
-          const uint8_t* r0 = &below.at(0, 2 * y);
-          const uint8_t* r1 = &below.at(0, std::min(2 * y + 1, below.height - 1));
-          uint8_t* o = &blocks.at(0, y);
-          const int pairs = below.width / 2;  // blocks with both columns inside
-#pragma omp simd
-          for (int x = 0; x < pairs; ++x) o[x] = r0[2 * x] | r0[2 * x + 1] | r1[2 * x] | r1[2 * x + 1];
-          if (w > pairs) o[pairs] = r0[2 * pairs] | r1[2 * pairs];
-        }
+        for (int y = 0; y < h; ++y)
+          or_blocks_row(&below.at(0, 2 * y), &below.at(0, std::min(2 * y + 1, below.height - 1)), below.width,
+                        &blocks.at(0, y));
       }
       // The blocks dilated by one (on this thread: a third of a byte a
       // pixel in all, less than a parallel region costs).
@@ -646,16 +641,15 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
             auto one = [&](int x, int yy) __attribute__((always_inline)) { pixel(x, yy, fy, n1, ow, oc); };
             const Background* const rs = rows_only ? &row_shade : nullptr;
             Rgb8* const srow = rows_only ? &shaded->at(0, y) : nullptr;
+            const bool open = l0.near1 && l0.open_rows[y >> 1];  // (fill_row<open>)
 #if SSVIS_WIDE
             if (lanes16) {
-              const bool open = l0.near1 && l0.open_rows[y >> 1];
               if (const unsigned rest = open ? at16::fill_row<true>(l0, y, fy, ow, &oc->x, rs, srow)
                                              : at16::fill_row<false>(l0, y, fy, ow, &oc->x, rs, srow))
                 at16::fill_row_rest(l0, y, rest, ow, &oc->x, rs, srow, one);
               continue;
             }
 #endif
-            const bool open = l0.near1 && l0.open_rows[y >> 1];
             if (const unsigned rest = open ? at8::fill_row<true>(l0, y, fy, ow, &oc->x, rs, srow)
                                            : at8::fill_row<false>(l0, y, fy, ow, &oc->x, rs, srow))
               at8::fill_row_rest(l0, y, rest, ow, &oc->x, rs, srow, one);

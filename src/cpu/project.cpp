@@ -693,21 +693,15 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     size_t found = 0;
     float* const depth = out.depth.data.data();
     uint32_t* const index = out.index.data.data();
-    bool every_row = true;  // (a room's frames: the band in one pass)
-    for (int y = r0; y < r1; ++y) every_row &= reach[size_t(y)] != 0;
-    if (every_row) {
-      found = resolve_keys(keys, depth, index, size_t(r0) * size_t(W), size_t(r1) * size_t(W));
-    } else {
-      for (int y = r0; y < r1; ++y) {
-        const size_t k0 = size_t(y) * size_t(W), k1 = k0 + size_t(W);
-        if (reach[size_t(y)] != 0) {
-          found += resolve_keys(keys, depth, index, k0, k1);
-          continue;
-        }
-        // No unit reaches the row: its keys are clear.
-        std::fill(depth + k0, depth + k1, 0.0f);
-        std::fill(index + k0, index + k1, kNoPoint);
+    for (int y = r0; y < r1; ++y) {
+      const size_t k0 = size_t(y) * size_t(W), k1 = k0 + size_t(W);
+      if (reach[size_t(y)] != 0) {
+        found += resolve_keys(keys, depth, index, k0, k1);
+        continue;
       }
+      // No unit reaches the row: its keys are clear.
+      std::fill(depth + k0, depth + k1, 0.0f);
+      std::fill(index + k0, index + k1, kNoPoint);
     }
     pixels += found;
     seconds[size_t(tid)] = omp_get_wtime() - start;
