@@ -34,6 +34,26 @@ double resident_mib() {
   return kib / 1024.0;
 }
 
+// The XOR of words [i0, i1) of w: what the stream floor reads. The words go
+// to 64 independent lanes (8 vectors of 8 with AVX2), so that the loop is
+// bound by memory alone. The floor was a float sum over the positions until
+// the fifteenth round: one vector of 8 partial sums, each add waiting on
+// the one before (3 cycles), which capped it near 35 GB/s a thread on the
+// dev VM, about the best the floor ever read (1.84 ms for 160 MB): in one
+// process, alternating, 2.14 -> 2.08, 2.31 -> 2.19, 2.46 -> 2.04 ms.
+uint32_t xor_words(const uint32_t* w, int64_t i0, int64_t i1) {
+  constexpr int kLanes = 64;
+  uint32_t acc[kLanes] = {};
+  int64_t i = i0;
+  for (; i + kLanes <= i1; i += kLanes)
+#pragma omp simd
+    for (int j = 0; j < kLanes; ++j) acc[j] ^= w[i + j];
+  uint32_t r = 0;
+  for (; i < i1; ++i) r ^= w[i];
+  for (uint32_t a : acc) r ^= a;
+  return r;
+}
+
 Spread spread(std::vector<double> v) {
   if (v.empty()) return {};
   std::sort(v.begin(), v.end());
@@ -80,7 +100,7 @@ BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
   // Stream: read every position once (what the projection must read), and
   // the colors or intensities that the keys carry at the default options,
   // which the bench renders with (frame_payload).
-  const float* p = reinterpret_cast<const float*>(cloud.positions.data());
+  const uint32_t* p = reinterpret_cast<const uint32_t*>(cloud.positions.data());  // the floats' bits
   const int64_t n = int64_t(cloud.size()) * 3;
   const Payload carried = frame_payload(RenderOptions{}, choose_shading(cloud, ShadeMode::Auto).source);
   const uint32_t* col = carried_words(cloud, carried);
@@ -89,32 +109,24 @@ BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
   // Each thread's time for its share too (the best of the runs for each):
   // unequal threads make every evenly split stage wait for the slowest.
   double best = 1e300;
-  volatile float sink = 0;
+  volatile uint32_t sink = 0;
   const int T = std::max(1, omp_get_max_threads());
   f.thread_stream_ms.assign(size_t(T), 1e300);
   std::vector<double> mine(size_t(T), 0.0);
   for (int rep = 0; rep < kFloorRuns; ++rep) {
     Timer t;
-    float sum = 0;
+    uint32_t all = 0;
     int ran = 0;
-#pragma omp parallel num_threads(T) reduction(+ : sum)
+#pragma omp parallel num_threads(T) reduction(^ : all)
     {
       const int k = omp_get_thread_num(), nt = omp_get_num_threads();
       if (k == 0) ran = nt;
       const double start = omp_get_wtime();
-      const int64_t i0 = n * k / nt, i1 = n * (k + 1) / nt;
-      float part = 0;
-#pragma omp simd reduction(+ : part)
-      for (int64_t i = i0; i < i1; ++i) part += p[i];
-      uint32_t bits = 0;
-      const int64_t c0 = nc * k / nt, c1 = nc * (k + 1) / nt;
-#pragma omp simd reduction(^ : bits)
-      for (int64_t i = c0; i < c1; ++i) bits ^= col[i];
-      sum += part + float(bits & 1u);
+      all ^= xor_words(p, n * k / nt, n * (k + 1) / nt) ^ xor_words(col, nc * k / nt, nc * (k + 1) / nt);
       mine[size_t(k)] = 1e3 * (omp_get_wtime() - start);
     }
     best = std::min(best, t.ms());
-    sink = sink + sum;
+    sink = sink ^ all;
     if (ran == T)
       for (int k = 0; k < T; ++k) f.thread_stream_ms[size_t(k)] = std::min(f.thread_stream_ms[size_t(k)], mine[size_t(k)]);
   }
@@ -136,7 +148,7 @@ BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
 #pragma omp parallel for schedule(static) reduction(^ : acc)
     for (int64_t i = 0; i < m; ++i) acc ^= buf[size_t(i)];
     best = std::min(best, t.ms());
-    sink = sink + float(acc & 1);
+    sink = sink ^ uint32_t(acc);
   }
   f.framebuffer_ms = best;
   return f;
