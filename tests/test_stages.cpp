@@ -1876,6 +1876,17 @@ TEST(Fill, AroundAScanSkipsOnlyWhatNoPixelReads) {
           fill_and_shade(in.img, in.mask, albedo, every, so, s1, l1, f1, shaded_every);
           fill_and_shade(in.img, in.mask, albedo, fo, so, s2, l2, f2, shaded);
           EXPECT_EQ(shaded_every.data, shaded.data);
+          {
+            // And they are shade()'s bytes of fill()'s output (the groups
+            // of open cells shaded as background in the one pass).
+            FillScratch s3;
+            FilledImage f3;
+            Image<float> l3;
+            Image<Rgb8> want;
+            fill(in.img, in.mask, albedo, fo, s3, f3);
+            shade(f3, so, l3, want);
+            EXPECT_EQ(want.data, shaded.data);
+          }
           if (w != 203 || sectors != 7 || levels != FillOptions{}.levels || background_levels != 4) continue;
           // The case the shortcuts are for: most pixels background, most
           // level-1 cells near no point, most texels of level 1 not read,
