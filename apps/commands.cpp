@@ -128,6 +128,21 @@ void ensure_parent(const std::string& path) {
   if (ec) fail_output(path + ": cannot create directory " + parent.string() + ": " + ec.message());
 }
 
+// Error(Output) now, before the (possibly long) load and frames, where
+// `path` cannot be written: its folder made (as the write would make it),
+// the file opened for appending (an existing file's contents untouched) and,
+// if it was not there before, removed again.
+void check_output(const std::string& path) {
+  ensure_parent(path);
+  std::error_code ec;
+  const bool existed = std::filesystem::exists(path, ec);
+  {
+    std::ofstream f(path, std::ios::app);
+    if (!f) fail_output(path + ": cannot create file");
+  }
+  if (!existed) std::filesystem::remove(path, ec);
+}
+
 RenderStats median_stats(std::vector<RenderStats> runs) {
   RenderStats m = runs.back();
   double RenderStats::*fields[] = {&RenderStats::ms_project, &RenderStats::ms_pyramid,
@@ -188,6 +203,12 @@ int run_render(const RenderArgs& a) {
   }
   if (!any_output && !a.quiet)
     std::cerr << "note: no output requested (--color, --depth, --point-depth, --mask, --stats); rendering only\n";
+  // The first frame's outputs (where their names do not wait on the
+  // default parameter's value), and the camera file, before the load.
+  for (const Out& o : outs)
+    if (!o.path->empty() && !(std::isnan(params[0]) && o.path->find("{param}") != std::string::npos))
+      check_output(expand_path(*o.path, 0, params[0]));
+  if (!a.save_camera.empty()) check_output(a.save_camera);
 
   check_backend(a.backend);  // before the load, too
   Timer load_timer;
@@ -276,6 +297,7 @@ int run_convert(const std::vector<std::string>& in, const std::string& out) {
   std::string ext = std::filesystem::path(out).extension().string();
   for (char& ch : ext) ch = char(std::tolower(static_cast<unsigned char>(ch)));
   if (ext != ".ply") fail_usage("convert writes PLY only: '" + out + "' does not end in .ply");
+  check_output(out);  // before the read
   PointCloud c = read_clouds(in);
   ensure_parent(out);
   write_ply(out, c);
@@ -287,6 +309,7 @@ int run_demo(const DemoArgs& a) {
   std::error_code ec;
   std::filesystem::create_directories(a.out, ec);
   if (ec) fail_output(a.out + ": cannot create directory: " + ec.message());
+  if (!a.save_cloud.empty()) check_output(a.save_cloud);  // before the scan
   Timer t;
   const Scene scene = make_indoor_scene();
   ScanOptions so;
@@ -389,6 +412,7 @@ int run_bench(const BenchArgs& a) {
   for (std::string m; std::getline(ms, m, ',');) o.methods.push_back(parse_method(m));
   if (o.methods.empty()) fail_usage("--methods is empty");
   check_backend(a.backend);
+  if (!a.json.empty()) check_output(a.json);  // before the scene and the frames
   PointCloud cloud;
   std::string source;
   Timer t;

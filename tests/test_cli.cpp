@@ -210,6 +210,33 @@ TEST(Cli, ExitCodesAndErrors) {
   EXPECT_EQ(run("frobnicate").code, 2);
   EXPECT_EQ(run("render " + f.cloud + " --size 8x8 --color " + f.cloud + "/x.png -q").code, 4)
       << "the parent of the output is a file";
+  // Outputs that cannot be written fail before the load and the frames (a
+  // missing input then goes unread), and a check that passes leaves no file.
+  r = run("render " + f.dir + "/missing.ply --color " + f.cloud + "/x.png");
+  EXPECT_EQ(r.code, 4) << r.out;
+  EXPECT_NE(r.out.find(f.cloud + "/x.png"), std::string::npos) << r.out;
+  r = run("render " + f.dir + "/missing.ply --size 8x8 --stats " + f.cloud + "/s.json --method depth --param 7");
+  EXPECT_EQ(r.code, 4) << r.out;
+  r = run("render " + f.dir + "/missing.ply --eye 0,0,1 --target 1,1,1 --save-camera " + f.cloud + "/c.json");
+  EXPECT_EQ(r.code, 4) << r.out;
+  r = run("convert " + f.dir + "/missing.ply " + f.cloud + "/x.ply");
+  EXPECT_EQ(r.code, 4) << r.out;
+  r = run("demo --points 1000 --out " + f.dir + "/demo_out --save-cloud " + f.cloud + "/room.ply");
+  EXPECT_EQ(r.code, 4) << r.out;
+  EXPECT_EQ(r.out.find("scanned"), std::string::npos) << "no scan before the error: " << r.out;
+  r = run("bench --points 1000 --frames 1 --json " + f.cloud + "/b.json");
+  EXPECT_EQ(r.code, 4) << r.out;
+  EXPECT_EQ(r.out.find("frames per method"), std::string::npos) << "no frames before the error: " << r.out;
+  const std::string fresh = f.dir + "/fresh/out.png";
+  r = run("render " + f.dir + "/missing.ply --color " + fresh);
+  EXPECT_EQ(r.code, 3) << r.out;
+  EXPECT_FALSE(std::filesystem::exists(fresh));
+  write_file(f.dir + "/kept.json", "{\"earlier\": 1}\n");
+  r = run("bench --points 1000 --frames 1 --methods bogus --json " + f.dir + "/kept.json");
+  EXPECT_EQ(r.code, 2) << r.out;
+  r = run("render " + f.dir + "/missing.ply --stats " + f.dir + "/kept.json");
+  EXPECT_EQ(r.code, 3) << r.out;
+  EXPECT_EQ(read_file(f.dir + "/kept.json"), "{\"earlier\": 1}\n") << "an existing file is left as it was";
   r = run("render --help");
   EXPECT_EQ(r.code, 0);
   EXPECT_NE(r.out.find("density"), std::string::npos);
