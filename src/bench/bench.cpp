@@ -35,12 +35,10 @@ double resident_mib() {
 }
 
 // The XOR of words [i0, i1) of w: what the stream floor reads. The words go
-// to 64 independent lanes (8 vectors of 8 with AVX2), so that the loop is
-// bound by memory alone. The floor was a float sum over the positions until
-// the fifteenth round: one vector of 8 partial sums, each add waiting on
-// the one before (3 cycles), which capped it near 35 GB/s a thread on the
-// dev VM, about the best the floor ever read (1.84 ms for 160 MB): in one
-// process, alternating, 2.14 -> 2.08, 2.31 -> 2.19, 2.46 -> 2.04 ms.
+// to 64 independent lanes (8 vectors of 8 with AVX2). Until the fifteenth
+// round the floor summed the positions as floats (one vector of 8 partial
+// sums), 5-10% slower for the same bytes: in one process, alternating,
+// 2.58 -> 2.34, 2.60 -> 2.40, 2.36 -> 2.04 ms (docs/performance.md).
 uint32_t xor_words(const uint32_t* w, int64_t i0, int64_t i1) {
   constexpr int kLanes = 64;
   uint32_t acc[kLanes] = {};
