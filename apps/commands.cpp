@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <ctime>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -402,6 +404,92 @@ int run_eval(const EvalArgs& a) {
   return 0;
 }
 
+std::string BenchArgs::default_floor_record() {
+  const char* xdg = std::getenv("XDG_CACHE_HOME");
+  const char* home = std::getenv("HOME");
+  if (xdg && *xdg) return std::string(xdg) + "/ssvis/bench_floors.json";
+  if (home && *home) return std::string(home) + "/.cache/ssvis/bench_floors.json";
+  return "";
+}
+
+namespace {
+
+// The CPU's model name (/proc/cpuinfo), "unknown CPU" where it cannot be read.
+std::string cpu_model() {
+  std::ifstream f("/proc/cpuinfo");
+  for (std::string line; std::getline(f, line);)
+    if (line.rfind("model name", 0) == 0) {
+      const size_t colon = line.find(':');
+      if (colon != std::string::npos) return line.substr(line.find_first_not_of(" \t", colon + 1));
+    }
+  return "unknown CPU";
+}
+
+// The best stream floor read on this machine for one stream (the record's
+// key: the backend's device, the CPU, the bytes streamed), kept between
+// runs. The VM's memory runs at half speed for minutes at a time, steadily,
+// so a run's own floor can make the floor targets look met (0.89 x and 2.1
+// x, printed "met", against 1.62 x and 4.0 x at the best floor).
+struct FloorRecord {
+  std::string path, key;
+  double best_ms = 0;    // the record's, 0 when it has none for the key
+  std::string best_date;
+  bool readable = true;  // false: a file that is not a record, left alone
+  nlohmann::json all = nlohmann::json::object();
+};
+
+FloorRecord read_floor_record(const std::string& path, const std::string& key) {
+  FloorRecord r;
+  r.path = path, r.key = key;
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) return r;
+  try {
+    std::ifstream f(path);
+    std::stringstream text;
+    text << f.rdbuf();
+    r.all = nlohmann::json::parse(text.str());
+    if (!r.all.is_object()) throw std::runtime_error("not a JSON object");
+    if (r.all.contains("floors") && r.all["floors"].contains(key)) {
+      const auto& e = r.all["floors"][key];
+      r.best_ms = e.at("stream_ms").get<double>();
+      r.best_date = e.value("date", "");
+      if (!(r.best_ms > 0)) throw std::runtime_error("stream_ms is not a positive number");
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "warning: %s is not a floor record (%s): not used, left as it is\n", path.c_str(), e.what());
+    r = FloorRecord{};
+    r.path = path, r.key = key, r.readable = false;
+  }
+  return r;
+}
+
+// This run's floor into the record where it is the better (written to a
+// file beside it, then renamed over it). A failure is a warning: the run's
+// results are printed already.
+void update_floor_record(FloorRecord& r, double ms) {
+  if (!r.readable || (r.best_ms > 0 && r.best_ms <= ms)) return;
+  const std::time_t now = std::time(nullptr);
+  char date[16];
+  std::strftime(date, sizeof date, "%Y-%m-%d", std::gmtime(&now));
+  r.all["floors"][r.key] = {{"stream_ms", ms}, {"date", date}};
+  const std::string tmp = r.path + ".tmp";
+  std::error_code ec;
+  const auto parent = std::filesystem::path(r.path).parent_path();
+  if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+  {
+    std::ofstream f(tmp);
+    f << r.all.dump(2) << "\n";
+    if (!f) ec = std::make_error_code(std::errc::io_error);
+  }
+  if (!ec) std::filesystem::rename(tmp, r.path, ec);
+  if (ec) {
+    std::filesystem::remove(tmp, ec);
+    std::fprintf(stderr, "warning: %s: cannot write the floor record\n", r.path.c_str());
+  }
+}
+
+}  // namespace
+
 int run_bench(const BenchArgs& a) {
   BenchOptions o;
   parse_size(a.size, o.width, o.height);
@@ -446,6 +534,22 @@ int run_bench(const BenchArgs& a) {
     std::printf("warning: the stream floor moved %.0f%% during the run (the machine's speed drifted): the\n"
                 "         ratios to it are uncertain; rerun to judge the floor targets\n",
                 (moved - 1) * 100);
+  // The best floor this machine has read for this stream: the targets' floor.
+  FloorRecord record;
+  double best = f.stream_ms;
+  if (!a.floor_record.empty()) {
+    record = read_floor_record(a.floor_record,
+                               r.device + " | " + cpu_model() + " | " + std::to_string(int64_t(f.stream_bytes)) + " bytes");
+    if (record.best_ms > 0 && record.best_ms < f.stream_ms) {
+      best = record.best_ms;
+      std::printf("        the best this machine has read: %.2f ms (%s, in %s); the floor targets are judged\n"
+                  "        against it (this run's is %.0f%% slower)\n",
+                  best, record.best_date.c_str(), a.floor_record.c_str(), (f.stream_ms / best - 1) * 100);
+    } else if (record.readable) {
+      std::printf("        this run's is the best this machine has read (kept in %s)\n", a.floor_record.c_str());
+    }
+    update_floor_record(record, f.stream_ms);
+  }
   std::printf("\n");
   if (f.thread_stream_ms.size() > 1) {
     const auto [lo, hi] = std::minmax_element(f.thread_stream_ms.begin(), f.thread_stream_ms.end());
@@ -501,8 +605,11 @@ int run_bench(const BenchArgs& a) {
       const double ratio = dn->total.median / dp->total.median;
       std::printf("  density / depth <= 1.05:             %.3f  %s\n", ratio, verdict(ratio <= 1.05));
     }
-    const double proj = m.project.median / f.stream_ms, frame = m.total.median / f.stream_ms;
+    const double proj = m.project.median / best, frame = m.total.median / best;
     const char* drift = unsteady ? " (floor unsteady: see above)" : "";
+    if (best < f.stream_ms)
+      std::printf("  (against the best stream floor, %.2f ms; against this run's: projection %.2f x, frame %.2f x)\n",
+                  best, m.project.median / f.stream_ms, m.total.median / f.stream_ms);
     std::printf("  projection <= 1.5 x stream floor:    %.2f  %s%s\n", proj, verdict(proj <= 1.5), drift);
     std::printf("  frame <= 3 x projection floor:       %.2f  %s%s\n", frame, verdict(frame <= 3), drift);
     if (r.buffers_mib > 0)
@@ -523,7 +630,8 @@ int run_bench(const BenchArgs& a) {
     j["floors"] = {{"stream_ms", f.stream_ms}, {"stream_bytes", f.stream_bytes},
                    {"framebuffer_ms", f.framebuffer_ms}, {"framebuffer_bytes", f.framebuffer_bytes},
                    {"thread_stream_ms", f.thread_stream_ms}, {"stream_ms_before", f.stream_ms_before},
-                   {"stream_ms_after", f.stream_ms_after}};
+                   {"stream_ms_after", f.stream_ms_after}, {"best_stream_ms", best},
+                   {"best_stream_recorded", best < f.stream_ms}};
     auto sp = [](const Spread& s) { return nlohmann::json{{"median", s.median}, {"p10", s.p10}, {"p90", s.p90}}; };
     j["methods"] = nlohmann::json::array();
     for (const BenchMethod& m : r.methods)
@@ -536,7 +644,9 @@ int run_bench(const BenchArgs& a) {
                                 {"shade", sp(m.shade)}}},
                               {"shaded_in_fill", m.shaded_in_fill},
                               {"project_over_floor", m.project.median / f.stream_ms},
-                              {"frame_over_projection_floor", m.total.median / f.stream_ms}});
+                              {"frame_over_projection_floor", m.total.median / f.stream_ms},
+                              {"project_over_best_floor", m.project.median / best},
+                              {"frame_over_best_floor", m.total.median / best}});
     ensure_parent(a.json);
     write_json(a.json, j);
   }

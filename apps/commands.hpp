@@ -65,6 +65,10 @@ struct BenchArgs {
   std::string methods = "none,fixed,depth,density";
   std::string json;
   Backend backend = Backend::Cpu;
+  // The best stream floor read on this machine, kept between runs (JSON):
+  // the floor targets are judged against it. Empty: not read or written.
+  std::string floor_record = default_floor_record();
+  static std::string default_floor_record();  // $XDG_CACHE_HOME or ~/.cache: ssvis/bench_floors.json
 };
 int run_bench(const BenchArgs& a);
 

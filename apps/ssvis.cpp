@@ -177,6 +177,12 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::Range(1, 100000));
   bench->add_option("--methods", bn.methods, "comma list of methods")->capture_default_str();
   bench->add_option("--json", bn.json, "also write the results as JSON");
+  bench->add_option("--floor-record", bn.floor_record,
+                    "file that keeps the best stream floor this machine has read; the floor targets are judged "
+                    "against the better of it and this run's floor")
+      ->capture_default_str();
+  bool no_floor_record = false;
+  bench->add_flag("--no-floor-record", no_floor_record, "judge against this run's floor alone; read and write no record");
   bench->add_option("--backend", bench_backend, kBackendHelp)->capture_default_str();
   bench->add_option("--threads", bench_threads, "worker threads of the cpu backend, 0 = all cores")
       ->capture_default_str();
@@ -226,6 +232,7 @@ int main(int argc, char** argv) {
     if (*eval) return cli::run_eval(ev);
     if (*bench) {
       set_thread_count(bench_threads);
+      if (no_floor_record) bn.floor_record.clear();
       bn.backend = parse_backend(bench_backend);
       return cli::run_bench(bn);
     }

@@ -28,7 +28,11 @@ struct CliRun {
 CliRun run(const std::string& args, const std::string& env = "") {
   static int n = 0;
   const std::string log = std::filesystem::temp_directory_path() / ("ssvis_cli_" + std::to_string(::getpid()) + "_" + std::to_string(n++) + ".log");
-  const int s = std::system((env + std::string(SSVIS_CLI) + " " + args + " > " + log + " 2>&1").c_str());
+  // The bench's floor record goes to a folder of the tests' own, not the
+  // user's ~/.cache.
+  static const std::string cache = std::filesystem::temp_directory_path() / ("ssvis_cli_cache_" + std::to_string(::getpid()));
+  const int s = std::system(("XDG_CACHE_HOME=" + cache + " " + env + std::string(SSVIS_CLI) + " " + args + " > " + log +
+                             " 2>&1").c_str());
   CliRun r;
   r.code = WIFEXITED(s) ? WEXITSTATUS(s) : -1;
   r.out = read_file(log);
@@ -322,6 +326,70 @@ TEST(Cli, BenchRunsAndWritesJson) {
 }
 
 #ifdef SSVIS_HAVE_GL
+// The floor targets are judged against the best stream floor the machine
+// has read, kept between runs: a run in a slow minute cannot pass them on
+// its own slow floor, and a better floor replaces the record's.
+TEST(Cli, BenchJudgesAgainstTheBestFloorRecorded) {
+  const Fixture& f = fx();
+  const std::string rec = f.dir + "/floors/record.json", o = f.dir + "/bench_rec.json";
+  const std::string args = "bench --frames 2 --points 20000 --size 64x48 --methods density --floor-record " + rec +
+                           " --json " + o;
+  std::filesystem::remove(rec);
+  CliRun r = run(args);
+  ASSERT_EQ(r.code, 0) << r.out;
+  auto j = nlohmann::json::parse(read_file(o));
+  // A first run records its floor, and is judged against it.
+  auto record = nlohmann::json::parse(read_file(rec));
+  ASSERT_EQ(record["floors"].size(), 1u);
+  const std::string key = record["floors"].begin().key();
+  EXPECT_NE(key.find(j["device"].get<std::string>()), std::string::npos) << key;
+  EXPECT_EQ(record["floors"][key]["stream_ms"].get<double>(), j["floors"]["stream_ms"].get<double>());
+  EXPECT_EQ(j["floors"]["best_stream_ms"].get<double>(), j["floors"]["stream_ms"].get<double>());
+  EXPECT_FALSE(j["floors"]["best_stream_recorded"].get<bool>());
+  EXPECT_NE(r.out.find("this run's is the best this machine has read"), std::string::npos) << r.out;
+  // A better recorded floor is the targets' floor, and stays.
+  record["floors"][key]["stream_ms"] = 1e-6;
+  write_file(rec, record.dump());
+  r = run(args);
+  ASSERT_EQ(r.code, 0) << r.out;
+  j = nlohmann::json::parse(read_file(o));
+  EXPECT_EQ(j["floors"]["best_stream_ms"].get<double>(), 1e-6);
+  EXPECT_TRUE(j["floors"]["best_stream_recorded"].get<bool>());
+  const auto& m = j["methods"][0];
+  EXPECT_DOUBLE_EQ(m["project_over_best_floor"].get<double>(), m["ms"]["project"]["median"].get<double>() / 1e-6);
+  EXPECT_NE(r.out.find("the floor targets are judged"), std::string::npos) << r.out;
+  {
+    const std::string label = "projection <= 1.5 x stream floor:";
+    const size_t at = r.out.find(label);
+    ASSERT_NE(at, std::string::npos) << r.out;
+    const double printed = std::stod(r.out.substr(at + label.size()));
+    EXPECT_NEAR(printed, m["project_over_best_floor"].get<double>(), 0.01 * printed) << r.out;
+  }
+  EXPECT_EQ(nlohmann::json::parse(read_file(rec))["floors"][key]["stream_ms"].get<double>(), 1e-6);
+  // A worse one is replaced by this run's; other machines' entries are kept.
+  record["floors"][key]["stream_ms"] = 1e6;
+  record["floors"]["another machine"] = {{"stream_ms", 2.5}, {"date", "2026-01-01"}};
+  write_file(rec, record.dump());
+  r = run(args);
+  ASSERT_EQ(r.code, 0) << r.out;
+  j = nlohmann::json::parse(read_file(o));
+  record = nlohmann::json::parse(read_file(rec));
+  EXPECT_EQ(record["floors"][key]["stream_ms"].get<double>(), j["floors"]["stream_ms"].get<double>());
+  EXPECT_EQ(record["floors"]["another machine"]["stream_ms"].get<double>(), 2.5);
+  // A file that is not a record is warned of and left as it is.
+  write_file(rec, "not json");
+  r = run(args);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("is not a floor record"), std::string::npos) << r.out;
+  EXPECT_EQ(read_file(rec), "not json");
+  // Without a record: this run's floor alone, no file.
+  std::filesystem::remove(rec);
+  r = run(args + " --no-floor-record");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_FALSE(std::filesystem::exists(rec));
+  EXPECT_EQ(r.out.find("this machine has read"), std::string::npos) << r.out;
+}
+
 TEST(Cli, GlBackendWritesTheSameFilesAsTheCpu) {
   const Fixture& f = fx();
   for (const char* b : {"cpu", "gl"}) {
