@@ -449,6 +449,7 @@ FloorRecord read_floor_record(const std::string& path, const std::string& key) {
     text << f.rdbuf();
     r.all = nlohmann::json::parse(text.str());
     if (!r.all.is_object()) throw std::runtime_error("not a JSON object");
+    if (r.all.contains("floors") && !r.all["floors"].is_object()) throw std::runtime_error("its floors are not an object");
     if (r.all.contains("floors") && r.all["floors"].contains(key)) {
       const auto& e = r.all["floors"][key];
       r.best_ms = e.at("stream_ms").get<double>();

@@ -382,6 +382,11 @@ TEST(Cli, BenchJudgesAgainstTheBestFloorRecorded) {
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("is not a floor record"), std::string::npos) << r.out;
   EXPECT_EQ(read_file(rec), "not json");
+  write_file(rec, "{\"floors\": [1, 2]}");
+  r = run(args);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("is not a floor record"), std::string::npos) << r.out;
+  EXPECT_EQ(read_file(rec), "{\"floors\": [1, 2]}");
   // Without a record: this run's floor alone, no file.
   std::filesystem::remove(rec);
   r = run(args + " --no-floor-record");
