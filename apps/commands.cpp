@@ -543,9 +543,9 @@ int run_bench(const BenchArgs& a) {
                                r.device + " | " + cpu_model() + " | " + std::to_string(int64_t(f.stream_bytes)) + " bytes");
     if (record.best_ms > 0 && record.best_ms < f.stream_ms) {
       best = record.best_ms;
-      std::printf("        the best this machine has read: %.2f ms (%s, in %s); the floor targets are judged\n"
-                  "        against it (this run's is %.0f%% slower)\n",
-                  best, record.best_date.c_str(), a.floor_record.c_str(), (f.stream_ms / best - 1) * 100);
+      std::printf("        the best this machine has read: %.2f ms (%s; this run's is %.0f%% slower);\n"
+                  "        the floor targets are judged against it (record: %s)\n",
+                  best, record.best_date.c_str(), (f.stream_ms / best - 1) * 100, a.floor_record.c_str());
     } else if (record.readable) {
       std::printf("        this run's is the best this machine has read (kept in %s)\n", a.floor_record.c_str());
     }
