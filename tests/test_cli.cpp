@@ -198,7 +198,7 @@ TEST(Cli, FillBackgroundAndRepeat) {
 
 TEST(Cli, ExitCodesAndErrors) {
   const Fixture& f = fx();
-  CliRun r = run("render " + f.dir + "/missing.ply --color x.png");
+  CliRun r = run("render " + f.dir + "/missing.ply --color " + f.dir + "/x.png");
   EXPECT_EQ(r.code, 3);
   EXPECT_NE(r.out.find("Error: "), std::string::npos);
   EXPECT_NE(r.out.find("missing.ply"), std::string::npos);
