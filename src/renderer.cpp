@@ -188,8 +188,9 @@ size_t Renderer::memory_bytes() const {
          bytes(batches_.fine_finite) + bytes(batches_.group_bounds) + bytes(batches_.group_finite) + bytes(points_.key) + bytes(points_.depth) + bytes(points_.index) +
          bytes(points_.units) + bytes(points_.unit_slots) + bytes(points_.fine_rows) +
          bytes(points_.row_points) + bytes(points_.row_cost) + bytes(points_.band_rows) +
-         bytes(points_.band_rate) +
+         bytes(points_.band_rate) + bytes(points_.row_units) +
          bytes(pyramid_.z) + bytes(pyramid_.src) + bytes(pyramid_.point_x) + bytes(pyramid_.point_y) +
+         bytes(pyramid_.reached_before) +
          bytes(levels_.level) + bytes(levels_.cells) + bytes(mask_.row_levels) + bytes(grid_.zmin) + bytes(grid_.front_count) + bytes(grid_.sigma) +
          bytes(grid_.raw_level) + bytes(grid_.cell_level) + bytes(mask_.code) + bytes(albedo_.word) + bytes(f.w) +
          bytes(f.v) + bytes(f.occupied) + bytes(f.neighbours) + bytes(f.background) + bytes(f.near1) +

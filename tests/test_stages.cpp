@@ -734,6 +734,42 @@ TEST(Pyramid, OddSizesAndEmptyBlocks) {
   EXPECT_TRUE(std::isinf(pyr.z[1].at(0, 0)));
 }
 
+// Rows that no unit of the projection reaches (row_units 0) hold no point:
+// the texels over them only are written without reading the rows below,
+// and every level's depths, sources and positions are those of the full
+// loops (the image's row_units cleared), bit for bit: an object moving over
+// the rows of images of odd and even sizes, with 1 and 6 levels.
+TEST(Pyramid, RowsNoUnitReachesGiveTheSameTexels) {
+  PointCloud c = random_cube(20000, -0.3f, 0.3f, 4, false);
+  for (Vec3f& p : c.positions) p.z += 4;
+  const PointBatches batches = make_batches(c, 256);
+  for (const auto& [w, h] : std::vector<std::pair<int, int>>{{150, 120}, {141, 77}})
+    for (double dy : {-1.2, 0.0, 1.1}) {
+      SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h) + ", object at " + std::to_string(dy));
+      Camera cam = axis_camera(w, h, h);
+      cam.cy += dy * h / 4;
+      PointImage img;
+      project(c, cam, img, nullptr, &batches);
+      size_t unreached = 0;
+      for (int y = 0; y < h; ++y) unreached += img.row_units[size_t(y)] == 0;
+      EXPECT_GT(unreached, size_t(h / 4));
+      PointImage full = img;
+      full.row_units.clear();
+      for (int levels : {6, 1}) {
+        DepthPyramid a, b;
+        build_depth_pyramid(img, cam, levels, a);
+        build_depth_pyramid(full, cam, levels, b);
+        ASSERT_EQ(a.levels(), levels);
+        for (int k = 0; k < levels; ++k) {
+          EXPECT_TRUE(same_bits(a.z[size_t(k)].data, b.z[size_t(k)].data)) << "level " << k;
+          EXPECT_EQ(a.src[size_t(k)].data, b.src[size_t(k)].data) << "level " << k;
+          EXPECT_TRUE(same_bits(a.point_x[size_t(k)].data, b.point_x[size_t(k)].data)) << "level " << k;
+          EXPECT_TRUE(same_bits(a.point_y[size_t(k)].data, b.point_y[size_t(k)].data)) << "level " << k;
+        }
+      }
+    }
+}
+
 // Levels 1 and up hold the positions of their texels' points, bit for bit
 // (empty blocks included), in the vector loops and at the odd right and
 // bottom edges; derive_positions() (what GlRenderer::read_pyramid uses)

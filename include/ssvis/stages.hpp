@@ -109,7 +109,9 @@ struct PointImage {
   std::vector<std::array<int64_t, 5>> units, unit_slots;
   std::vector<std::array<int32_t, 3>> fine_rows;
   std::vector<double> row_points, row_cost;
-  std::vector<int> row_units;  // per row, the units that can reach it (the resolve skips the keys of rows with none)
+  // Per row (and one past the last), the units that can reach it: no point
+  // lands on a row with 0 (the resolve and the pyramid skip its reads).
+  std::vector<int> row_units;
   std::vector<int> band_rows;
   std::vector<double> band_rate;
 };
@@ -210,6 +212,9 @@ struct DepthPyramid {
   // (build_depth_pyramid does so itself).
   std::vector<Image<float>> point_x, point_y;
   float cx = 0, cy = 0, inv_fx = 1, inv_fy = 1;  // the camera's, to rebuild positions
+  // Scratch (build_depth_pyramid): the level-0 rows before each row that a
+  // unit of the projection reaches.
+  std::vector<int> reached_before;
   int levels() const { return int(z.size()); }
   uint32_t source(int level, int x, int y) const {
     return level == 0 ? uint32_t(y) << 16 | uint32_t(x) : src[size_t(level)].at(x, y);
@@ -226,7 +231,9 @@ struct DepthPyramid {
 };
 
 // Builds levels 0 .. levels-1 (levels >= 1) for the camera the points were
-// projected with.
+// projected with. Where `points.row_units` is project()'s (one count per
+// row, and one past), a row it gives 0 holds no point: the texels over such
+// rows only are written without reading the rows below (the same values).
 void build_depth_pyramid(const PointImage& points, const Camera& camera, int levels,
                          DepthPyramid& out);
 

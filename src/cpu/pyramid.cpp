@@ -1,6 +1,7 @@
 // Stage 2: the min-depth pyramid (Bouchiba, Deschaud, Goulette 2018,
 // "Raw point cloud deferred shading through screen space pyramidal
 // operators"): each coarser texel keeps the nearest child of its 2x2 block.
+#include <algorithm>
 #include <limits>
 
 #include "ssvis/stages.hpp"
@@ -68,11 +69,36 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
   // before it reads its two (one pass over the image, the rows still in the
   // cache), or alone when there is no level 1.
   auto level0 = [&](int y) { level0_row(&points.index.at(0, y), &points.depth.at(0, y), &out.z[0].at(0, y), W); };
+  // Rows no unit of the projection reaches hold no point (row_units): the
+  // texels of level k's row y lie over level-0 rows y 2^k .. (y + 1) 2^k - 1,
+  // and where none of those is reached they are +inf with their block's
+  // first child's source, (y 2^k, x 2^k), as the loops below would give;
+  // written without reading the rows below. Around a scan, most rows.
+  const bool known = points.row_units.size() == size_t(H) + 1;
+  std::vector<int>& before = out.reached_before;
+  if (known) {
+    before.resize(size_t(H) + 1);
+    before[0] = 0;
+    for (int y = 0; y < H; ++y) before[size_t(y) + 1] = before[size_t(y)] + (points.row_units[size_t(y)] != 0);
+  }
+  auto unreached = [&](int k, int y) {
+    return known && before[size_t(std::min(H, (y + 1) << k))] == before[size_t(std::min(H, y << k))];
+  };
+  auto empty_row = [&](int k, int y) {
+    Image<float>& z = out.z[size_t(k)];
+    std::fill(&z.at(0, y), &z.at(0, y) + z.width, inf);
+    if (k == 0) return;
+    uint32_t* so = &out.src[size_t(k)].at(0, y);
+    const uint32_t row = uint32_t(y << k) << 16;
+#pragma omp simd
+    for (int x = 0; x < z.width; ++x) so[x] = row | uint32_t(x << k);
+    positions_row(out, k, y);
+  };
   if (levels == 1) {
     StealSegments steal(H, kStealRows);
 #pragma omp parallel num_threads(steal.threads())
     for (StealRange r(steal); r.next();)
-      for (int y = int(r.begin); y < int(r.end); ++y) level0(y);
+      for (int y = int(r.begin); y < int(r.end); ++y) unreached(0, y) ? empty_row(0, y) : level0(y);
   }
   for (int k = 1; k < levels; ++k) {
     const Image<float>& cz = out.z[size_t(k - 1)];
@@ -93,6 +119,12 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
 #pragma omp parallel num_threads(steal.threads())
       for (StealRange r(steal); r.next();)
         for (int y = int(r.begin); y < int(r.end); ++y) {
+          if (unreached(k, y)) {
+            if (from_pixels)
+              for (int yy = 2 * y; yy < std::min(2 * y + 2, H); ++yy) empty_row(0, yy);
+            empty_row(k, y);
+            continue;
+          }
           if (from_pixels)
             for (int yy = 2 * y; yy < std::min(2 * y + 2, H); ++yy) level0(yy);
           // Blocks with all four children inside: the same choice without
