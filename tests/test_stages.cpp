@@ -904,11 +904,12 @@ PointImage three_layer_cell() {
 
 namespace {
 
-// level_map_density on the pyramid's level 0 of `img` (the camera's
-// intrinsics do not matter to it).
-void density_levels(const PointImage& img, const DensityOptions& o, DensityGrid& g, LevelMap& lm) {
+// level_map_density on the pyramid of `img` (the camera's intrinsics do not
+// matter to it): its level 0 alone, or `levels` levels, with which a cell of
+// 2^j pixels takes its nearest depths from level j.
+void density_levels(const PointImage& img, const DensityOptions& o, DensityGrid& g, LevelMap& lm, int levels = 1) {
   DepthPyramid pyr;
-  build_depth_pyramid(img, axis_camera(img.depth.width, img.depth.height, 1), 1, pyr);
+  build_depth_pyramid(img, axis_camera(img.depth.width, img.depth.height, 1), levels, pyr);
   level_map_density(pyr, o, g, lm);
 }
 
@@ -977,15 +978,18 @@ namespace {
 // level_map_density (8 or 16 columns at a time, or row by row in a portable
 // build) gives the same grid and levels, for cells narrower, as wide as and
 // wider than 8 and 16 pixels, images that do not divide into cells, both
-// front thresholds.
+// front thresholds, with the cells' nearest depths from the pixels or (cells
+// of 8 and 16 with a pyramid of 6 levels) from the pyramid.
 void expect_plain_grid() {
   const PointCloud c = random_cube(60000, -1, 1, 3, true);
   const Camera cam = look_at({0.2, -2.4, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, 203, 150);
   PointImage img;
   project(c, cam, img);
   for (int cell : {5, 8, 16, 37})
-    for (double e_cells : {0.0, 0.5}) {
-      SCOPED_TRACE("cell " + std::to_string(cell) + ", e_cells " + std::to_string(e_cells));
+    for (double e_cells : {0.0, 0.5})
+    for (int pyramid_levels : {1, 6}) {
+      SCOPED_TRACE("cell " + std::to_string(cell) + ", e_cells " + std::to_string(e_cells) + ", pyramid levels " +
+                   std::to_string(pyramid_levels));
       DensityOptions o;
       o.cell = cell;
       o.e = 0.05;
@@ -993,7 +997,7 @@ void expect_plain_grid() {
       o.focal = cam.fx;
       DensityGrid g;
       LevelMap lm;
-      density_levels(img, o, g, lm);
+      density_levels(img, o, g, lm, pyramid_levels);
       const int gw = (cam.width + cell - 1) / cell, gh = (cam.height + cell - 1) / cell;
       ASSERT_EQ(g.zmin.width, gw);
       ASSERT_EQ(g.zmin.height, gh);

@@ -200,6 +200,14 @@ void level_map_density(const DepthPyramid& pyramid, const DensityOptions& o, Den
 #if SSVIS_WIDE
   const bool wide = wide_simd();  // each cell's statistics 16 columns at a time (else 8)
 #endif
+  // Where the cell is 2^j pixels (the default 16: j = 4), level j of the
+  // pyramid holds each cell's nearest depth (the minimum of its pixels', the
+  // same float): the cells with no point are skipped and the others need
+  // only the pass that counts their front points.
+  const Image<float>* zc = nullptr;
+  for (int j = 1; j < pyramid.levels(); ++j)
+    if ((1 << j) == c && pyramid.z[size_t(j)].width == gw && pyramid.z[size_t(j)].height == gh)
+      zc = &pyramid.z[size_t(j)];
 
   {
     StealSegments steal(gh, 1);
@@ -219,20 +227,24 @@ void level_map_density(const DepthPyramid& pyramid, const DensityOptions& o, Den
         };
 #if SSVIS_WIDE
         if (wide) {
-          at16::cell_row(z0, c, cy, relative, e_scale, e_fixed, done);
+          at16::cell_row(z0, zc, c, cy, relative, e_scale, e_fixed, done);
           continue;
         }
 #endif
 #if defined(__AVX2__)
-        at8::cell_row(z0, c, cy, relative, e_scale, e_fixed, done);
+        at8::cell_row(z0, zc, c, cy, relative, e_scale, e_fixed, done);
 #else
         for (int cx = 0; cx < gw; ++cx) {
           const int x0 = cx * c, x1 = std::min(W, x0 + c);
           // Branch-free rows (empty pixels are +inf), so they vectorize.
           float zmin = inf;
-          for (int y = y0; y < y1; ++y) {
-            const float* z = &z0.at(0, y);
-            for (int x = x0; x < x1; ++x) zmin = z[x] < zmin ? z[x] : zmin;
+          if (zc) {
+            zmin = zc->at(cx, cy);
+          } else {
+            for (int y = y0; y < y1; ++y) {
+              const float* z = &z0.at(0, y);
+              for (int x = x0; x < x1; ++x) zmin = z[x] < zmin ? z[x] : zmin;
+            }
           }
           if (zmin == inf) continue;  // empty cell: no level
           const float e = relative ? e_scale * zmin : e_fixed;
