@@ -2155,6 +2155,44 @@ TEST(Shade, EdlRingMatchesADirectComputation) {
   set_thread_count(0);
 }
 
+// The intensities' gray words skip the rows that no unit of the projection
+// reaches (they hold no point, and the words of pixels without one are not
+// read): the words of every pixel with a point are those of the full pass
+// (row_units cleared), and the skipped rows are left as they were.
+TEST(Shade, IntensityWordsSkipRowsNoUnitReaches) {
+  PointCloud c = random_cube(20000, -0.3f, 0.3f, 4, false);
+  for (Vec3f& p : c.positions) p.z += 4;
+  std::mt19937 rng(3);
+  for (size_t i = 0; i < c.size(); ++i) c.intensity.push_back(float(rng() % 1000));
+  const PointBatches batches = make_batches(c, 256);
+  const Camera cam = axis_camera(150, 120, 400);  // the object over about half the rows
+  PointImage img;
+  project(c, cam, img, nullptr, &batches, Payload::Intensity);
+  PointImage full = img;
+  full.row_units.clear();
+  constexpr uint32_t kUntouched = 0xdeadbeefu;
+  PixelAlbedo a, b;
+  a.word.resize(cam.width, cam.height, kUntouched);
+  pixel_albedo(c, img, AlbedoSource::Intensity, 0, 999, a);
+  pixel_albedo(c, full, AlbedoSource::Intensity, 0, 999, b);
+  size_t points = 0, skipped = 0;
+  for (int y = 0; y < cam.height; ++y) {
+    bool untouched = true;
+    for (int x = 0; x < cam.width; ++x) {
+      untouched &= a.word.at(x, y) == kUntouched;
+      if (img.index.at(x, y) == kNoPoint) continue;
+      ++points;
+      ASSERT_EQ(a.word.at(x, y), b.word.at(x, y)) << x << ", " << y;
+    }
+    if (img.row_units[size_t(y)] == 0) {
+      EXPECT_TRUE(untouched) << "row " << y;
+      ++skipped;
+    }
+  }
+  EXPECT_GT(points, 1000u);
+  EXPECT_GT(skipped, size_t(cam.height / 4));
+}
+
 TEST(Shade, BlendsWithTheBackgroundByWeight) {
   FilledImage f;
   f.depth.resize(2, 1, 1.0f);

@@ -125,12 +125,21 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
   const int64_t n = int64_t(W) * H;
   const float iscale = imax > imin ? 1.0f / (imax - imin) : 0.0f;
   if (points.payload == Payload::Intensity) {
-    // The intensities themselves, mapped: no gather.
+    // The intensities themselves, mapped: no gather. Rows that no unit of the
+    // projection reaches hold no point (PointImage::row_units), and the words
+    // of pixels without one are not read: those rows are skipped (around a
+    // scan, most rows).
     const uint32_t* bits = points.index.data.data();
     uint32_t* word = out.word.data.data();
-#pragma omp parallel for simd schedule(static)
-    for (int64_t i = 0; i < n; ++i)
-      word[i] = bits[i] == kNoPoint ? 0u : std::bit_cast<uint32_t>(gray_of(std::bit_cast<float>(bits[i]), imin, iscale));
+    const int* reach = points.row_units.size() == size_t(H) + 1 ? points.row_units.data() : nullptr;
+#pragma omp parallel for schedule(static)
+    for (int y = 0; y < H; ++y) {
+      if (reach && reach[y] == 0) continue;
+      const int64_t i0 = int64_t(y) * W;
+#pragma omp simd
+      for (int64_t i = i0; i < i0 + W; ++i)
+        word[i] = bits[i] == kNoPoint ? 0u : std::bit_cast<uint32_t>(gray_of(std::bit_cast<float>(bits[i]), imin, iscale));
+    }
     return;
   }
   const uint32_t* index = points.index.data.data();
