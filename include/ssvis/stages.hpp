@@ -110,7 +110,8 @@ struct PointImage {
   std::vector<std::array<int32_t, 3>> fine_rows;
   std::vector<double> row_points, row_cost;
   // Per row (and one past the last), the units that can reach it: no point
-  // lands on a row with 0 (the resolve and the pyramid skip its reads).
+  // lands on a row with 0 (the resolve, the pyramid and the intensities'
+  // gray words skip its reads). Empty where not made by project().
   std::vector<int> row_units;
   std::vector<int> band_rows;
   std::vector<double> band_rate;
