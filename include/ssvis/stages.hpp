@@ -115,6 +115,11 @@ struct PointImage {
   std::vector<int> row_units;
   std::vector<int> band_rows;
   std::vector<double> band_rate;
+  // Whether row y is known to hold no point (row_units 0); false where
+  // row_units is not project()'s for this image.
+  bool row_empty(int y) const {
+    return row_units.size() == size_t(index.height) + 1 && row_units[size_t(y)] == 0;
+  }
 };
 
 struct ProjectStats {

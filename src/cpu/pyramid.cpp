@@ -69,20 +69,17 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
   // before it reads its two (one pass over the image, the rows still in the
   // cache), or alone when there is no level 1.
   auto level0 = [&](int y) { level0_row(&points.index.at(0, y), &points.depth.at(0, y), &out.z[0].at(0, y), W); };
-  // Rows no unit of the projection reaches hold no point (row_units): the
+  // Rows no unit of the projection reaches hold no point (row_empty): the
   // texels of level k's row y lie over level-0 rows y 2^k .. (y + 1) 2^k - 1,
   // and where none of those is reached they are +inf with their block's
   // first child's source, (y 2^k, x 2^k), as the loops below would give;
   // written without reading the rows below. Around a scan, most rows.
-  const bool known = points.row_units.size() == size_t(H) + 1;
   std::vector<int>& before = out.reached_before;
-  if (known) {
-    before.resize(size_t(H) + 1);
-    before[0] = 0;
-    for (int y = 0; y < H; ++y) before[size_t(y) + 1] = before[size_t(y)] + (points.row_units[size_t(y)] != 0);
-  }
+  before.resize(size_t(H) + 1);
+  before[0] = 0;
+  for (int y = 0; y < H; ++y) before[size_t(y) + 1] = before[size_t(y)] + !points.row_empty(y);
   auto unreached = [&](int k, int y) {
-    return known && before[size_t(std::min(H, (y + 1) << k))] == before[size_t(std::min(H, y << k))];
+    return before[size_t(std::min(H, (y + 1) << k))] == before[size_t(std::min(H, y << k))];
   };
   auto empty_row = [&](int k, int y) {
     Image<float>& z = out.z[size_t(k)];

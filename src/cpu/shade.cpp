@@ -131,10 +131,9 @@ void pixel_albedo(const PointCloud& cloud, const PointImage& points, AlbedoSourc
     // scan, most rows).
     const uint32_t* bits = points.index.data.data();
     uint32_t* word = out.word.data.data();
-    const int* reach = points.row_units.size() == size_t(H) + 1 ? points.row_units.data() : nullptr;
 #pragma omp parallel for schedule(static)
     for (int y = 0; y < H; ++y) {
-      if (reach && reach[y] == 0) continue;
+      if (points.row_empty(y)) continue;
       const int64_t i0 = int64_t(y) * W;
 #pragma omp simd
       for (int64_t i = i0; i < i0 + W; ++i)
