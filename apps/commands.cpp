@@ -299,9 +299,8 @@ int run_convert(const std::vector<std::string>& in, const std::string& out) {
   std::string ext = std::filesystem::path(out).extension().string();
   for (char& ch : ext) ch = char(std::tolower(static_cast<unsigned char>(ch)));
   if (ext != ".ply") fail_usage("convert writes PLY only: '" + out + "' does not end in .ply");
-  check_output(out);  // before the read
+  check_output(out);  // before the read (its folder made)
   PointCloud c = read_clouds(in);
-  ensure_parent(out);
   write_ply(out, c);
   std::fprintf(stderr, "wrote %s: %zu points\n", out.c_str(), c.size());
   return 0;
@@ -444,10 +443,7 @@ FloorRecord read_floor_record(const std::string& path, const std::string& key) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) return r;
   try {
-    std::ifstream f(path);
-    std::stringstream text;
-    text << f.rdbuf();
-    r.all = nlohmann::json::parse(text.str());
+    r.all = nlohmann::json::parse(std::ifstream(path));
     if (!r.all.is_object()) throw std::runtime_error("not a JSON object");
     if (r.all.contains("floors") && !r.all["floors"].is_object()) throw std::runtime_error("its floors are not an object");
     if (r.all.contains("floors") && r.all["floors"].contains(key)) {
@@ -475,14 +471,13 @@ void update_floor_record(FloorRecord& r, double ms) {
   r.all["floors"][r.key] = {{"stream_ms", ms}, {"date", date}};
   const std::string tmp = r.path + ".tmp";
   std::error_code ec;
-  const auto parent = std::filesystem::path(r.path).parent_path();
-  if (!parent.empty()) std::filesystem::create_directories(parent, ec);
-  {
-    std::ofstream f(tmp);
-    f << r.all.dump(2) << "\n";
-    if (!f) ec = std::make_error_code(std::errc::io_error);
+  try {
+    ensure_parent(r.path);
+    write_json(tmp, r.all);
+    std::filesystem::rename(tmp, r.path, ec);
+  } catch (const Error&) {
+    ec = std::make_error_code(std::errc::io_error);
   }
-  if (!ec) std::filesystem::rename(tmp, r.path, ec);
   if (ec) {
     std::filesystem::remove(tmp, ec);
     std::fprintf(stderr, "warning: %s: cannot write the floor record\n", r.path.c_str());
@@ -648,8 +643,7 @@ int run_bench(const BenchArgs& a) {
                               {"frame_over_projection_floor", m.total.median / f.stream_ms},
                               {"project_over_best_floor", m.project.median / best},
                               {"frame_over_best_floor", m.total.median / best}});
-    ensure_parent(a.json);
-    write_json(a.json, j);
+    write_json(a.json, j);  // (its folder made by check_output, above)
   }
   return 0;
 }
