@@ -1259,13 +1259,19 @@ namespace {
 // The rule of stages.hpp written out plainly (plain_occlusion_sum):
 // estimate_occlusion (vectorized) gives the same mask, bit for bit,
 // for a random scene at width x height with random levels 0..max_level per
-// pixel and a pyramid of `pyramid_levels` levels.
-void expect_plain_rule(int width, int height, int pyramid_levels, int max_level, uint32_t seed) {
+// pixel and a pyramid of `pyramid_levels` levels. `scale`: the scene's
+// scale (the cloud, the eye and the near plane); `one_by_one`: whether the
+// row kernels must set their estimates aside for it (OcclusionMask::
+// one_by_one; always false pixel by pixel).
+void expect_plain_rule(int width, int height, int pyramid_levels, int max_level, uint32_t seed, double scale = 1,
+                       bool one_by_one = false) {
   SCOPED_TRACE(std::to_string(width) + "x" + std::to_string(height) + ", " +
-               std::to_string(pyramid_levels) + " pyramid levels");
+               std::to_string(pyramid_levels) + " pyramid levels, scale " + std::to_string(std::log2(scale)) + " (log2)");
   // About 3 points a pixel.
-  const PointCloud c = random_cube(size_t(width) * size_t(height) * 3, -1, 1, 21, true);
-  const Camera cam = look_at({0.1, -2.6, 0.4}, {0, 0, 0}, {0, 0, 1}, 60, width, height);
+  PointCloud c = random_cube(size_t(width) * size_t(height) * 3, -1, 1, 21, true);
+  for (Vec3f& p : c.positions) p = Vec3f{float(p.x * scale), float(p.y * scale), float(p.z * scale)};
+  Camera cam = look_at({0.1 * scale, -2.6 * scale, 0.4 * scale}, {0, 0, 0}, {0, 0, 1}, 60, width, height);
+  cam.near = look_at({0.1, -2.6, 0.4}, {0, 0, 0}, {0, 0, 1}, 60, width, height).near * scale;
   PointImage img;
   project(c, cam, img);
   DepthPyramid pyr;
@@ -1277,6 +1283,11 @@ void expect_plain_rule(int width, int height, int pyramid_levels, int max_level,
   OcclusionMask m;
   m.code.resize(cam.width, cam.height, kMaskRemoved);  // stale codes from an earlier frame
   estimate_occlusion(pyr, lm, 0.2, m);
+#if defined(__AVX2__)
+  EXPECT_EQ(m.one_by_one, one_by_one);
+#else
+  EXPECT_FALSE(m.one_by_one);
+#endif
   size_t removed = 0, background = 0, background_groups = 0;
   std::vector<PixelSum> sums;
   for (int y = 0; y < cam.height; ++y)
@@ -1339,6 +1350,23 @@ TEST(Occlusion, WidePathMatchesThePlainRuleExactly) {
   ASSERT_TRUE(wide_simd());
   expect_plain_rule(131, 97, 5, 6, 4);
   expect_plain_rule(250, 170, 8, 9, 5);
+}
+
+// Scenes so small or so large that a neighbour's |d|^2 leaves the range
+// where the row kernels' estimates are bounded (denormal, or past the
+// largest float; occlusion_row.inl): the same verdicts, the kernels then
+// testing every pixel one by one. At each lane width.
+TEST(Occlusion, TinyAndHugeScenesMatchThePlainRuleExactly) {
+  for (const bool w : {false, true}) {
+    if (w && !wide_simd_supported()) continue;
+    const WideSimd wide(w);
+    SCOPED_TRACE(w ? "16 lanes" : "8 lanes or pixel by pixel");
+    expect_plain_rule(131, 97, 5, 6, 4, 0x1p-62, true);
+    expect_plain_rule(131, 97, 5, 6, 4, 0x1p-73, true);
+    expect_plain_rule(131, 97, 5, 6, 4, 0x1p62, true);
+    expect_plain_rule(131, 97, 5, 6, 4, 0x1p-30, false);  // still in range
+    expect_plain_rule(131, 97, 5, 6, 4, 0x1p50, false);
+  }
 }
 
 // The density rule's level map in its per-cell form (the renderer's)

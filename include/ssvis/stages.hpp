@@ -343,6 +343,11 @@ struct OcclusionMask {
   Image<uint8_t> code;  // MaskCode per pixel
   size_t removed = 0;
   size_t kept = 0;
+  // Whether the vector kernels set their estimates aside and tested every
+  // pixel one by one (the same verdicts, slower): for a scene so small or so
+  // large, or a principal point so far off, that a neighbour's squared
+  // distance could leave [2^-124, 2^124] (see src/cpu/occlusion_row.inl).
+  bool one_by_one = false;
   // Scratch: a row of levels per thread, for a LevelMap in its per-cell form.
   std::vector<uint8_t> row_levels;
 };

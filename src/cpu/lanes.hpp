@@ -299,6 +299,13 @@ struct Lanes8 {
     x = _mm_min_ss(x, _mm_movehdup_ps(x));
     return _mm_cvtss_f32(x);
   }
+  // The largest lane (of values that are not NaN).
+  static float reduce_max(F v) {
+    __m128 x = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+    x = _mm_max_ps(x, _mm_movehl_ps(x, x));
+    x = _mm_max_ss(x, _mm_movehdup_ps(x));
+    return _mm_cvtss_f32(x);
+  }
   static F sum8(const F s[8]) {
     F a = _mm256_setzero_ps();
     for (int k = 0; k < 8; ++k) a = _mm256_add_ps(a, s[k]);
@@ -472,6 +479,7 @@ struct Lanes16 {
   static F max_where(F s, M m, F a) { return _mm512_mask_max_ps(s, m, a, s); }
   static int max_where(M m, I v) { return _mm512_mask_reduce_max_epi32(m, v); }
   static float reduce_min(F v) { return _mm512_reduce_min_ps(v); }
+  static float reduce_max(F v) { return _mm512_reduce_max_ps(v); }
   static F sum8(const F s[8]) {
     F a = _mm512_setzero_ps();
     for (int k = 0; k < 8; ++k) a = _mm512_add_ps(a, s[k]);

@@ -29,7 +29,32 @@ struct Test {
   // Positions are rebuilt from a texel's source pixel and depth (see
   // DepthPyramid::position_of).
   float pcx, pcy, ifx, ify;
+  // Whether the row kernels may trust their estimates (occlusion_row.inl);
+  // false: every tested pixel is tested one by one.
+  bool estimates = true;
 };
+
+// Whether every neighbour's |d|^2 lies in [2^-124, 2^124] (occlusion_row.inl)
+// when the tested points' depths lie in [zlo, zhi]. p is a tested pixel's
+// point, q a cell's: another pixel's, both ((c - pcx) ifx z, (r - pcy) ify
+// z, z) for their column c, row r and depth z. From below: where their
+// depths differ, |d.z| is at least zlo 2^-24 (two floats >= zlo differ by
+// an ulp or more); where they are equal, they lie in other columns or rows,
+// and with |pcx|, |pcy| <= 2^20 (c, r < 2^14) the rounded (c - pcx) ifx of
+// two columns differ by at least 0.7 ifx, so |d.x| >= 0.5 ifx z (or |d.y|
+// >= 0.5 ify z). From above: |p| and |q| are at most z (1 + (|pcx| + W)
+// |ifx| + (|pcy| + H) |ify|), and |d| at most their sum. False where no
+// bound holds (an absurd scale or principal point): the pixels are then
+// tested one by one, at the same verdicts.
+bool estimates_hold(const Test& t, float zlo, float zhi) {
+  if (!(zlo <= zhi)) return true;  // nothing tested
+  const double ifx = std::abs(double(t.ifx)), ify = std::abs(double(t.ify));
+  const double pcx = std::abs(double(t.pcx)), pcy = std::abs(double(t.pcy));
+  if (!(pcx <= 0x1p20 && pcy <= 0x1p20)) return false;
+  const double spread = 1 + (pcx + t.z0.width) * ifx + (pcy + t.z0.height) * ify;
+  return double(zlo) >= 0x1p-38 && std::min(ifx, ify) * double(zlo) >= 0x1p-61 &&
+         2.02 * double(zhi) * spread <= 0x1p62;
+}
 
 // Whether the point at pixel (x, y) (not background) is occluded: the rule
 // of stages.hpp one pixel at a time, its 8 sectors in one vector where all 8
@@ -139,8 +164,8 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
   const Image<float>& z0 = pyr.z[0];
   const int W = z0.width, H = z0.height;
   out.code.reshape(W, H);  // every pixel written below (a serial fill of it cost the other thread's time)
-  const Test t{pyr, z0, pyr.levels() - 1, float(threshold * 8.0),
-               pyr.cx - 0.5f, pyr.cy - 0.5f, pyr.inv_fx, pyr.inv_fy};
+  const Test first{pyr, z0, pyr.levels() - 1, float(threshold * 8.0),
+                   pyr.cx - 0.5f, pyr.cy - 0.5f, pyr.inv_fx, pyr.inv_fy};
   const int cell = levels.cell;
   if (cell > 0 && (levels.cells.width < (W + cell - 1) / cell || levels.cells.height < (H + cell - 1) / cell))
     fail_usage("estimate_occlusion: the level map's cells do not cover the image");
@@ -150,7 +175,7 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
 #if SSVIS_WIDE
   const bool wide = wide_simd();
 #endif
-  StealSegments steal(H, kStealRows);
+  const int threads = StealSegments(H, kStealRows).threads();
   // A per-cell level map is read from its cells: where a cell spans whole
   // groups of 16 pixels (cells of 16, the default, 32, ...), the row kernels
   // take each group's level from its cell; else each row's cells are
@@ -158,35 +183,49 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
   // background pixels are not tested). (Expanded for cells of 16 too, by a
   // memset a cell, the occlusion test took 0.1-0.2 ms more a frame.)
   const bool whole = cell > 0 && cell % 16 == 0, expand = cell > 0 && !whole;
-  if (expand) out.row_levels.resize(size_t(W) * size_t(steal.threads()));
-#pragma omp parallel num_threads(steal.threads()) reduction(+ : removed, kept)
-  {
-    uint8_t* own = expand ? out.row_levels.data() + size_t(W) * size_t(omp_get_thread_num()) : nullptr;
-    for (StealRange r(steal); r.next();)
-      for (int y = int(r.begin); y < int(r.end); ++y) {
-        const RowLevels lv{cell > 0 ? &levels.cells.at(0, y / cell) : nullptr, whole ? cell : 0,
-                           cell > 0 ? own : &levels.level.at(0, y)};
-        if (expand)
-          for (int x0 = 0, cx = 0; x0 < W; x0 += cell, ++cx)
-            std::memset(own + x0, lv.cells[cx], size_t(std::min(cell, W - x0)));
+  if (expand) out.row_levels.resize(size_t(W) * size_t(threads));
+  // The rows, and again with every tested pixel tested one by one where the
+  // row kernels' estimates are not trusted (estimates_hold).
+  float zlo = INFINITY, zhi = 0;  // the depths the row kernels tested
+  auto rows = [&](const Test& t) {
+    StealSegments steal(H, kStealRows);
+#pragma omp parallel num_threads(steal.threads()) reduction(+ : removed, kept) reduction(min : zlo) reduction(max : zhi)
+    {
+      uint8_t* own = expand ? out.row_levels.data() + size_t(W) * size_t(omp_get_thread_num()) : nullptr;
+      for (StealRange r(steal); r.next();)
+        for (int y = int(r.begin); y < int(r.end); ++y) {
+          const RowLevels lv{cell > 0 ? &levels.cells.at(0, y / cell) : nullptr, whole ? cell : 0,
+                             cell > 0 ? own : &levels.level.at(0, y)};
+          if (expand)
+            for (int x0 = 0, cx = 0; x0 < W; x0 += cell, ++cx)
+              std::memset(own + x0, lv.cells[cx], size_t(std::min(cell, W - x0)));
 #if SSVIS_WIDE
-        if (wide) {
-          at16::occlusion_row(t, y, lv, out.code, removed, kept);
-          continue;
-        }
+          if (wide) {
+            at16::occlusion_row(t, y, lv, out.code, removed, kept, zlo, zhi);
+            continue;
+          }
 #endif
 #if defined(__AVX2__)
-        at8::occlusion_row(t, y, lv, out.code, removed, kept);
+          at8::occlusion_row(t, y, lv, out.code, removed, kept, zlo, zhi);
 #else
-        const float* z = &z0.at(0, y);
-        uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address
-        for (int x = 0; x < W; ++x)
-          if (z[x] < INFINITY)
-            test_pixel(t, x, y, lv.at(x), code[x], removed, kept);
-          else
-            code[x] = kMaskEmpty;  // background: not tested
+          const float* z = &z0.at(0, y);
+          uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address
+          for (int x = 0; x < W; ++x)
+            if (z[x] < INFINITY)
+              test_pixel(t, x, y, lv.at(x), code[x], removed, kept);
+            else
+              code[x] = kMaskEmpty;  // background: not tested
 #endif
-      }
+        }
+    }
+  };
+  rows(first);
+  out.one_by_one = !estimates_hold(first, zlo, zhi);
+  if (out.one_by_one) {
+    Test exact = first;
+    exact.estimates = false;
+    removed = kept = 0;
+    rows(exact);
   }
   out.removed = removed;
   out.kept = kept;
@@ -208,6 +247,7 @@ void keep_all(const PointImage& points, OcclusionMask& out) {
   }
   out.removed = 0;
   out.kept = kept;
+  out.one_by_one = false;
 }
 
 }  // namespace ssvis

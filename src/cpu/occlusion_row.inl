@@ -7,41 +7,48 @@
 // The verdicts are those of the per-pixel test (occluded_at, the portable
 // build's), to the bit, but the kernel gets there by a filter:
 // - Every lane runs occluded_at's operations in the same order (no
-//   contraction), except for a neighbour's cosine d.e / sqrt(|d|^2): d.e is
-//   taken with two fused multiply-adds, and the cosine estimated as d.e *
-//   rsqrt_approx(|d|^2), which costs a fraction of a square root and a
-//   division. (BM_Occlusion/2 2.65-2.74 -> 2.33-2.51 ms for the estimate;
-//   the fused d.e, in a driver alternating frame by frame, the occlusion
-//   test 1.72 -> 1.56 ms and 1.73 -> 1.56.)
+//   contraction), except for a neighbour's cosine d.e / sqrt(|d|^2): d.e and
+//   |d|^2 are taken with fused multiply-adds (two each), and the cosine
+//   estimated as d.e * rsqrt_approx(|d|^2), which costs a fraction of a
+//   square root and a division. (BM_Occlusion/2 2.65-2.74 -> 2.33-2.51 ms
+//   for the estimate; the fused d.e, in a driver alternating frame by frame,
+//   the occlusion test 1.72 -> 1.56 ms and 1.73 -> 1.56; the fused |d|^2,
+//   the same way, 3.04 -> 2.81 and 3.03 -> 2.81 in a slow minute.)
 // - The estimated sum of the 8 sectors' openness is within `band` (below)
 //   of the exact one. A lane whose estimate is farther than that from the
 //   threshold has the exact test's verdict; the others (on the bench's
 //   frames, 2 groups in ten thousand at 16 lanes, 6 at 8) are tested again
 //   by occluded_at, one by one.
 //
-// The band, with u = 2^-24 and E = S::kRsqrtError. d = q - p, e and |d|^2
-// are the same floats in both. Let t = d.e / |d| in reals, of those floats:
-// |t| <= |e| <= 1 + 5u. The exact test's d.e differs from the real one by
-// at most 3u (|d.x e.x| + |d.y e.y| + |d.z e.z|) <= 3u |d| |e|, and so does
-// the fused one; its |d|^2 is |d|^2 (1 + 3u) at most, and its square root
-// and division round once each: its cosine is within 10u of t. The
-// estimate's is within (E + 9u) |e| of t (the same d.e bound, |d|^2, E, and
-// the product's rounding). So the two differ by at most r = (1 + 2^-20)(E +
-// 20u). A sector's largest cosine (a max over the same candidates) differs
-// by at most r too, its openness 1 - c by r + 4u, and the sum of 8 by 8 (r
-// + 4u) + 14 * 8u (each path's 7 additions of partial sums below 8). band
-// is twice that: 1.0e-3 at 16 lanes, 5.9e-3 at 8.
-// Where an operand leaves the normal range:
-// - |d|^2 = 0 (the same point; or each square below the smallest float):
-//   the exact test leaves the sector as it is. rsqrt_approx(0) is +inf, so
-//   the estimate is NaN (d.e = 0) or -inf, left out too, or +inf, for which
-//   see the next case.
-// - rsqrt_approx is +inf for a denormal |d|^2 on some CPUs. The estimate is
-//   then +inf where d.e > 0, and the sum -inf, which the kernel also tests
-//   again; where d.e <= 0 the estimate is left out, and the exact cosine is
-//   at most 7u (its d.e within 6u |d| |e| of the fused one): within r.
-// - |d|^2 = +inf: both cosines are 0 or NaN (d.e finite or not), and leave
-//   the sector as it is (cosines start at 0).
+// The band, with u = 2^-24 and E = S::kRsqrtError. d = q - p and e are the
+// same floats in both. Let t = d.e / |d| in reals, of those floats: |t| <=
+// |e| <= 1 + 5u. Both paths' d.e differ from the real one by at most 3u
+// (|d.x e.x| + |d.y e.y| + |d.z e.z|) <= 3u |d| |e|. Both paths' |d|^2 (the
+// exact test's sums of products, the estimate's fused sums) are sums of
+// three squares, each rounded at most three times: within a factor 1 + 3u
+// of |d|^2, and of 1 + 4u counting the absolute error (at most 2^-150 a
+// rounding) of a square or partial sum below the smallest normal float,
+// for |d|^2 >= 2^-124. The exact test's square root and division round once
+// each: its cosine is within 10u of t. The estimate's is within (E + 9u)
+// |e| of t (the same d.e bound, |d|^2, E, and the product's rounding). So
+// the two differ by at most r = (1 + 2^-20)(E + 20u). A sector's largest
+// cosine (a max over the same candidates) differs by at most r too, its
+// openness 1 - c by r + 4u, and the sum of 8 by 8 (r + 4u) + 14 * 8u (each
+// path's 7 additions of partial sums below 8). band is twice that: 1.0e-3
+// at 16 lanes, 5.9e-3 at 8.
+//
+// Where |d|^2 could leave [2^-124, 2^124] the estimates are not trusted:
+// the kernel returns the least and greatest depth it tested (zlo, zhi), and
+// where those and the camera do not keep every |d|^2 in that range
+// (estimates_hold in occlusion.cpp) estimate_occlusion runs the rows again
+// with every tested pixel tested one by one (Test::estimates false). In the
+// range, |d|^2 is never 0 (a cell's point is another pixel's), never
+// denormal (where rsqrt_approx gives +inf on some CPUs and an estimate on
+// others) and never near +inf (where the two paths' sums could round to
+// either side of the largest float). An empty cell (+inf depth) gives both
+// paths +inf or NaN in d and |d|^2: the exact test skips it (zq < inf), and
+// the estimate is NaN or -inf, which max_where leaves out (cosines start at
+// 0).
 
 // No include guard: included once per width.
 
@@ -59,9 +66,10 @@
                     S::set1(fill));
 }
 
-// `lv`: row y's levels (RowLevels).
+// `lv`: row y's levels (RowLevels). zlo and zhi take in the least and the
+// greatest depth of the pixels tested (see the top).
 void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& code, size_t& removed,
-                   size_t& kept) {
+                   size_t& kept, float& zlo, float& zhi) {
   using F = S::F;
   using I = S::I;
   using M = S::M;
@@ -78,6 +86,7 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
   // (See the top: E = kRsqrtError.)
   constexpr float u = 0x1p-24f, r = (1.0f + 0x1p-20f) * (S::kRsqrtError + 20 * u);
   constexpr float band = 2 * (8 * (r + 4 * u) + 14 * 8 * u);
+  F lo = inf, hi = zero;  // the tested depths' range (background is +inf; depths are > 0)
   for (int x0 = 0; x0 < W; x0 += L) {
     const int n = std::min(L, W - x0);
     const size_t i0 = size_t(y) * size_t(W) + size_t(x0);
@@ -87,6 +96,8 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
       std::memset(code.data.data() + i0, kMaskEmpty, size_t(n));
       continue;
     }
+    lo = S::min(lo, z);
+    hi = S::max_where(hi, tested, z);
     const I l = S::mini(lv.whole ? S::set1i(lv.cells[x0 / lv.whole]) : S::load_u8(lv.pixels + x0, n),
                         S::set1i(t.top));
     const int lmax = S::max_where(tested, l);
@@ -112,7 +123,7 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
       const F dx = S::sub(qx, px);
       const F dy = S::sub(qy, py);
       const F dz = S::sub(zq, pz);
-      const F d2 = S::add(S::add(S::mul(dx, dx), S::mul(dy, dy)), S::mul(dz, dz));
+      const F d2 = S::fma(dx, dx, S::fma(dy, dy, S::mul(dz, dz)));
       const F dot = S::fma(dx, ex, S::fma(dy, ey, S::mul(dz, ez)));
       cosine[s] = S::max_where(cosine[s], active, S::mul(dot, S::rsqrt_approx(d2)));
     };
@@ -175,8 +186,10 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
     kept += size_t(std::popcount(S::bits(S::but(tested, occluded))));
     // The lanes within the band of the threshold, or whose sum is -inf or
     // NaN, tested again.
-    const unsigned sure = S::bits(S::gt(tested, sum, S::set1(t.thr8 + band))) |
-                          S::bits(S::both(S::lt(tested, sum, S::set1(t.thr8 - band)), S::gt(sum, S::neg(inf))));
+    // (Every lane where the estimates are not trusted: see the top.)
+    const unsigned sure = !t.estimates ? 0u
+                          : S::bits(S::gt(tested, sum, S::set1(t.thr8 + band))) |
+                                S::bits(S::both(S::lt(tested, sum, S::set1(t.thr8 - band)), S::gt(sum, S::neg(inf))));
     for (unsigned again = S::bits(tested) & ~sure; again; again &= again - 1) {
       const int j = std::countr_zero(again);
       const bool exact = occluded_again(t, x0 + j, y, lv);
@@ -186,5 +199,7 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
       kept += exact ? size_t(-1) : 1;
     }
   }
+  zlo = std::min(zlo, S::reduce_min(lo));
+  zhi = std::max(zhi, S::reduce_max(hi));
 }
 
