@@ -7,35 +7,42 @@
 // The verdicts are those of the per-pixel test (occluded_at, the portable
 // build's), to the bit, but the kernel gets there by a filter:
 // - Every lane runs occluded_at's operations in the same order (no
-//   contraction), except for a neighbour's cosine d.e / sqrt(|d|^2): d.e and
-//   |d|^2 are taken with fused multiply-adds (two each), and the cosine
+//   contraction), except for a neighbour's cosine d.e / sqrt(|d|^2) and the
+//   direction e toward the eye it needs: e is -p rsqrt_approx(|p|^2), d.e
+//   and |d|^2 are taken with fused multiply-adds (two each), and the cosine
 //   estimated as d.e * rsqrt_approx(|d|^2), which costs a fraction of a
 //   square root and a division. (BM_Occlusion/2 2.65-2.74 -> 2.33-2.51 ms
 //   for the estimate; the fused d.e, in a driver alternating frame by frame,
 //   the occlusion test 1.72 -> 1.56 ms and 1.73 -> 1.56; the fused |d|^2,
-//   the same way, 3.04 -> 2.81 and 3.03 -> 2.81 in a slow minute.)
+//   the same way, 3.04 -> 2.81 and 3.03 -> 2.81 in a slow minute; the
+//   estimated e, 1.514 -> 1.468 and 1.521 -> 1.485.)
 // - The estimated sum of the 8 sectors' openness is within `band` (below)
 //   of the exact one. A lane whose estimate is farther than that from the
-//   threshold has the exact test's verdict; the others (on the bench's
-//   frames, 2 groups in ten thousand at 16 lanes, 6 at 8) are tested again
-//   by occluded_at, one by one.
+//   threshold has the exact test's verdict; the others are tested again by
+//   occluded_at, one by one (on the bench's frames, with the band before e
+//   was estimated, half as wide, 2 groups in ten thousand at 16 lanes and 6
+//   at 8).
 //
-// The band, with u = 2^-24 and E = S::kRsqrtError. d = q - p and e are the
-// same floats in both. Let t = d.e / |d| in reals, of those floats: |t| <=
-// |e| <= 1 + 5u. Both paths' d.e differ from the real one by at most 3u
-// (|d.x e.x| + |d.y e.y| + |d.z e.z|) <= 3u |d| |e|. Both paths' |d|^2 (the
-// exact test's sums of products, the estimate's fused sums) are sums of
-// three squares, each rounded at most three times: within a factor 1 + 3u
-// of |d|^2, and of 1 + 4u counting the absolute error (at most 2^-150 a
-// rounding) of a square or partial sum below the smallest normal float,
-// for |d|^2 >= 2^-124. The exact test's square root and division round once
-// each: its cosine is within 10u of t. The estimate's is within (E + 9u)
-// |e| of t (the same d.e bound, |d|^2, E, and the product's rounding). So
-// the two differ by at most r = (1 + 2^-20)(E + 20u). A sector's largest
-// cosine (a max over the same candidates) differs by at most r too, its
-// openness 1 - c by r + 4u, and the sum of 8 by 8 (r + 4u) + 14 * 8u (each
-// path's 7 additions of partial sums below 8). band is twice that: 1.0e-3
-// at 16 lanes, 5.9e-3 at 8.
+// The band, with u = 2^-24 and E = S::kRsqrtError. d = q - p is the same
+// floats in both; e is the exact test's, e' the estimate's. Let t = d.e /
+// |d| in reals, of those floats: |t| <= |e| <= 1 + 5u. e' is -p |p|^-1
+// times (1 + 1.5u)(1 + E)(1 + u) in each component, e the same with (1 +
+// 3.5u)(1 + u) (a square root and a division), so |e' - e| <= (E + 7u)(1 +
+// 2^-20) |e|. Both paths' dot products differ from the real one of their
+// own e by at most 3u (|d.x e.x| + |d.y e.y| + |d.z e.z|) <= 3u |d| |e|.
+// Both paths' |d|^2 (the exact test's sums of products, the estimate's
+// fused sums) are sums of three squares, each rounded at most three times:
+// within a factor 1 + 3u of |d|^2, and of 1 + 4u counting the absolute
+// error (at most 2^-150 a rounding) of a square or partial sum below the
+// smallest normal float, for |d|^2 >= 2^-124. The exact test's square root
+// and division round once each: its cosine is within 10u of t. The
+// estimate's is within (E + 9u) |e'| + |e' - e| <= (2E + E^2 + 17u)(1 +
+// 2^-20) of t (the dot product, |d|^2, E, the product's rounding, and e').
+// So the two differ by at most r = (1 + 2^-20)(2E + E^2 + 27u). A sector's
+// largest cosine (a max over the same candidates) differs by at most r too,
+// its openness 1 - c by r + 4u, and the sum of 8 by 8 (r + 4u) + 14 * 8u
+// (each path's 7 additions of partial sums below 8). band is twice that:
+// 2.0e-3 at 16 lanes, 1.2e-2 at 8.
 //
 // Where |d|^2 could leave [2^-124, 2^124] the estimates are not trusted:
 // the kernel returns the least and greatest depth it tested (zlo, zhi), and
@@ -84,7 +91,7 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
   const F ifx = S::set1(t.ifx), ify = S::set1(t.ify);
   const F one = S::set1(1.0f), inf = S::set1(INFINITY), zero = S::set1(0.0f);
   // (See the top: E = kRsqrtError.)
-  constexpr float u = 0x1p-24f, r = (1.0f + 0x1p-20f) * (S::kRsqrtError + 20 * u);
+  constexpr float u = 0x1p-24f, E = S::kRsqrtError, r = (1.0f + 0x1p-20f) * (2 * E + E * E + 27 * u);
   constexpr float band = 2 * (8 * (r + 4 * u) + 14 * 8 * u);
   F lo = inf, hi = zero;  // the tested depths' range (background is +inf; depths are > 0)
   for (int x0 = 0; x0 < W; x0 += L) {
@@ -106,7 +113,7 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
     const F px = S::mul(S::mul(S::sub(xf, pcx), ifx), z);
     const F py = S::mul(S::mul(S::sub(S::set1(float(y)), pcy), ify), z);
     const F pz = z;
-    const F il = S::div(one, S::sqrt(S::add(S::add(S::mul(px, px), S::mul(py, py)), S::mul(pz, pz))));
+    const F il = S::rsqrt_approx(S::add(S::add(S::mul(px, px), S::mul(py, py)), S::mul(pz, pz)));
     const F ex = S::mul(S::neg(px), il), ey = S::mul(S::neg(py), il), ez = S::mul(S::neg(pz), il);
     // Each sector's largest d.e / |d| so far, from 0: 1 minus it is its
     // smallest openness (1 - a, rounded, falls as a grows, so the same bits;
