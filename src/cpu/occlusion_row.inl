@@ -100,7 +100,10 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
     const F z = S::load(t.z0.data.data() + i0, n);
     const M tested = S::lt(S::first(n), z, inf);  // not background
     if (!S::bits(tested)) {  // all background
-      std::memset(code.data.data() + i0, kMaskEmpty, size_t(n));
+      // (A store of zeros, not a memset: a call a group of 16, with its
+      // variable length, took 4% of the samples on a scan's frames.)
+      static_assert(kMaskEmpty == 0);
+      S::store_u8(code.data.data() + i0, n, S::first(0), S::first(0), 0, 0);
       continue;
     }
     lo = S::min(lo, z);
