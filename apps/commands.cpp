@@ -463,8 +463,11 @@ FloorRecord read_floor_record(const std::string& path, const std::string& key) {
 // This run's floor into the record where it is the better (written to a
 // file beside it, then renamed over it). A failure is a warning: the run's
 // results are printed already.
-void update_floor_record(FloorRecord& r, double ms) {
-  if (!r.readable || (r.best_ms > 0 && r.best_ms <= ms)) return;
+// Records `ms` where it beats the record; whether the file holds it now
+// (false for a file that is not a record, or one that cannot be written).
+bool update_floor_record(FloorRecord& r, double ms) {
+  if (!r.readable) return false;
+  if (r.best_ms > 0 && r.best_ms <= ms) return r.best_ms == ms;
   const std::time_t now = std::time(nullptr);
   char date[16];
   std::strftime(date, sizeof date, "%Y-%m-%d", std::gmtime(&now));
@@ -481,7 +484,9 @@ void update_floor_record(FloorRecord& r, double ms) {
   if (ec) {
     std::filesystem::remove(tmp, ec);
     std::fprintf(stderr, "warning: %s: cannot write the floor record\n", r.path.c_str());
+    return false;
   }
+  return true;
 }
 
 }  // namespace
@@ -542,9 +547,11 @@ int run_bench(const BenchArgs& a) {
                   "        the floor targets are judged against it (record: %s)\n",
                   best, record.best_date.c_str(), (f.stream_ms / best - 1) * 100, a.floor_record.c_str());
     } else if (record.readable) {
-      std::printf("        this run's is the best this machine has read (kept in %s)\n", a.floor_record.c_str());
+      // (Said after the write: a record that cannot be written is warned of instead.)
+      const bool kept = update_floor_record(record, f.stream_ms);
+      std::printf("        this run's is the best this machine has read%s\n",
+                  kept ? (" (kept in " + a.floor_record + ")").c_str() : "");
     }
-    update_floor_record(record, f.stream_ms);
   }
   std::printf("\n");
   if (f.thread_stream_ms.size() > 1) {

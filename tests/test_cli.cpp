@@ -346,7 +346,8 @@ TEST(Cli, BenchJudgesAgainstTheBestFloorRecorded) {
   EXPECT_EQ(record["floors"][key]["stream_ms"].get<double>(), j["floors"]["stream_ms"].get<double>());
   EXPECT_EQ(j["floors"]["best_stream_ms"].get<double>(), j["floors"]["stream_ms"].get<double>());
   EXPECT_FALSE(j["floors"]["best_stream_recorded"].get<bool>());
-  EXPECT_NE(r.out.find("this run's is the best this machine has read"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("this run's is the best this machine has read (kept in " + rec + ")"), std::string::npos)
+      << r.out;
   // A better recorded floor is the targets' floor, and stays.
   record["floors"][key]["stream_ms"] = 1e-6;
   write_file(rec, record.dump());
@@ -387,6 +388,19 @@ TEST(Cli, BenchJudgesAgainstTheBestFloorRecorded) {
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("is not a floor record"), std::string::npos) << r.out;
   EXPECT_EQ(read_file(rec), "{\"floors\": [1, 2]}");
+  // A record that cannot be written (its folder is a file) is warned of,
+  // and not said to be kept.
+  {
+    const std::string blocker = f.dir + "/floors_blocker";
+    write_file(blocker, "a file, not a folder");
+    const CliRun w = run("bench --frames 2 --points 20000 --size 64x48 --methods density --floor-record " + blocker +
+                         "/record.json");
+    ASSERT_EQ(w.code, 0) << w.out;
+    EXPECT_NE(w.out.find("cannot write the floor record"), std::string::npos) << w.out;
+    EXPECT_NE(w.out.find("this run's is the best this machine has read"), std::string::npos) << w.out;
+    EXPECT_EQ(w.out.find("kept in"), std::string::npos) << w.out;
+    EXPECT_EQ(read_file(blocker), "a file, not a folder");
+  }
   // Without a record: this run's floor alone, no file.
   std::filesystem::remove(rec);
   r = run(args + " --no-floor-record");
