@@ -23,19 +23,24 @@ namespace {
 // read-min-write steps do not form one chain through a single word.
 constexpr int kDummySlots = 16;
 
-// Corner c of box b (bit 0: max x, bit 1: max y, bit 2: max z) in camera
-// space: the one transform of the three box tests below.
-Vec3f corner_in_camera(const std::array<float, 6>& b, int c, const ViewTransform& v) {
+// The 8 corners of box b in camera space, corner c (bit 0: max x, bit 1:
+// max y, bit 2: max z) in lane c of each coordinate: the one transform of
+// the three box tests below, each a loop over the 8 lanes that vectorizes
+// (the box tests took 4% of the projection with the corners one by one).
+struct Corners {
+  alignas(32) float x[8], y[8], z[8];
+};
+Corners corners_in_camera(const std::array<float, 6>& b, const ViewTransform& v) {
   const float* R = v.R;
   const float* t = v.t;
-  const float px = b[(c & 1) ? 3 : 0], py = b[(c & 2) ? 4 : 1], pz = b[(c & 4) ? 5 : 2];
-  return Vec3f{R[0] * px + R[1] * py + R[2] * pz + t[0], R[3] * px + R[4] * py + R[5] * pz + t[1],
-               R[6] * px + R[7] * py + R[8] * pz + t[2]};
-}
-using Corners = std::array<Vec3f, 8>;
-Corners corners_in_camera(const std::array<float, 6>& b, const ViewTransform& v) {
   Corners q;
-  for (int c = 0; c < 8; ++c) q[size_t(c)] = corner_in_camera(b, c, v);
+#pragma omp simd
+  for (int c = 0; c < 8; ++c) {
+    const float px = (c & 1) ? b[3] : b[0], py = (c & 2) ? b[4] : b[1], pz = (c & 4) ? b[5] : b[2];
+    q.x[c] = R[0] * px + R[1] * py + R[2] * pz + t[0];
+    q.y[c] = R[3] * px + R[4] * py + R[5] * pz + t[1];
+    q.z[c] = R[6] * px + R[7] * py + R[8] * pz + t[2];
+  }
   return q;
 }
 // The three box tests on a box's corners in camera space (see box_in_view,
@@ -252,39 +257,49 @@ ViewTransform view_transform(const PointCloud& cloud, const Camera& camera) {
 // suffices.
 namespace {
 bool corners_in_view(const Corners& q, const ViewTransform& v) {
-  bool any_front = false, any_l = false, any_r = false, any_t = false, any_b = false;
-  for (const auto& [x, y, z] : q) {
-    any_front |= z > v.near;
-    any_l |= v.fx * x + v.cx * z >= 0;
-    any_r |= v.fx * x + v.cx * z < v.width * z;
-    any_t |= v.fy * y + v.cy * z >= 0;
-    any_b |= v.fy * y + v.cy * z < v.height * z;
+  int any_front = 0, any_l = 0, any_r = 0, any_t = 0, any_b = 0;
+#pragma omp simd reduction(| : any_front, any_l, any_r, any_t, any_b)
+  for (int c = 0; c < 8; ++c) {
+    const float x = q.x[c], y = q.y[c], z = q.z[c];
+    any_front |= int(z > v.near);
+    any_l |= int(v.fx * x + v.cx * z >= 0);
+    any_r |= int(v.fx * x + v.cx * z < v.width * z);
+    any_t |= int(v.fy * y + v.cy * z >= 0);
+    any_b |= int(v.fy * y + v.cy * z < v.height * z);
   }
   return any_front && any_l && any_r && any_t && any_b;
 }
 
 bool corners_inside(const Corners& q, const ViewTransform& v) {
   const float zmin = 2.0f * v.near + 1e-3f;
-  bool inside = true;
-  for (const auto& [x, y, z] : q) {
+  int inside = 1;
+#pragma omp simd reduction(& : inside)
+  for (int c = 0; c < 8; ++c) {
+    const float x = q.x[c], y = q.y[c], z = q.z[c];
     const float u = v.fx * x / z + v.cx, w = v.fy * y / z + v.cy;
-    inside &= (z > zmin) & (u >= 2.0f) & (u <= v.width - 2.0f) & (w >= 2.0f) & (w <= v.height - 2.0f);
+    inside &= int(z > zmin) & int(u >= 2.0f) & int(u <= v.width - 2.0f) & int(w >= 2.0f) & int(w <= v.height - 2.0f);
   }
-  return inside;
+  return inside != 0;
 }
 
 // From the 8 corners' projections, 2 rows wider for rounding; the whole
 // image when a corner is not in front of the eye (the projection of the box
 // is then not bounded by its corners').
 void corners_rows(const Corners& q, const ViewTransform& v, int H, int& lo, int& hi) {
-  float vmin = INFINITY, vmax = -INFINITY;
-  bool front = true;
-  for (const Vec3f& c : q) {
-    front &= c.z > 0;
-    const float r = v.fy * c.y / c.z + v.cy;
-    vmin = std::min(vmin, r), vmax = std::max(vmax, r);
+  int front = 1;
+  float r[8];
+#pragma omp simd reduction(& : front)
+  for (int c = 0; c < 8; ++c) {
+    front &= int(q.z[c] > 0);
+    r[c] = v.fy * q.y[c] / q.z[c] + v.cy;
   }
-  if (!front || !std::isfinite(vmin) || !std::isfinite(vmax)) {
+  float vmin = INFINITY, vmax = -INFINITY;
+  bool finite = true;
+  for (int c = 0; c < 8; ++c) {
+    vmin = std::min(vmin, r[c]), vmax = std::max(vmax, r[c]);
+    finite &= std::isfinite(r[c]);
+  }
+  if (!front || !finite) {
     lo = 0, hi = H - 1;
     return;
   }
