@@ -96,95 +96,109 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
 #pragma omp parallel num_threads(steal.threads())
     for (StealRange r(steal); r.next();)
       for (int y = int(r.begin); y < int(r.end); ++y) unreached(0, y) ? empty_row(0, y) : level0(y);
+    return;
   }
   for (int k = 1; k < levels; ++k) {
+    const int w = (out.z[size_t(k - 1)].width + 1) / 2, h = (out.z[size_t(k - 1)].height + 1) / 2;
+    out.z[size_t(k)].reshape(w, h);
+    out.src[size_t(k)].reshape(w, h);
+    out.point_x[size_t(k)].reshape(w, h);
+    out.point_y[size_t(k)].reshape(w, h);
+  }
+  // Row y of level k >= 1, from level k - 1's rows 2y and 2y + 1.
+  auto level_row = [&](int k, int y) {
     const Image<float>& cz = out.z[size_t(k - 1)];
     const Image<uint32_t>& cs = out.src[size_t(k - 1)];
     const bool from_pixels = k == 1;  // level 0's sources are the pixels
     auto source = [&](int xx, int yy) {
       return from_pixels ? uint32_t(yy) << 16 | uint32_t(xx) : cs.at(xx, yy);
     };
-    const int w = (cz.width + 1) / 2, h = (cz.height + 1) / 2;
-    out.z[size_t(k)].reshape(w, h);
-    out.src[size_t(k)].reshape(w, h);
-    out.point_x[size_t(k)].reshape(w, h);
-    out.point_y[size_t(k)].reshape(w, h);
+    const int w = out.z[size_t(k)].width;
     Image<float>& z = out.z[size_t(k)];
     Image<uint32_t>& sr = out.src[size_t(k)];
-    {
-      StealSegments steal(h, kStealRows);
-#pragma omp parallel num_threads(steal.threads())
-      for (StealRange r(steal); r.next();)
-        for (int y = int(r.begin); y < int(r.end); ++y) {
-          if (unreached(k, y)) {
-            if (from_pixels)
-              for (int yy = 2 * y; yy < std::min(2 * y + 2, H); ++yy) empty_row(0, yy);
-            empty_row(k, y);
-            continue;
-          }
-          if (from_pixels)
-            for (int yy = 2 * y; yy < std::min(2 * y + 2, H); ++yy) level0(yy);
-          // Blocks with all four children inside: the same choice without
-          // branches (a strictly nearer later child replaces the earlier one).
-          const int full_w = 2 * y + 1 < cz.height ? cz.width / 2 : 0;
-          if (full_w > 0) {
-            const float* z0 = &cz.at(0, 2 * y);
-            const float* z1 = &cz.at(0, 2 * y + 1);
-            float* zo = &z.at(0, y);
-            uint32_t* so = &sr.at(0, y);
-            // The nearest of the block's four children (in x, then y order),
-            // into zo[x]; returns the source of that child among the four given.
-            // The sources are given and picked by selects: with the child's
-            // index picked first and its source loaded from it (or the loads
-            // under the selects), GCC left the loop of levels 2 and up scalar
-            // and branchy, mispredicted on the depths' order (28% of the
-            // pyramid's samples, for a third as many texels as level 1's).
-            // Whole frames alternating in one process: the pyramid 0.55 ->
-            // 0.37 ms, the frame 8.45 -> 8.21.
-            auto pick = [&](int x, uint32_t sa, uint32_t sb, uint32_t sc, uint32_t sd) {
-              float m = z0[2 * x];
-              uint32_t from = sa;
-              const float b = z0[2 * x + 1], c = z1[2 * x], d = z1[2 * x + 1];
-              from = b < m ? sb : from, m = b < m ? b : m;
-              from = c < m ? sc : from, m = c < m ? c : m;
-              from = d < m ? sd : from, m = d < m ? d : m;
-              zo[x] = m;
-              return from;
-            };
-            if (from_pixels) {
-              const uint32_t row = uint32_t(2 * y) << 16, next = row + (1u << 16);
+    if (unreached(k, y)) {
+      if (from_pixels)
+        for (int yy = 2 * y; yy < std::min(2 * y + 2, H); ++yy) empty_row(0, yy);
+      empty_row(k, y);
+      return;
+    }
+    if (from_pixels)
+      for (int yy = 2 * y; yy < std::min(2 * y + 2, H); ++yy) level0(yy);
+    // Blocks with all four children inside: the same choice without
+    // branches (a strictly nearer later child replaces the earlier one).
+    const int full_w = 2 * y + 1 < cz.height ? cz.width / 2 : 0;
+    if (full_w > 0) {
+      const float* z0 = &cz.at(0, 2 * y);
+      const float* z1 = &cz.at(0, 2 * y + 1);
+      float* zo = &z.at(0, y);
+      uint32_t* so = &sr.at(0, y);
+      // The nearest of the block's four children (in x, then y order),
+      // into zo[x]; returns the source of that child among the four given.
+      // The sources are given and picked by selects: with the child's
+      // index picked first and its source loaded from it (or the loads
+      // under the selects), GCC left the loop of levels 2 and up scalar
+      // and branchy, mispredicted on the depths' order (28% of the
+      // pyramid's samples, for a third as many texels as level 1's).
+      // Whole frames alternating in one process: the pyramid 0.55 ->
+      // 0.37 ms, the frame 8.45 -> 8.21.
+      auto pick = [&](int x, uint32_t sa, uint32_t sb, uint32_t sc, uint32_t sd) {
+        float m = z0[2 * x];
+        uint32_t from = sa;
+        const float b = z0[2 * x + 1], c = z1[2 * x], d = z1[2 * x + 1];
+        from = b < m ? sb : from, m = b < m ? b : m;
+        from = c < m ? sc : from, m = c < m ? c : m;
+        from = d < m ? sd : from, m = d < m ? d : m;
+        zo[x] = m;
+        return from;
+      };
+      if (from_pixels) {
+        const uint32_t row = uint32_t(2 * y) << 16, next = row + (1u << 16);
 #pragma omp simd
-              for (int x = 0; x < full_w; ++x) {
-                const uint32_t c0 = uint32_t(2 * x), c1 = c0 + 1;
-                so[x] = pick(x, row | c0, row | c1, next | c0, next | c1);
-              }
-            } else {
-              const uint32_t* s0 = &cs.at(0, 2 * y);
-              const uint32_t* s1 = &cs.at(0, 2 * y + 1);
-#pragma omp simd
-              for (int x = 0; x < full_w; ++x) so[x] = pick(x, s0[2 * x], s0[2 * x + 1], s1[2 * x], s1[2 * x + 1]);
-            }
-          }
-          for (int x = full_w; x < w; ++x) {
-            float best = inf;
-            uint32_t from = source(2 * x, 2 * y);
-            // Children in a fixed order; ties keep the first, so the result is
-            // deterministic.
-            for (int dy = 0; dy < 2; ++dy) {
-              const int yy = 2 * y + dy;
-              if (yy >= cz.height) break;
-              for (int dx = 0; dx < 2; ++dx) {
-                const int xx = 2 * x + dx;
-                if (xx >= cz.width) break;
-                const float v = cz.at(xx, yy);
-                if (v < best) best = v, from = source(xx, yy);
-              }
-            }
-            z.at(x, y) = best;
-            sr.at(x, y) = from;
-          }
-          positions_row(out, k, y);
+        for (int x = 0; x < full_w; ++x) {
+          const uint32_t c0 = uint32_t(2 * x), c1 = c0 + 1;
+          so[x] = pick(x, row | c0, row | c1, next | c0, next | c1);
         }
+      } else {
+        const uint32_t* s0 = &cs.at(0, 2 * y);
+        const uint32_t* s1 = &cs.at(0, 2 * y + 1);
+#pragma omp simd
+        for (int x = 0; x < full_w; ++x) so[x] = pick(x, s0[2 * x], s0[2 * x + 1], s1[2 * x], s1[2 * x + 1]);
+      }
+    }
+    for (int x = full_w; x < w; ++x) {
+      float best = inf;
+      uint32_t from = source(2 * x, 2 * y);
+      // Children in a fixed order; ties keep the first, so the result is
+      // deterministic.
+      for (int dy = 0; dy < 2; ++dy) {
+        const int yy = 2 * y + dy;
+        if (yy >= cz.height) break;
+        for (int dx = 0; dx < 2; ++dx) {
+          const int xx = 2 * x + dx;
+          if (xx >= cz.width) break;
+          const float v = cz.at(xx, yy);
+          if (v < best) best = v, from = source(xx, yy);
+        }
+      }
+      z.at(x, y) = best;
+      sr.at(x, y) = from;
+    }
+    positions_row(out, k, y);
+  };
+  // One parallel region for all levels: level 1's rows (and level 0's under
+  // them) taken as the threads get to them (StealSegments), each level above
+  // in even shares after a barrier (a level reads the one below; level 2 is
+  // a sixteenth of the image, the next ones a few thousand texels or fewer,
+  // less work than a region of their own cost).
+  StealSegments steal(out.z[1].height, kStealRows);
+#pragma omp parallel num_threads(steal.threads())
+  {
+    for (StealRange r(steal); r.next();)
+      for (int y = int(r.begin); y < int(r.end); ++y) level_row(1, y);
+    for (int k = 2; k < levels; ++k) {
+#pragma omp barrier
+#pragma omp for schedule(static) nowait
+      for (int y = 0; y < out.z[size_t(k)].height; ++y) level_row(k, y);
     }
   }
 }
