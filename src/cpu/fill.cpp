@@ -111,6 +111,31 @@ struct Level0 {
 #define SSVIS_KERNELS "fill_rows.inl"
 #include "at_each_width.inl"
 
+#if SSVIS_WIDE
+SSVIS_WIDE_BEGIN
+// The neighbour bytes of a level's row inside (columns 1 .. w - 2), 64
+// cells a step: bit d set where neighbour d (see fill_impl) is nonzero,
+// from the rows above (up), at (mid) and below (dn). The same bytes as the
+// loop there, which GCC's AVX2 code ran at about a cycle a cell (the
+// neighbour bytes took 0.19 ms of the room's fill).
+void neighbour_bytes_wide(const uint8_t* up, const uint8_t* mid, const uint8_t* dn, int w, uint8_t* out) {
+  for (int x = 1; x < w - 1; x += 64) {
+    const int n = std::min(64, w - 1 - x);
+    const __mmask64 m = n == 64 ? ~__mmask64(0) : (__mmask64(1) << n) - 1;
+    auto nonzero = [m](const uint8_t* p) {
+      const __m512i v = _mm512_maskz_loadu_epi8(m, p);
+      return _mm512_test_epi8_mask(v, v);
+    };
+    const __mmask64 bit[8] = {nonzero(up + x - 1), nonzero(up + x),     nonzero(up + x + 1), nonzero(mid + x + 1),
+                              nonzero(dn + x + 1), nonzero(dn + x),     nonzero(dn + x - 1), nonzero(mid + x - 1)};
+    __m512i r = _mm512_setzero_si512();
+    for (int d = 0; d < 8; ++d) r = _mm512_mask_add_epi8(r, bit[d], r, _mm512_set1_epi8(char(1 << d)));
+    _mm512_mask_storeu_epi8(out + x, m, r);
+  }
+}
+SSVIS_WIDE_END
+#endif
+
 // A row of the 2 x 2 blocks' OR (1 or 0) of a level of bytes cw wide, from
 // its rows r0 and r1 (at the bottom edge the same row twice): whole blocks
 // without a clamp, so that the loop vectorizes, then the odd last column's
@@ -265,6 +290,9 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
           }
       }
     }
+#if SSVIS_WIDE
+    const bool wide_bytes = wide_simd();
+#endif
     for (int k = 0; k <= top; ++k) {
       const Image<uint8_t>& o = k == 0 ? mask.code : s.occupied[size_t(k)];
       Image<uint8_t>& nb = s.neighbours[size_t(k)];
@@ -296,6 +324,12 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
             const uint8_t* mid = &o.at(0, y);
             const uint8_t* dn = &o.at(0, y + 1);
             uint8_t* out = &nb.at(0, y);
+#if SSVIS_WIDE
+            if (wide_bytes) {
+              neighbour_bytes_wide(up, mid, dn, ow, out);
+              continue;
+            }
+#endif
 #pragma omp simd
             for (int x = 1; x < ow - 1; ++x)
               out[x] = uint8_t((up[x - 1] != 0) | (up[x] != 0) << 1 | (up[x + 1] != 0) << 2 |
