@@ -1,6 +1,8 @@
 // Stage 5: pull-push interpolation of depth and color (Gortler, Grzeszczuk,
 // Szeliski, Cohen 1996, "The Lumigraph"; Marroquim, Kraus, Cavalcanti 2007,
 // "Efficient point-based rendering using image reconstruction").
+#include <omp.h>
+
 #include <algorithm>
 #include <array>
 #include <bit>
@@ -277,90 +279,95 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     s.occupied[0] = Image<uint8_t>();
     for (int k = 1; k <= top; ++k) {
       const Image<uint8_t>& c = k == 1 ? mask.code : s.occupied[size_t(k - 1)];
-      Image<uint8_t>& p = s.occupied[size_t(k)];
-      p.reshape((c.width + 1) / 2, (c.height + 1) / 2);
-      {
-        StealSegments steal(p.height, kStealRows);
-#pragma omp parallel num_threads(steal.threads())
-        for (StealRange r(steal); r.next();)
-          for (int y = int(r.begin); y < int(r.end); ++y) {
-            // Row pointers: through the images, each byte store (which may
-            // alias any memory) would reload their addresses.
-            or_blocks_row(&c.at(0, 2 * y), &c.at(0, std::min(2 * y + 1, c.height - 1)), c.width, &p.at(0, y));
-          }
-      }
+      s.occupied[size_t(k)].reshape((c.width + 1) / 2, (c.height + 1) / 2);
+    }
+    for (int k = 0; k <= top; ++k) {
+      const Image<uint8_t>& o = k == 0 ? mask.code : s.occupied[size_t(k)];
+      s.neighbours[size_t(k)].reshape(o.width, o.height);
     }
 #if SSVIS_WIDE
     const bool wide_bytes = wide_simd();
 #endif
-    for (int k = 0; k <= top; ++k) {
-      const Image<uint8_t>& o = k == 0 ? mask.code : s.occupied[size_t(k)];
-      Image<uint8_t>& nb = s.neighbours[size_t(k)];
-      const int ow = o.width, oh = o.height;
-      nb.reshape(ow, oh);
-      // Cells at the edge, with bounds checks.
-      auto edge_cell = [&](int x, int y) {
-        uint8_t bits = 0;
-        for (int d = 0; d < 8; ++d) {
-          const int nx = x + kDx[d], ny = y + kDy[d];
-          if (nx >= 0 && ny >= 0 && nx < ow && ny < oh && o.at(nx, ny) != 0) bits |= uint8_t(1u << d);
+    // One parallel region for the three steps below, each level's rows in
+    // even shares (byte passes of a few hundredths of a millisecond; a
+    // region a level, 12 in all, cost about 3 us each), a barrier where a
+    // level reads the one before.
+#pragma omp parallel num_threads(std::min(omp_get_max_threads(), kStealMaxThreads))
+    {
+      // The occupancy of levels 1..top: each cell the OR of its 2 x 2 block.
+      for (int k = 1; k <= top; ++k) {
+        const Image<uint8_t>& c = k == 1 ? mask.code : s.occupied[size_t(k - 1)];
+        Image<uint8_t>& p = s.occupied[size_t(k)];
+#pragma omp for schedule(static)
+        for (int y = 0; y < p.height; ++y) {
+          // Row pointers: through the images, each byte store (which may
+          // alias any memory) would reload their addresses.
+          or_blocks_row(&c.at(0, 2 * y), &c.at(0, std::min(2 * y + 1, c.height - 1)), c.width, &p.at(0, y));
         }
-        nb.at(x, y) = bits;
-      };
-      {
-        StealSegments steal(oh, kStealRows);
-#pragma omp parallel num_threads(steal.threads())
-        for (StealRange r(steal); r.next();)
-          for (int y = int(r.begin); y < int(r.end); ++y) {
-            if (y == 0 || y == oh - 1 || ow < 3) {
-              for (int x = 0; x < ow; ++x) edge_cell(x, y);
-              continue;
-            }
-            edge_cell(0, y);
-            edge_cell(ow - 1, y);
-            // Inside: the 8 neighbours' 0/1 bytes shifted into place (bit d =
-            // sector d: (-1,-1) (0,-1) (1,-1) (1,0) (1,1) (0,1) (-1,1) (-1,0)).
-            const uint8_t* up = &o.at(0, y - 1);
-            const uint8_t* mid = &o.at(0, y);
-            const uint8_t* dn = &o.at(0, y + 1);
-            uint8_t* out = &nb.at(0, y);
+      }
+      // Each level's neighbour bytes (from its own occupancy: no barrier
+      // between the levels, one after them).
+      for (int k = 0; k <= top; ++k) {
+        const Image<uint8_t>& o = k == 0 ? mask.code : s.occupied[size_t(k)];
+        Image<uint8_t>& nb = s.neighbours[size_t(k)];
+        const int ow = o.width, oh = o.height;
+        // Cells at the edge, with bounds checks.
+        auto edge_cell = [&](int x, int y) {
+          uint8_t bits = 0;
+          for (int d = 0; d < 8; ++d) {
+            const int nx = x + kDx[d], ny = y + kDy[d];
+            if (nx >= 0 && ny >= 0 && nx < ow && ny < oh && o.at(nx, ny) != 0) bits |= uint8_t(1u << d);
+          }
+          nb.at(x, y) = bits;
+        };
+#pragma omp for schedule(static) nowait
+        for (int y = 0; y < oh; ++y) {
+          if (y == 0 || y == oh - 1 || ow < 3) {
+            for (int x = 0; x < ow; ++x) edge_cell(x, y);
+            continue;
+          }
+          edge_cell(0, y);
+          edge_cell(ow - 1, y);
+          // Inside: the 8 neighbours' 0/1 bytes shifted into place (bit d =
+          // sector d: (-1,-1) (0,-1) (1,-1) (1,0) (1,1) (0,1) (-1,1) (-1,0)).
+          const uint8_t* up = &o.at(0, y - 1);
+          const uint8_t* mid = &o.at(0, y);
+          const uint8_t* dn = &o.at(0, y + 1);
+          uint8_t* out = &nb.at(0, y);
 #if SSVIS_WIDE
-            if (wide_bytes) {
-              neighbour_bytes_wide(up, mid, dn, ow, out);
-              continue;
-            }
+          if (wide_bytes) {
+            neighbour_bytes_wide(up, mid, dn, ow, out);
+            continue;
+          }
 #endif
 #pragma omp simd
-            for (int x = 1; x < ow - 1; ++x)
-              out[x] = uint8_t((up[x - 1] != 0) | (up[x] != 0) << 1 | (up[x + 1] != 0) << 2 |
-                               (mid[x + 1] != 0) << 3 | (dn[x + 1] != 0) << 4 | (dn[x] != 0) << 5 |
-                               (dn[x - 1] != 0) << 6 | (mid[x - 1] != 0) << 7);
-          }
+          for (int x = 1; x < ow - 1; ++x)
+            out[x] = uint8_t((up[x - 1] != 0) | (up[x] != 0) << 1 | (up[x + 1] != 0) << 2 |
+                             (mid[x + 1] != 0) << 3 | (dn[x + 1] != 0) << 4 | (dn[x] != 0) << 5 |
+                             (dn[x - 1] != 0) << 6 | (mid[x - 1] != 0) << 7);
+        }
       }
-    }
-    // OR each level's bits into the level below, from the top down: cell
-    // (x, y) of level k then holds the OR of levels k..top above it, and a
-    // pixel needs two bytes instead of top + 1.
-    for (int k = top - 1; k >= 1; --k) {
-      Image<uint8_t>& nb = s.neighbours[size_t(k)];
-      const Image<uint8_t>& up = s.neighbours[size_t(k + 1)];
-      {
-        StealSegments steal(nb.height, kStealRows);
-#pragma omp parallel num_threads(steal.threads())
-        for (StealRange r(steal); r.next();)
-          for (int y = int(r.begin); y < int(r.end); ++y) {
-            uint8_t* row = &nb.at(0, y);  // row pointers, as above
-            const uint8_t* above = &up.at(0, y >> 1);
-            const int w = nb.width, pairs = w / 2;
-            // Two cells a parent, so that the loop vectorizes; then the odd
-            // last cell, if any.
+#pragma omp barrier
+      // OR each level's bits into the level below, from the top down: cell
+      // (x, y) of level k then holds the OR of levels k..top above it, and a
+      // pixel needs two bytes instead of top + 1.
+      for (int k = top - 1; k >= 1; --k) {
+        Image<uint8_t>& nb = s.neighbours[size_t(k)];
+        const Image<uint8_t>& up = s.neighbours[size_t(k + 1)];
+#pragma omp for schedule(static)
+        for (int y = 0; y < nb.height; ++y) {
+          uint8_t* row = &nb.at(0, y);  // row pointers, as above
+          const uint8_t* above = &up.at(0, y >> 1);
+          const int w = nb.width, pairs = w / 2;
+          // Two cells a parent, so that the loop vectorizes; then the odd
+          // last cell, if any.
 #pragma omp simd
-            for (int x = 0; x < pairs; ++x) {
-              row[2 * x] |= above[x];
-              row[2 * x + 1] |= above[x];
-            }
-            if (w & 1) row[w - 1] |= above[w >> 1];
+          for (int x = 0; x < pairs; ++x) {
+            row[2 * x] |= above[x];
+            row[2 * x + 1] |= above[x];
           }
+          if (w & 1) row[w - 1] |= above[w >> 1];
+        }
       }
     }
     // The decision for each closed byte, per border case (bit 0 left, 1
