@@ -1369,6 +1369,35 @@ TEST(Occlusion, TinyAndHugeScenesMatchThePlainRuleExactly) {
   }
 }
 
+// The depths the row kernels report for the check above come from the
+// tested lanes only: a row's last, partial group (a width not a multiple
+// of 16 or 8) with points in it must not count its lanes past the edge
+// (which load as 0) and set the estimates aside. The eye inside a cube of
+// points: points in every column.
+TEST(Occlusion, PartialGroupsKeepTheEstimates) {
+  for (const bool w : {false, true}) {
+    if (w && !wide_simd_supported()) continue;
+    const WideSimd wide(w);
+    const PointCloud c = random_cube(131 * 97 * 6, -1, 1, 5, true);
+    const Camera cam = look_at({0, 0, 0}, {0.2, 0.1, 1}, {0, -1, 0}, 70, 131, 97);
+    PointImage img;
+    project(c, cam, img);
+    DepthPyramid pyr;
+    build_depth_pyramid(img, cam, 5, pyr);
+    size_t points = 0, at_edge = 0;  // pixels with a point; those in the last 3 columns (128-130)
+    for (int y = 0; y < cam.height; ++y)
+      for (int x = 0; x < cam.width; ++x)
+        if (pyr.z[0].at(x, y) < INFINITY) ++points, at_edge += x >= 128;
+    ASSERT_GT(at_edge, 50u);
+    LevelMap lm;
+    lm.level.resize(cam.width, cam.height, 2);
+    OcclusionMask m;
+    estimate_occlusion(pyr, lm, 0.2, m);
+    EXPECT_FALSE(m.one_by_one) << (w ? "16 lanes" : "8 lanes or pixel by pixel");
+    EXPECT_EQ(m.kept + m.removed, points);
+  }
+}
+
 // The density rule's level map in its per-cell form (the renderer's)
 // against its per-pixel form: per_pixel_levels() gives the per-pixel map,
 // and the occlusion test the same codes and counts from either, for cells

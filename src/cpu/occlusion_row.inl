@@ -106,7 +106,7 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
       S::store_u8(code.data.data() + i0, n, S::first(0), S::first(0), 0, 0);
       continue;
     }
-    lo = S::min(lo, z);
+    lo = S::min_where(lo, tested, z);
     hi = S::max_where(hi, tested, z);
     const I l = S::mini(lv.whole ? S::set1i(lv.cells[x0 / lv.whole]) : S::load_u8(lv.pixels + x0, n),
                         S::set1i(t.top));
