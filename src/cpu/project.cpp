@@ -284,7 +284,8 @@ bool corners_inside(const Corners& q, const ViewTransform& v) {
 
 // From the 8 corners' projections, 2 rows wider for rounding; the whole
 // image when a corner is not in front of the eye (the projection of the box
-// is then not bounded by its corners').
+// is then not bounded by its corners') or projects to a row that is not
+// finite (a box with an infinite bound).
 void corners_rows(const Corners& q, const ViewTransform& v, int H, int& lo, int& hi) {
   int front = 1;
   float r[8];
