@@ -245,7 +245,8 @@ struct WideSimd {
 bool same_bits(float a, float b) { return std::bit_cast<uint32_t>(a) == std::bit_cast<uint32_t>(b); }
 template <class Vector>
 bool same_bits(const Vector& x, const Vector& y) {
-  return x.size() == y.size() && std::memcmp(x.data(), y.data(), x.size() * sizeof(x[0])) == 0;
+  // (memcmp of empty vectors: their data() may be null, which memcmp may not take)
+  return x.size() == y.size() && (x.empty() || std::memcmp(x.data(), y.data(), x.size() * sizeof(x[0])) == 0);
 }
 
 // Random boxes (min x y z, max x y z) beside, around and in front of the
