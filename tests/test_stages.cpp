@@ -1286,8 +1286,14 @@ void expect_plain_rule(int width, int height, int pyramid_levels, int max_level,
   estimate_occlusion(pyr, lm, 0.2, m);
 #if defined(__AVX2__)
   EXPECT_EQ(m.one_by_one, one_by_one);
+  // Set aside, every tested pixel is tested again; else a few.
+  if (one_by_one)
+    EXPECT_EQ(m.tested_again, m.kept + m.removed);
+  else
+    EXPECT_LT(m.tested_again, (m.kept + m.removed) / 50);
 #else
   EXPECT_FALSE(m.one_by_one);
+  EXPECT_EQ(m.tested_again, 0u);
 #endif
   size_t removed = 0, background = 0, background_groups = 0;
   std::vector<PixelSum> sums;

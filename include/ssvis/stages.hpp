@@ -348,6 +348,10 @@ struct OcclusionMask {
   // large, or a principal point so far off, that a neighbour's squared
   // distance could leave [2^-124, 2^124] (see src/cpu/occlusion_row.inl).
   bool one_by_one = false;
+  // The pixels the vector kernels tested again one by one: those whose
+  // estimated sum lay near the threshold, or every tested pixel with
+  // one_by_one (0 for the per-pixel test of a build without AVX2).
+  size_t tested_again = 0;
   // Scratch: a row of levels per thread, for a LevelMap in its per-cell form.
   std::vector<uint8_t> row_levels;
 };

@@ -187,9 +187,11 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
   // The rows, and again with every tested pixel tested one by one where the
   // row kernels' estimates are not trusted (estimates_hold).
   float zlo = INFINITY, zhi = 0;  // the depths the row kernels tested
+  size_t again = 0;  // the pixels they tested again one by one
   auto rows = [&](const Test& t) {
     StealSegments steal(H, kStealRows);
-#pragma omp parallel num_threads(steal.threads()) reduction(+ : removed, kept) reduction(min : zlo) reduction(max : zhi)
+#pragma omp parallel num_threads(steal.threads()) reduction(+ : removed, kept, again) reduction(min : zlo) \
+    reduction(max : zhi)
     {
       uint8_t* own = expand ? out.row_levels.data() + size_t(W) * size_t(omp_get_thread_num()) : nullptr;
       for (StealRange r(steal); r.next();)
@@ -201,12 +203,12 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
               std::memset(own + x0, lv.cells[cx], size_t(std::min(cell, W - x0)));
 #if SSVIS_WIDE
           if (wide) {
-            at16::occlusion_row(t, y, lv, out.code, removed, kept, zlo, zhi);
+            at16::occlusion_row(t, y, lv, out.code, removed, kept, zlo, zhi, again);
             continue;
           }
 #endif
 #if defined(__AVX2__)
-          at8::occlusion_row(t, y, lv, out.code, removed, kept, zlo, zhi);
+          at8::occlusion_row(t, y, lv, out.code, removed, kept, zlo, zhi, again);
 #else
           const float* z = &z0.at(0, y);
           uint8_t* code = &out.code.at(0, y);  // a row pointer: byte stores may alias the image's address
@@ -224,11 +226,12 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
   if (out.one_by_one) {
     Test exact = first;
     exact.estimates = false;
-    removed = kept = 0;
+    removed = kept = again = 0;
     rows(exact);
   }
   out.removed = removed;
   out.kept = kept;
+  out.tested_again = again;
 }
 
 void keep_all(const PointImage& points, OcclusionMask& out) {
@@ -248,6 +251,7 @@ void keep_all(const PointImage& points, OcclusionMask& out) {
   out.removed = 0;
   out.kept = kept;
   out.one_by_one = false;
+  out.tested_again = 0;
 }
 
 }  // namespace ssvis

@@ -19,9 +19,9 @@
 // - The estimated sum of the 8 sectors' openness is within `band` (below)
 //   of the exact one. A lane whose estimate is farther than that from the
 //   threshold has the exact test's verdict; the others are tested again by
-//   occluded_at, one by one (on the bench's frames, with the band before e
-//   was estimated, half as wide, 2 groups in ten thousand at 16 lanes and 6
-//   at 8).
+//   occluded_at, one by one (OcclusionMask::tested_again: on the bench's
+//   frames 0.3 tested pixels in ten thousand at 16 lanes and 2.0 at 8; on
+//   lms400's, 1.5 and 8.2).
 //
 // The band, with u = 2^-24 and E = S::kRsqrtError. d = q - p is the same
 // floats in both; e is the exact test's, e' the estimate's. Let t = d.e /
@@ -74,9 +74,10 @@
 }
 
 // `lv`: row y's levels (RowLevels). zlo and zhi take in the least and the
-// greatest depth of the pixels tested (see the top).
+// greatest depth of the pixels tested (see the top); `again` counts the
+// pixels tested again one by one.
 void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& code, size_t& removed,
-                   size_t& kept, float& zlo, float& zhi) {
+                   size_t& kept, float& zlo, float& zhi, size_t& again) {
   using F = S::F;
   using I = S::I;
   using M = S::M;
@@ -200,8 +201,10 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
     const unsigned sure = !t.estimates ? 0u
                           : S::bits(S::gt(tested, sum, S::set1(t.thr8 + band))) |
                                 S::bits(S::both(S::lt(tested, sum, S::set1(t.thr8 - band)), S::gt(sum, S::neg(inf))));
-    for (unsigned again = S::bits(tested) & ~sure; again; again &= again - 1) {
-      const int j = std::countr_zero(again);
+    const unsigned unsure = S::bits(tested) & ~sure;
+    again += size_t(std::popcount(unsure));
+    for (unsigned left = unsure; left; left &= left - 1) {
+      const int j = std::countr_zero(left);
       const bool exact = occluded_again(t, x0 + j, y, lv);
       if (exact == bool(verdict >> j & 1)) continue;
       out[j] = exact ? kMaskRemoved : kMaskKept;
