@@ -460,11 +460,10 @@ FloorRecord read_floor_record(const std::string& path, const std::string& key) {
   return r;
 }
 
-// This run's floor into the record where it is the better (written to a
-// file beside it, then renamed over it). A failure is a warning: the run's
-// results are printed already.
-// Records `ms` where it beats the record; whether the file holds it now
-// (false for a file that is not a record, or one that cannot be written).
+// This run's floor `ms` into the record where it is the better (written to
+// a file beside it, then renamed over it). A failure is a warning, not an
+// error: the run goes on. Returns whether the file holds `ms` now (false
+// for a file that is not a record, or one that cannot be written).
 bool update_floor_record(FloorRecord& r, double ms) {
   if (!r.readable) return false;
   if (r.best_ms > 0 && r.best_ms <= ms) return r.best_ms == ms;

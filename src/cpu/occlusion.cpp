@@ -175,7 +175,7 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
 #if SSVIS_WIDE
   const bool wide = wide_simd();
 #endif
-  const int threads = StealSegments(H, kStealRows).threads();
+  StealSegments steal(H, kStealRows);  // the rows' first run's (a second run takes its own)
   // A per-cell level map is read from its cells: where a cell spans whole
   // groups of 16 pixels (cells of 16, the default, 32, ...), the row kernels
   // take each group's level from its cell; else each row's cells are
@@ -183,18 +183,17 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
   // background pixels are not tested). (Expanded for cells of 16 too, by a
   // memset a cell, the occlusion test took 0.1-0.2 ms more a frame.)
   const bool whole = cell > 0 && cell % 16 == 0, expand = cell > 0 && !whole;
-  if (expand) out.row_levels.resize(size_t(W) * size_t(threads));
+  if (expand) out.row_levels.resize(size_t(W) * size_t(steal.threads()));
   // The rows, and again with every tested pixel tested one by one where the
   // row kernels' estimates are not trusted (estimates_hold).
   float zlo = INFINITY, zhi = 0;  // the depths the row kernels tested
   size_t again = 0;  // the pixels they tested again one by one
-  auto rows = [&](const Test& t) {
-    StealSegments steal(H, kStealRows);
-#pragma omp parallel num_threads(steal.threads()) reduction(+ : removed, kept, again) reduction(min : zlo) \
+  auto rows = [&](const Test& t, StealSegments& segments) {
+#pragma omp parallel num_threads(segments.threads()) reduction(+ : removed, kept, again) reduction(min : zlo) \
     reduction(max : zhi)
     {
       uint8_t* own = expand ? out.row_levels.data() + size_t(W) * size_t(omp_get_thread_num()) : nullptr;
-      for (StealRange r(steal); r.next();)
+      for (StealRange r(segments); r.next();)
         for (int y = int(r.begin); y < int(r.end); ++y) {
           const RowLevels lv{cell > 0 ? &levels.cells.at(0, y / cell) : nullptr, whole ? cell : 0,
                              cell > 0 ? own : &levels.level.at(0, y)};
@@ -221,13 +220,14 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
         }
     }
   };
-  rows(first);
+  rows(first, steal);
   out.one_by_one = !estimates_hold(first, zlo, zhi);
   if (out.one_by_one) {
     Test exact = first;
     exact.estimates = false;
     removed = kept = again = 0;
-    rows(exact);
+    StealSegments again_steal(H, kStealRows);
+    rows(exact, again_steal);
   }
   out.removed = removed;
   out.kept = kept;
