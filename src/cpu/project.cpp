@@ -22,6 +22,22 @@ namespace {
 // Culled points go to one of a few slots per thread, so that their
 // read-min-write steps do not form one chain through a single word.
 constexpr int kDummySlots = 16;
+// project()'s chunks of points, the key lines prefetched (every 4th
+// point's), and the lines of the next chunk's positions prefetched per 16
+// points (see project()).
+constexpr int kChunk = 512, kPrefetchStride = 4, kStreamLines = 4;
+
+// A thread's scatter across its chunks (see project()): the minima of the
+// chunk before, still to take, and the next chunk's positions and payload
+// words still to prefetch.
+struct Scatter {
+  uint64_t* keys;
+  const uint32_t* pix = nullptr;  // the chunk before's pixels and keys
+  const uint64_t* kk = nullptr;
+  int pending = 0, taken = 0;  // its points, and those already taken
+  const char *ahead = nullptr, *ahead_end = nullptr;
+  const char *words_ahead = nullptr, *words_end = nullptr;
+};
 
 // The 8 corners of box b in camera space, corner c (bit 0: max x, bit 1:
 // max y, bit 2: max z) in lane c of each coordinate: the one transform of
@@ -133,12 +149,26 @@ struct ChunkPass {
 
 // project()'s first pass over a chunk of cn points from c0, 16 at a time:
 // the same operations in the same order as its loops (no contraction), so
-// the same pixels and keys. `checked` as there. Calls take(16, j) after
-// each 16 points, j the points done: 16 minima of the chunk before (see
-// project()). Returns the points that land in the band.
-template <class Take>
+// the same pixels and keys. `checked` as there. After each 16 points it
+// prefetches a few lines of the next chunk's positions and payload words
+// and the key lines of these 16 pixels, and takes 16 minima of the chunk
+// before (see project()), its state in locals: through the lambda that did
+// it before, every call read and wrote that state in memory (40-odd scalar
+// instructions per 16 points). That and the prefetches and the 16 minima
+// unrolled: the projection 3.60 -> 3.10 and 3.41 -> 2.94 ms on the room,
+// 0.97 -> 0.86 on lms400 (bench/ab/run; the locals alone 2.91 -> 2.73,
+// 3.42 -> 3.11). Returns the points that land in the band.
 int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPass& c, uint32_t* pix,
-               uint64_t* kk, Take& take) {
+               uint64_t* kk, Scatter& s) {
+  uint64_t* const keys = s.keys;
+  const uint32_t* const pp = s.pix;
+  const uint64_t* const pk = s.kk;
+  const int pending = s.pending;
+  int taken = s.taken;
+  const char* ahead = s.ahead;
+  const char* const ahead_end = s.ahead_end;
+  const char* words_ahead = s.words_ahead;
+  const char* const words_end = s.words_end;
   const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   __m512 R[9], t[3];
   for (int k = 0; k < 9; ++k) R[k] = _mm512_set1_ps(c.view.R[k]);
@@ -207,8 +237,27 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
       else
         _mm512_mask_storeu_epi64(kk + j0 + 8 * h, __mmask8(live >> (8 * h)), key);
     }
-    take(16, j0 + n);
+    for (int i = 0; i < kStreamLines && ahead < ahead_end; ++i, ahead += 64) __builtin_prefetch(ahead, 0, 3);
+    if (words_ahead < words_end) __builtin_prefetch(words_ahead, 0, 3), words_ahead += 64;
+    static_assert(16 % kPrefetchStride == 0);
+#pragma GCC unroll 4
+    for (int f = j0; f < j0 + n; f += kPrefetchStride) __builtin_prefetch(keys + pix[f], 1, 3);
+    if (taken + 16 <= pending) {
+#pragma GCC unroll 16
+      for (int j = taken; j < taken + 16; ++j) {
+        uint64_t& slot = keys[pp[j]];
+        slot = pk[j] < slot ? pk[j] : slot;
+      }
+      taken += 16;
+    } else {
+      for (int j = taken; j < pending; ++j) {
+        uint64_t& slot = keys[pp[j]];
+        slot = pk[j] < slot ? pk[j] : slot;
+      }
+      taken = pending;
+    }
   }
+  s.taken = taken, s.ahead = ahead, s.words_ahead = words_ahead;
   return valid;
 }
 
@@ -588,9 +637,10 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     // read-min-write chains and the transform's arithmetic overlap (the
     // projection 3.6 -> 3.4 ms; in blocks of 16 or 64, GCC's vectorized
     // loops ran slower). The minima do not depend on the order they are
-    // taken in. take(count, done) also prefetches the key lines of this
-    // chunk's pixels up to `done`, every 4th point's (neighbours mostly
-    // share a line): they are read a chunk later. Without, the scatter's
+    // taken in. The key lines of this chunk's pixels are prefetched too,
+    // every 4th point's (neighbours mostly share a line): they are read a
+    // chunk later (with AVX-512 per 16 points, in chunk_wide; else after
+    // the chunk). Without, the scatter's
     // loads waited on the key image (41% of chunk_wide's samples on the
     // compare after the load). In a driver that alternated the two frame
     // by frame on the bench path, the projection's mean 4.59 -> 4.20 ms
@@ -598,46 +648,28 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     // 8th 4.08, 16th 4.19); in faster minutes 3.41 -> 3.11 and 3.32 -> 3.25.
     // The seventh round's prefetch, each point's line 32 points ahead in the
     // same chunk, was slower.
-    constexpr int kChunk = 512, kPrefetchStride = 4;
     uint32_t pix[2][kChunk];
     uint64_t kk[2][kChunk];
-    // The other buffer's points and those already taken; this buffer's
-    // points whose key lines are prefetched.
-    int cur = 0, pending = 0, taken = 0, fetched = 0;
+    int cur = 0;  // the buffer of the chunk being transformed
     // The next chunk's positions still to prefetch (see below), a few lines
-    // per take(), and their payload words (colors or intensities), a line
-    // for each 4 of positions (a word a point: 4 bytes to the positions'
-    // 12). Without, the load of the words took 9% of chunk_wide's samples;
-    // in a driver alternating the two frame by frame, the projection 3.11
-    // -> 2.88 ms and 3.18 -> 2.97 (a line for each 2: the same).
-    const char *ahead = nullptr, *ahead_end = nullptr;
-    const char *words_ahead = nullptr, *words_end = nullptr;
-    auto stream = [&](int64_t lines) {
-      const char* a = ahead;
-      for (int64_t i = 0; i < lines && a < ahead_end; ++i, a += 64) __builtin_prefetch(a, 0, 3);
-      ahead = a;
-      const int64_t word_lines = lines == INT64_MAX ? lines : (lines + 3) / 4;
-      const char* b = words_ahead;
-      for (int64_t i = 0; i < word_lines && b < words_end; ++i, b += 64) __builtin_prefetch(b, 0, 3);
-      words_ahead = b;
+    // per 16 points, and their payload words (colors or intensities), a
+    // line for each 4 of positions (a word a point: 4 bytes to the
+    // positions' 12). Without, the load of the words took 9% of
+    // chunk_wide's samples; in a driver alternating the two frame by frame,
+    // the projection 3.11 -> 2.88 ms and 3.18 -> 2.97 (a line for each 2:
+    // the same).
+    Scatter st{keys};
+    auto stream_all = [&] {
+      for (; st.ahead < st.ahead_end; st.ahead += 64) __builtin_prefetch(st.ahead, 0, 3);
+      for (; st.words_ahead < st.words_end; st.words_ahead += 64) __builtin_prefetch(st.words_ahead, 0, 3);
     };
-    constexpr int kStreamLines = 4;  // 128 a chunk of 512 points, for its 96 lines of positions
-    auto take = [&](int count, int done) {
-      stream(kStreamLines);
-      // (A local count: `fetched`, an int, may alias the uint32_t pixels,
-      // which kept it in memory.)
-      const uint32_t* q = pix[cur];
-      int f = fetched;
-      for (; f < done; f += kPrefetchStride) __builtin_prefetch(keys + q[f], 1, 3);
-      fetched = f;
-      const uint32_t* p = pix[cur ^ 1];
-      const uint64_t* k = kk[cur ^ 1];
-      const int end = std::min(pending, taken + count);
-      for (int j = taken; j < end; ++j) {
-        uint64_t& slot = keys[p[j]];
-        slot = k[j] < slot ? k[j] : slot;
+    // The chunk before's minima not yet taken.
+    auto take_rest = [&] {
+      for (int j = st.taken; j < st.pending; ++j) {
+        uint64_t& slot = keys[st.pix[j]];
+        slot = st.kk[j] < slot ? st.kk[j] : slot;
       }
-      taken = end;
+      st.taken = st.pending;
     };
     auto reaches_band = [&](size_t u) { return !(units[u][3] < r0 || units[u][2] >= r1); };
     for (size_t u = 0; u < units.size(); ++u) {
@@ -654,15 +686,15 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
         // The points of this thread's next chunk (in this unit or the
         // next), into the cache while this one is transformed and the
         // one before scattered (the stream would stall otherwise). With
-        // AVX-512 a few lines per 16 points (take()): all at once here,
+        // AVX-512 a few lines per 16 points (chunk_wide): all at once here,
         // the prefetches filled the queue of misses and the transform
         // waited behind them (41% of the samples of project()'s own code
         // on the loop's add): the projection 3.00 -> 2.84 ms (median) and
         // 3.64 -> 3.52 in a driver alternating the two frame by frame (2
         // lines a take 3.49, 3 lines 3.49, 8 lines 3.55); whole frames
         // alternating, 8.34 -> 8.09 and 8.32 -> 8.15 ms (their projection
-        // 3.23 -> 3.04, 3.27 -> 3.08). The narrow path's take() runs once a
-        // chunk, after it: all at once there.
+        // 3.23 -> 3.04, 3.27 -> 3.08). The narrow path prefetches them all
+        // at once, here.
         {
           int64_t a0 = c0 + kChunk, a1 = unit[1];
           if (a0 >= unit[1]) {
@@ -670,22 +702,22 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
             a0 = more ? units[next][0] : 0, a1 = more ? units[next][1] : 0;
           }
           a1 = std::min(a1, a0 + kChunk);
-          stream(INT64_MAX);  // what is left of the chunk before's
-          ahead = reinterpret_cast<const char*>(pts + a0), ahead_end = reinterpret_cast<const char*>(pts + a1);
+          stream_all();  // what is left of the chunk before's
+          st.ahead = reinterpret_cast<const char*>(pts + a0), st.ahead_end = reinterpret_cast<const char*>(pts + a1);
           if (carried)
-            words_ahead = reinterpret_cast<const char*>(carried + a0),
-            words_end = reinterpret_cast<const char*>(carried + a1);
+            st.words_ahead = reinterpret_cast<const char*>(carried + a0),
+            st.words_end = reinterpret_cast<const char*>(carried + a1);
 #if SSVIS_WIDE
           if (!wide)
 #endif
-            stream(INT64_MAX);
+            stream_all();
         }
         uint32_t* const cp = pix[cur];
         uint64_t* const ck = kk[cur];
         int valid = 0;
 #if SSVIS_WIDE
         if (wide) {
-          valid = chunk_wide(pts, c0, cn, checked, pass, cp, ck, take);
+          valid = chunk_wide(pts, c0, cn, checked, pass, cp, ck, st);
         } else
 #endif
         if (payload == Payload::Color)
@@ -696,11 +728,16 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
         else
           valid = chunk_narrow<Payload::Index>(pts, carried, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp, ck);
         landed += size_t(valid);
-        take(kChunk, cn);  // the chunk before (all of it after these loops, or its rest)
-        cur ^= 1, pending = cn, taken = 0, fetched = 0;
+#if SSVIS_WIDE
+        if (!wide)
+#endif
+          for (int f = 0; f < cn; f += kPrefetchStride) __builtin_prefetch(keys + cp[f], 1, 3);
+        take_rest();  // the chunk before (all of it in the narrow path, its rest in the wide one)
+        st.pix = cp, st.kk = ck, st.pending = cn, st.taken = 0;
+        cur ^= 1;
       }
     }
-    take(kChunk, 0);  // the last chunk
+    take_rest();  // the last chunk
     std::fill(keys + dummy, keys + dummy + kDummySlots, UINT64_MAX);  // the culled points' slots hold no point
     // Resolve the band's keys into depth and index or color (every pixel
     // written, so the images need no clearing), and clear them for the
