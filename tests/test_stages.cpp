@@ -1376,6 +1376,33 @@ TEST(Occlusion, TinyAndHugeScenesMatchThePlainRuleExactly) {
   }
 }
 
+// The row kernels keep a table of the pyramid's levels, up to 32: a
+// pyramid of 32 (the top 27 one texel each) gives the plain rule's verdicts
+// at every level, at each lane width; one of 33, or of none, is an error
+// (not a read past the table or an empty pyramid's level 0).
+TEST(Occlusion, PyramidsOfUpTo32LevelsAreTested) {
+  for (const bool w : {false, true}) {
+    if (w && !wide_simd_supported()) continue;
+    const WideSimd wide(w);
+    SCOPED_TRACE(w ? "16 lanes" : "8 lanes or pixel by pixel");
+    expect_plain_rule(131, 97, 32, 40, 7);
+  }
+  const PointCloud c = random_cube(3000, -1, 1, 5, true);
+  const Camera cam = look_at({0, -3, 0}, {0, 0, 0}, {0, 0, 1}, 60, 40, 30);
+  PointImage img;
+  project(c, cam, img);
+  LevelMap lm;
+  lm.level.resize(cam.width, cam.height, 3);
+  OcclusionMask m;
+  DepthPyramid pyr;
+  EXPECT_THROW(estimate_occlusion(pyr, lm, 0.2, m), Error);
+  build_depth_pyramid(img, cam, 33, pyr);
+  EXPECT_THROW(estimate_occlusion(pyr, lm, 0.2, m), Error);
+  build_depth_pyramid(img, cam, 32, pyr);
+  estimate_occlusion(pyr, lm, 0.2, m);
+  EXPECT_GT(m.kept, 0u);
+}
+
 // The depths the row kernels report for the check above come from the
 // tested lanes only: a row's last, partial group (a width not a multiple
 // of 16 or 8) with points in it must not count its lanes past the edge

@@ -4,9 +4,11 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <string>
 
 #include "ssvis/error.hpp"
 #include "ssvis/stages.hpp"
@@ -153,6 +155,10 @@ struct RowLevels {
   kept += size_t(!occluded);
 }
 
+// The most pyramid levels the test reads (the row kernels keep a table of
+// them): 2^31 pixels halve to one in 32 levels.
+constexpr int kMostPyramidLevels = 32;
+
 // The row kernel at 8 lanes (at8) and 16 (at16).
 #define SSVIS_KERNELS "occlusion_row.inl"
 #include "at_each_width.inl"
@@ -161,6 +167,9 @@ struct RowLevels {
 
 void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double threshold,
                         OcclusionMask& out) {
+  if (pyr.levels() < 1 || pyr.levels() > kMostPyramidLevels)
+    fail_usage("estimate_occlusion: the depth pyramid has " + std::to_string(pyr.levels()) + " levels (1.." +
+               std::to_string(kMostPyramidLevels) + " are tested)");
   const Image<float>& z0 = pyr.z[0];
   const int W = z0.width, H = z0.height;
   out.code.reshape(W, H);  // every pixel written below (a serial fill of it cost the other thread's time)

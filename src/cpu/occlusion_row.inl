@@ -95,22 +95,43 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
   constexpr float u = 0x1p-24f, E = S::kRsqrtError, r = (1.0f + 0x1p-20f) * (2 * E + E * E + 27 * u);
   constexpr float band = 2 * (8 * (r + 4 * u) + 14 * 8 * u);
   F lo = inf, hi = zero;  // the tested depths' range (background is +inf; depths are > 0)
+  // What the groups read, in locals: the stores of the codes (bytes, which
+  // may alias anything) would have every one read again through t, lv and
+  // the pyramid's vectors, and the counts kept in memory.
+  const float* const z0 = t.z0.data.data();
+  uint8_t* const codes = code.data.data();
+  const int top = t.top;
+  const float thr8 = t.thr8;
+  const bool estimates = t.estimates;
+  const uint8_t* const cells = lv.cells;
+  const uint8_t* const pixels = lv.pixels;
+  const int whole = lv.whole;
+  struct Level {
+    const float *z, *x, *y;
+    int width, height;
+  };
+  std::array<Level, kMostPyramidLevels> level;
+  for (int k = 0; k <= top; ++k) {
+    const size_t i = size_t(k);
+    level[i] = {pyr.z[i].data.data(), k ? pyr.point_x[i].data.data() : nullptr,
+                k ? pyr.point_y[i].data.data() : nullptr, pyr.z[i].width, pyr.z[i].height};
+  }
+  size_t nremoved = 0, nkept = 0, nagain = 0;
   for (int x0 = 0; x0 < W; x0 += L) {
     const int n = std::min(L, W - x0);
     const size_t i0 = size_t(y) * size_t(W) + size_t(x0);
-    const F z = S::load(t.z0.data.data() + i0, n);
+    const F z = S::load(z0 + i0, n);
     const M tested = S::lt(S::first(n), z, inf);  // not background
     if (!S::bits(tested)) {  // all background
       // (A store of zeros, not a memset: a call a group of 16, with its
       // variable length, took 4% of the samples on a scan's frames.)
       static_assert(kMaskEmpty == 0);
-      S::store_u8(code.data.data() + i0, n, S::first(0), S::first(0), 0, 0);
+      S::store_u8(codes + i0, n, S::first(0), S::first(0), 0, 0);
       continue;
     }
     lo = S::min_where(lo, tested, z);
     hi = S::max_where(hi, tested, z);
-    const I l = S::mini(lv.whole ? S::set1i(lv.cells[x0 / lv.whole]) : S::load_u8(lv.pixels + x0, n),
-                        S::set1i(t.top));
+    const I l = S::mini(whole ? S::set1i(cells[x0 / whole]) : S::load_u8(pixels + x0, n), S::set1i(top));
     const int lmax = S::max_where(tested, l);
     // Each lane's point and direction toward the eye.
     const F xf = S::to_float(S::addi(S::set1i(x0), lane));
@@ -143,16 +164,17 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
     // tables: BM_Occlusion/2 4.3 -> 3.55 ms at 16 lanes, 7.8 -> 6.2 at 8).
     for (int k = 0; k <= lmax; ++k) {
       const M active = S::both(tested, S::ge(l, S::set1i(k)));
-      const Image<float>& zk = pyr.z[size_t(k)];
-      const size_t w = size_t(zk.width);
+      const Level& at = level[size_t(k)];
+      const Image<float>& zk = pyr.z[size_t(k)];  // (for the clipped loads along the edges)
+      const size_t w = size_t(at.width);
       // Whether the group's cells and the ring around them lie inside the
       // level (every group but those along the image's edges).
       const int cy = y >> k;
-      const bool inside = cy >= 1 && cy + 1 < zk.height && (x0 >> k) >= 1 && ((x0 + n - 1) >> k) + 1 < zk.width;
+      const bool inside = cy >= 1 && cy + 1 < at.height && (x0 >> k) >= 1 && ((x0 + n - 1) >> k) + 1 < at.width;
       if (k == 0) {  // the neighbours' pixels: 8 loads, positions rebuilt from the coordinates
 #pragma GCC unroll 8
         for (int s = 0; s < 8; ++s) {
-          const F zq = inside ? S::load(zk.data.data() + size_t(y + kDy[s]) * w + size_t(x0 + kDx[s]))
+          const F zq = inside ? S::load(at.z + size_t(y + kDy[s]) * w + size_t(x0 + kDx[s]))
                               : clipped_row(zk, y + kDy[s], x0 + kDx[s], L, INFINITY);
           const F sx = S::add(xf, S::set1(float(kDx[s]))), sy = S::set1(float(y + kDy[s]));
           close(s, S::mul(S::mul(S::sub(sx, pcx), ifx), zq), S::mul(S::mul(S::sub(sy, pcy), ify), zq), zq, active);
@@ -166,8 +188,8 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
       const I col = S::subi(S::srli(S::addi(S::set1i(x0), lane), k), S::set1i(first));
       const int span = ((x0 + n - 1) >> k) - first + 3;
       // The cells' points: x and y as the pyramid stores them.
-      const float* xk = pyr.point_x[size_t(k)].data.data();
-      const float* yk = pyr.point_y[size_t(k)].data.data();
+      const float* xk = at.x;
+      const float* yk = at.y;
       F xr[3], yr[3], zr[3];
       // (Unrolled, with the choice in each load: with a branch around the
       // loads GCC kept the rows in memory, BM_Occlusion/2 2.25 -> 2.6 ms.)
@@ -177,7 +199,7 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
         const size_t o = size_t(row) * w + size_t(first - 1);
         xr[r] = inside ? S::load(xk + o, span) : clipped_row(pyr.point_x[size_t(k)], row, first - 1, span, 0.0f);
         yr[r] = inside ? S::load(yk + o, span) : clipped_row(pyr.point_y[size_t(k)], row, first - 1, span, 0.0f);
-        zr[r] = inside ? S::load(zk.data.data() + o, span) : clipped_row(zk, row, first - 1, span, INFINITY);
+        zr[r] = inside ? S::load(at.z + o, span) : clipped_row(zk, row, first - 1, span, INFINITY);
       }
 #pragma GCC unroll 8
       for (int s = 0; s < 8; ++s) {
@@ -189,29 +211,30 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
     F open[8];
     for (int s = 0; s < 8; ++s) open[s] = S::sub(one, cosine[s]);
     const F sum = S::sum8(open);
-    const M occluded = S::lt(tested, sum, S::set1(t.thr8));
-    uint8_t* out = code.data.data() + i0;
+    const M occluded = S::lt(tested, sum, S::set1(thr8));
+    uint8_t* out = codes + i0;
     S::store_u8(out, n, tested, occluded, kMaskRemoved, kMaskKept);  // 0: kMaskEmpty
     const unsigned verdict = S::bits(occluded);
-    removed += size_t(std::popcount(verdict));
-    kept += size_t(std::popcount(S::bits(S::but(tested, occluded))));
+    nremoved += size_t(std::popcount(verdict));
+    nkept += size_t(std::popcount(S::bits(S::but(tested, occluded))));
     // The lanes within the band of the threshold, or whose sum is -inf or
     // NaN, tested again.
     // (Every lane where the estimates are not trusted: see the top.)
-    const unsigned sure = !t.estimates ? 0u
-                          : S::bits(S::gt(tested, sum, S::set1(t.thr8 + band))) |
-                                S::bits(S::both(S::lt(tested, sum, S::set1(t.thr8 - band)), S::gt(sum, S::neg(inf))));
+    const unsigned sure = !estimates ? 0u
+                          : S::bits(S::gt(tested, sum, S::set1(thr8 + band))) |
+                                S::bits(S::both(S::lt(tested, sum, S::set1(thr8 - band)), S::gt(sum, S::neg(inf))));
     const unsigned unsure = S::bits(tested) & ~sure;
-    again += size_t(std::popcount(unsure));
+    nagain += size_t(std::popcount(unsure));
     for (unsigned left = unsure; left; left &= left - 1) {
       const int j = std::countr_zero(left);
       const bool exact = occluded_again(t, x0 + j, y, lv);
       if (exact == bool(verdict >> j & 1)) continue;
       out[j] = exact ? kMaskRemoved : kMaskKept;
-      removed += exact ? 1 : size_t(-1);
-      kept += exact ? size_t(-1) : 1;
+      nremoved += exact ? 1 : size_t(-1);
+      nkept += exact ? size_t(-1) : 1;
     }
   }
+  removed += nremoved, kept += nkept, again += nagain;
   zlo = std::min(zlo, S::reduce_min(lo));
   zhi = std::max(zhi, S::reduce_max(hi));
 }

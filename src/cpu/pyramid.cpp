@@ -78,17 +78,23 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
   before.resize(size_t(H) + 1);
   before[0] = 0;
   for (int y = 0; y < H; ++y) before[size_t(y) + 1] = before[size_t(y)] + !points.row_empty(y);
+  // v 2^k for any level k (a pyramid may have more levels than the image
+  // has bits; v < 2^31): past any row or column where it does not fit.
+  auto times_pow2 = [](int64_t v, int k) { return v == 0 ? int64_t(0) : k >= 32 ? INT64_MAX : v << k; };
   auto unreached = [&](int k, int y) {
-    return before[size_t(std::min(H, (y + 1) << k))] == before[size_t(std::min(H, y << k))];
+    return before[size_t(std::min<int64_t>(H, times_pow2(y + 1, k)))] ==
+           before[size_t(std::min<int64_t>(H, times_pow2(y, k)))];
   };
   auto empty_row = [&](int k, int y) {
     Image<float>& z = out.z[size_t(k)];
     std::fill(&z.at(0, y), &z.at(0, y) + z.width, inf);
     if (k == 0) return;
     uint32_t* so = &out.src[size_t(k)].at(0, y);
-    const uint32_t row = uint32_t(y << k) << 16;
+    // (A texel's first child lies in the image: y 2^k < H, x 2^k < W.)
+    const uint32_t row = uint32_t(times_pow2(y, k)) << 16;
+    const int shift = std::min(k, 31);  // x = 0 alone where k >= 31
 #pragma omp simd
-    for (int x = 0; x < z.width; ++x) so[x] = row | uint32_t(x << k);
+    for (int x = 0; x < z.width; ++x) so[x] = row | (uint32_t(x) << shift);
     positions_row(out, k, y);
   };
   if (levels == 1) {
