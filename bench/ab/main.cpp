@@ -1,8 +1,9 @@
 // The A/B driver (bench/ab/run): this tree's CPU renderer against another
 // revision's in one process, the two taking turns view by view (which goes
 // first alternating), so that the VM's drift falls on both alike; prints
-// each stage's median per side and the change. Identical libraries read
-// within about 1% on the room and 3-5% on small scans (docs/performance.md).
+// each stage's median per side and the change. Which side is set up first
+// (loads its cloud and allocates its buffers) moves the figures by a few
+// percent (--new-first: the new one; bench/ab/run runs both orders).
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -20,9 +21,10 @@ double median(std::vector<double> v) {
 int usage() {
   std::fprintf(stderr,
                "usage: ssvis_ab [CLOUD] [--points N] [--frames N] [--reps N] [--size WxH] "
-               "[--method none|fixed|depth|density]\n"
+               "[--method none|fixed|depth|density] [--new-first]\n"
                "  CLOUD: a point cloud file (default: the built-in room, --points of it, 10000000)\n"
-               "  --frames: views on the bench's path (60); --reps: passes over them (3)\n");
+               "  --frames: views on the bench's path (60); --reps: passes over them (3)\n"
+               "  --new-first: set up the new side before the old one\n");
   return 2;
 }
 }  // namespace
@@ -30,12 +32,14 @@ int usage() {
 int main(int argc, char** argv) {
   AbSetup s;
   int reps = 3;
+  bool new_first = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     const bool more = i + 1 < argc;
     if (a == "--points" && more) s.points = size_t(std::strtoull(argv[++i], nullptr, 10));
     else if (a == "--frames" && more) s.frames = std::atoi(argv[++i]);
     else if (a == "--reps" && more) reps = std::atoi(argv[++i]);
+    else if (a == "--new-first") new_first = true;
     else if (a == "--size" && more) {
       if (std::sscanf(argv[++i], "%dx%d", &s.width, &s.height) != 2) return usage();
     } else if (a == "--method" && more) {
@@ -47,8 +51,14 @@ int main(int argc, char** argv) {
   }
   if (s.frames < 1 || reps < 1 || s.points < 1 || s.width < 1 || s.height < 1) return usage();
   std::fprintf(stderr, "loading %s on both sides...\n", s.input.empty() ? "the built-in room" : s.input.c_str());
-  ssvis_ab_old(s, 0);  // first frames: set-up, not counted
-  ssvis_ab_new(s, 0);
+  // First frames: set-up, not counted.
+  if (new_first) {
+    ssvis_ab_new(s, 0);
+    ssvis_ab_old(s, 0);
+  } else {
+    ssvis_ab_old(s, 0);
+    ssvis_ab_new(s, 0);
+  }
   std::vector<double> t[2][6];
   for (int r = 0; r < reps; ++r)
     for (int v = 0; v < s.frames; ++v)
@@ -58,7 +68,8 @@ int main(int argc, char** argv) {
         for (int j = 0; j < 6; ++j) t[which][j].push_back(a.ms[size_t(j)]);
       }
   const char* names[6] = {"project", "pyramid", "levels", "occlusion", "fill", "frame"};
-  std::printf("%d views x %d, medians (ms)\n%-10s %8s %8s %8s\n", s.frames, reps, "stage", "old", "new", "change");
+  std::printf("%d views x %d, %s side set up first, medians (ms)\n%-10s %8s %8s %8s\n", s.frames, reps,
+              new_first ? "new" : "old", "stage", "old", "new", "change");
   for (int j = 0; j < 6; ++j) {
     const double a = median(t[0][j]), b = median(t[1][j]);
     std::printf("%-10s %8.3f %8.3f %+7.1f%%\n", names[j], a, b, a > 0 ? 100 * (b / a - 1) : 0.0);
