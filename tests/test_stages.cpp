@@ -1265,7 +1265,7 @@ namespace {
 // row kernels must set their estimates aside for it (OcclusionMask::
 // one_by_one; always false pixel by pixel).
 void expect_plain_rule(int width, int height, int pyramid_levels, int max_level, uint32_t seed, double scale = 1,
-                       bool one_by_one = false) {
+                       [[maybe_unused]] bool one_by_one = false) {
   SCOPED_TRACE(std::to_string(width) + "x" + std::to_string(height) + ", " +
                std::to_string(pyramid_levels) + " pyramid levels, scale " + std::to_string(std::log2(scale)) + " (log2)");
   // About 3 points a pixel.

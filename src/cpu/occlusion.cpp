@@ -141,7 +141,7 @@ struct RowLevels {
 // line: the row kernels' second test of the lanes near the threshold
 // (occlusion_row.inl), 2 to 6 groups in ten thousand. (Inlined there,
 // BM_Occlusion/2 took 2.40-2.55 ms, out of line 2.33-2.51.)
-[[gnu::noinline]] bool occluded_again(const Test& t, int x, int y, const RowLevels& lv) {
+[[gnu::noinline, maybe_unused]] bool occluded_again(const Test& t, int x, int y, const RowLevels& lv) {
   return occluded_at(t, x, y, lv.at(x));
 }
 

@@ -157,9 +157,16 @@ struct ChunkPass {
 // instructions per 16 points). That and the prefetches and the 16 minima
 // unrolled: the projection 3.60 -> 3.10 and 3.41 -> 2.94 ms on the room,
 // 0.97 -> 0.86 on lms400 (bench/ab/run; the locals alone 2.91 -> 2.73,
-// 3.42 -> 3.11). Returns the points that land in the band.
+// 3.42 -> 3.11). The pixels and keys of 16 points of which none lands
+// (in a unit that needs the tests: 12% of the points the bench path's
+// frames transform, about as many of a scan's) are not kept for the
+// scatter: the next 16 overwrite them. Their minima would all fall on the
+// dummy slots. The projection 0.93 -> 0.82 ms on lms400, 0.57 -> 0.53 on
+// bun0, 3.30 -> 3.27 and 3.12 -> 3.05 on the room (bench/ab/run). Returns
+// the points that land in the band, and in `stored_out` those kept in pix
+// and kk.
 int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPass& c, uint32_t* pix,
-               uint64_t* kk, Scatter& s) {
+               uint64_t* kk, Scatter& s, int& stored_out) {
   uint64_t* const keys = s.keys;
   const uint32_t* const pp = s.pix;
   const uint64_t* const pk = s.kk;
@@ -170,6 +177,7 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
   const char* words_ahead = s.words_ahead;
   const char* const words_end = s.words_end;
   const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  int stored = 0;  // pixels and keys in pix and kk
   __m512 R[9], t[3];
   for (int k = 0; k < 9; ++k) R[k] = _mm512_set1_ps(c.view.R[k]);
   for (int k = 0; k < 3; ++k) t[k] = _mm512_set1_ps(c.view.t[k]);
@@ -194,6 +202,7 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
     const __m512 w =
         _mm512_add_ps(_mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(c.view.fy), y), inv), _mm512_set1_ps(c.view.cy));
     __m512i out;
+    int keep = n;  // 0: every lane culled
     if (checked) {
       // Comparisons are false for NaN, so non-finite points are culled.
       __mmask16 ok = _mm512_cmp_ps_mask(z, _mm512_set1_ps(c.view.near), _CMP_GT_OQ);
@@ -210,12 +219,13 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
       out = _mm512_mask_blend_epi32(mine, _mm512_add_epi32(_mm512_set1_epi32(int32_t(c.dummy)), lane),
                                     _mm512_add_epi32(_mm512_mullo_epi32(py, _mm512_set1_epi32(c.W)), px));
       valid += std::popcount(unsigned(mine));
+      keep = mine ? n : 0;
     } else {
       out = _mm512_add_epi32(_mm512_mullo_epi32(_mm512_cvttps_epi32(w), _mm512_set1_epi32(c.W)),
                              _mm512_cvttps_epi32(u));
       valid += n;
     }
-    wide::store_epi32(pix + j0, n, out);
+    wide::store_epi32(pix + stored, n, out);
     // Keys: depth bits << 32 | point index, color or intensity bits, 8 to a register.
     __m512i index = _mm512_add_epi32(_mm512_set1_epi32(int32_t(uint32_t(c0 + j0))), lane);
     if (c.carried) {
@@ -233,15 +243,16 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
       const __m256i zh = h == 0 ? _mm512_castsi512_si256(zb) : _mm512_extracti64x4_epi64(zb, 1);
       const __m512i key = _mm512_or_si512(_mm512_slli_epi64(_mm512_cvtepu32_epi64(zh), 32), _mm512_cvtepu32_epi64(ih));
       if (n == 16)
-        _mm512_storeu_si512(kk + j0 + 8 * h, key);
+        _mm512_storeu_si512(kk + stored + 8 * h, key);
       else
-        _mm512_mask_storeu_epi64(kk + j0 + 8 * h, __mmask8(live >> (8 * h)), key);
+        _mm512_mask_storeu_epi64(kk + stored + 8 * h, __mmask8(live >> (8 * h)), key);
     }
     for (int i = 0; i < kStreamLines && ahead < ahead_end; ++i, ahead += 64) __builtin_prefetch(ahead, 0, 3);
     if (words_ahead < words_end) __builtin_prefetch(words_ahead, 0, 3), words_ahead += 64;
     static_assert(16 % kPrefetchStride == 0);
 #pragma GCC unroll 4
-    for (int f = j0; f < j0 + n; f += kPrefetchStride) __builtin_prefetch(keys + pix[f], 1, 3);
+    for (int f = stored; f < stored + n; f += kPrefetchStride) __builtin_prefetch(keys + pix[f], 1, 3);
+    stored += keep;
     if (taken + 16 <= pending) {
 #pragma GCC unroll 16
       for (int j = taken; j < taken + 16; ++j) {
@@ -258,6 +269,7 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
     }
   }
   s.taken = taken, s.ahead = ahead, s.words_ahead = words_ahead;
+  stored_out = stored;
   return valid;
 }
 
@@ -714,10 +726,10 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
         }
         uint32_t* const cp = pix[cur];
         uint64_t* const ck = kk[cur];
-        int valid = 0;
+        int valid = 0, stored = cn;  // the points that land, and those in the buffers to scatter
 #if SSVIS_WIDE
         if (wide) {
-          valid = chunk_wide(pts, c0, cn, checked, pass, cp, ck, st);
+          valid = chunk_wide(pts, c0, cn, checked, pass, cp, ck, st, stored);
         } else
 #endif
         if (payload == Payload::Color)
@@ -733,7 +745,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
 #endif
           for (int f = 0; f < cn; f += kPrefetchStride) __builtin_prefetch(keys + cp[f], 1, 3);
         take_rest();  // the chunk before (all of it in the narrow path, its rest in the wide one)
-        st.pix = cp, st.kk = ck, st.pending = cn, st.taken = 0;
+        st.pix = cp, st.kk = ck, st.pending = stored, st.taken = 0;
         cur ^= 1;
       }
     }
