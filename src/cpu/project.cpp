@@ -65,8 +65,9 @@ Corners corners_in_camera(const std::array<float, 6>& b, const ViewTransform& v)
 bool corners_in_view(const Corners& q, const ViewTransform& v);
 void corners_rows(const Corners& q, const ViewTransform& v, int H, int& lo, int& hi);
 bool corners_inside(const Corners& q, const ViewTransform& v);
-// project()'s first pass over a chunk of cn points from c0 without the
-// 16-lane path: each point's pixel, or one of the thread's dummy slots when
+// project()'s first pass over a chunk of cn points from c0 in a portable
+// build (the AVX2 and AVX-512 kernels below do the same operations in the
+// same order): each point's pixel, or one of the thread's dummy slots when
 // it is culled or lands outside the band, and its key, whose low word is
 // the index, the color or the intensity's bits (P; `carried`: the colors or
 // the intensities). `checked`: the per-point tests (a unit not wholly
@@ -130,13 +131,7 @@ int chunk_narrow(const Vec3f* pts, const uint32_t* carried, int64_t c0, int cn, 
   return cn;
 }
 
-#if SSVIS_WIDE
-SSVIS_WIDE_BEGIN
-
-// Lane j of a vector sends a culled point to dummy slot j, as the narrow
-// loop's j % kDummySlots (vectors start at multiples of 16).
-static_assert(kDummySlots == 16);
-
+#if defined(__AVX2__)
 // The constants of one thread's chunk pass (see project()).
 struct ChunkPass {
   ViewTransform view;
@@ -146,6 +141,151 @@ struct ChunkPass {
   const uint32_t* carried;  // the keys' payload: the colors or the intensities' bits (null: the index)
   bool intensity;          // carried holds intensities
 };
+
+// Lane j of a vector sends a culled point to dummy slot j (+ 8 for the
+// second 8 of 16), as the narrow loop's j % kDummySlots (vectors start at
+// multiples of 16, or 8).
+static_assert(kDummySlots == 16);
+
+// project()'s first pass over a chunk, as chunk_wide (below) does it, 8
+// points at a time with AVX2, for CPUs without AVX-512: the same
+// operations as chunk_narrow's loops in the same order, so the same pixels
+// and keys, and the same interleaving of the scatter, prefetches and
+// skipped culled vectors. (Without it, chunk_narrow's loops, and the
+// chunk before's minima all after each chunk.) The keys are stored as the
+// two words interleaved per 128-bit lane (points 0 1 4 5, then 2 3 6 7) and
+// the pixels in that order; a last partial vector in point order.
+int chunk_avx2(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPass& c, uint32_t* pix,
+               uint64_t* kk, Scatter& s, int& stored_out) {
+  uint64_t* const keys = s.keys;
+  const uint32_t* const pp = s.pix;
+  const uint64_t* const pk = s.kk;
+  const int pending = s.pending;
+  int taken = s.taken;
+  const char* ahead = s.ahead;
+  const char* const ahead_end = s.ahead_end;
+  const char* words_ahead = s.words_ahead;
+  const char* const words_end = s.words_end;
+  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  int stored = 0;
+  __m256 R[9], t[3];
+  for (int k = 0; k < 9; ++k) R[k] = _mm256_set1_ps(c.view.R[k]);
+  for (int k = 0; k < 3; ++k) t[k] = _mm256_set1_ps(c.view.t[k]);
+  const __m256i pick_x = _mm256_setr_epi32(0, 3, 6, 1, 4, 7, 2, 5), pick_y = _mm256_setr_epi32(1, 4, 7, 2, 5, 0, 3, 6),
+                pick_z = _mm256_setr_epi32(2, 5, 0, 3, 6, 1, 4, 7);
+  const __m256i order = _mm256_setr_epi32(0, 1, 4, 5, 2, 3, 6, 7);
+  int valid = 0;
+  for (int j0 = 0; j0 < cn; j0 += 8) {
+    const int n = std::min(8, cn - j0);
+    const __m256i live = _mm256_cmpgt_epi32(_mm256_set1_epi32(n), lane);
+    // 8 positions (24 floats); x, y, z a register each: lane j's element
+    // 3 j + ch lies in one register, at a place no other lane of that
+    // channel uses, so two blends and a permute gather them.
+    const float* p = &pts[c0 + j0].x;
+    __m256 v[3];
+    for (int k = 0; k < 3; ++k)
+      v[k] = n == 8 ? _mm256_loadu_ps(p + 8 * k)
+                    : _mm256_maskload_ps(p + 8 * k, _mm256_cmpgt_epi32(_mm256_set1_epi32(3 * n - 8 * k), lane));
+    const __m256 q[3] = {
+        _mm256_permutevar8x32_ps(_mm256_blend_ps(_mm256_blend_ps(v[0], v[1], 0x92), v[2], 0x24), pick_x),
+        _mm256_permutevar8x32_ps(_mm256_blend_ps(_mm256_blend_ps(v[0], v[1], 0x24), v[2], 0x49), pick_y),
+        _mm256_permutevar8x32_ps(_mm256_blend_ps(_mm256_blend_ps(v[0], v[1], 0x49), v[2], 0x92), pick_z)};
+    __m256 e[3];
+    for (int r = 0; r < 3; ++r)
+      e[r] = _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(R[3 * r], q[0]), _mm256_mul_ps(R[3 * r + 1], q[1])),
+                                         _mm256_mul_ps(R[3 * r + 2], q[2])),
+                           t[r]);
+    const __m256 x = e[0], y = e[1], z = e[2];
+    const __m256 inv = _mm256_div_ps(_mm256_set1_ps(1.0f), z);
+    const __m256 u =
+        _mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(c.view.fx), x), inv), _mm256_set1_ps(c.view.cx));
+    const __m256 w =
+        _mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(c.view.fy), y), inv), _mm256_set1_ps(c.view.cy));
+    __m256i out;
+    int keep = n;  // 0: every lane culled
+    if (checked) {
+      // Comparisons are false for NaN, so non-finite points are culled.
+      __m256 ok = _mm256_cmp_ps(z, _mm256_set1_ps(c.view.near), _CMP_GT_OQ);
+      ok = _mm256_and_ps(ok, _mm256_cmp_ps(u, _mm256_setzero_ps(), _CMP_GE_OQ));
+      ok = _mm256_and_ps(ok, _mm256_cmp_ps(u, _mm256_set1_ps(c.view.width), _CMP_LT_OQ));
+      ok = _mm256_and_ps(ok, _mm256_cmp_ps(w, _mm256_setzero_ps(), _CMP_GE_OQ));
+      ok = _mm256_and_ps(ok, _mm256_cmp_ps(w, _mm256_set1_ps(c.view.height), _CMP_LT_OQ));
+      // u < fW in float can still round to W when cast; clamp.
+      const __m256i px = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_and_ps(ok, u)), _mm256_set1_epi32(c.W - 1));
+      const __m256i py = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_and_ps(ok, w)), _mm256_set1_epi32(c.H - 1));
+      const __m256 fpy = _mm256_cvtepi32_ps(py);
+      __m256 mine = _mm256_and_ps(ok, _mm256_castsi256_ps(live));
+      mine = _mm256_and_ps(mine, _mm256_cmp_ps(fpy, _mm256_set1_ps(c.band_lo), _CMP_GE_OQ));
+      mine = _mm256_and_ps(mine, _mm256_cmp_ps(fpy, _mm256_set1_ps(c.band_hi), _CMP_LT_OQ));
+      out = _mm256_blendv_epi8(_mm256_add_epi32(_mm256_set1_epi32(int32_t(c.dummy + uint32_t(j0 & 15))), lane),
+                               _mm256_add_epi32(_mm256_mullo_epi32(py, _mm256_set1_epi32(c.W)), px),
+                               _mm256_castps_si256(mine));
+      const int bits = _mm256_movemask_ps(mine);
+      valid += std::popcount(unsigned(bits));
+      keep = bits ? n : 0;
+    } else {
+      out = _mm256_add_epi32(_mm256_mullo_epi32(_mm256_cvttps_epi32(w), _mm256_set1_epi32(c.W)),
+                             _mm256_cvttps_epi32(u));
+      valid += n;
+    }
+    // Keys: depth bits << 32 | point index, color or intensity bits.
+    __m256i index = _mm256_add_epi32(_mm256_set1_epi32(int32_t(uint32_t(c0 + j0))), lane);
+    if (c.carried) {
+      const int32_t* words = reinterpret_cast<const int32_t*>(c.carried + c0 + j0);
+      const __m256i cv = n == 8 ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(words))
+                                : _mm256_maskload_epi32(words, live);
+      if (c.intensity) {  // carried_intensity_bits: any NaN as kNaNBits
+        const __m256 f = _mm256_castsi256_ps(cv);
+        index = _mm256_blendv_epi8(cv, _mm256_set1_epi32(int32_t(kNaNBits)),
+                                   _mm256_castps_si256(_mm256_cmp_ps(f, f, _CMP_UNORD_Q)));
+      } else {
+        index = _mm256_and_si256(cv, _mm256_set1_epi32(int32_t(kColorBits)));
+      }
+    }
+    const __m256i zb = _mm256_castps_si256(z);
+    if (n == 8) {
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(pix + stored), _mm256_permutevar8x32_epi32(out, order));
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(kk + stored), _mm256_unpacklo_epi32(index, zb));
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(kk + stored + 4), _mm256_unpackhi_epi32(index, zb));
+    } else {
+      alignas(32) uint32_t o[8], iw[8], zw[8];
+      _mm256_store_si256(reinterpret_cast<__m256i*>(o), out);
+      _mm256_store_si256(reinterpret_cast<__m256i*>(iw), index);
+      _mm256_store_si256(reinterpret_cast<__m256i*>(zw), zb);
+      for (int j = 0; j < n; ++j) pix[stored + j] = o[j], kk[stored + j] = uint64_t(zw[j]) << 32 | iw[j];
+    }
+    // The next chunk's positions (3 lines per 8 points of 12 bytes; 2 a
+    // step, as chunk_wide's 4 per 16) and payload words (a line per 16).
+    for (int i = 0; i < kStreamLines / 2 && ahead < ahead_end; ++i, ahead += 64) __builtin_prefetch(ahead, 0, 3);
+    if ((j0 & 8) == 0 && words_ahead < words_end) __builtin_prefetch(words_ahead, 0, 3), words_ahead += 64;
+    static_assert(8 % kPrefetchStride == 0);
+#pragma GCC unroll 2
+    for (int f = stored; f < stored + n; f += kPrefetchStride) __builtin_prefetch(keys + pix[f], 1, 3);
+    stored += keep;
+    if (taken + 8 <= pending) {
+#pragma GCC unroll 8
+      for (int j = taken; j < taken + 8; ++j) {
+        uint64_t& slot = keys[pp[j]];
+        slot = pk[j] < slot ? pk[j] : slot;
+      }
+      taken += 8;
+    } else {
+#pragma GCC unroll 1
+      for (int j = taken; j < pending; ++j) {
+        uint64_t& slot = keys[pp[j]];
+        slot = pk[j] < slot ? pk[j] : slot;
+      }
+      taken = pending;
+    }
+  }
+  s.taken = taken, s.ahead = ahead, s.words_ahead = words_ahead;
+  stored_out = stored;
+  return valid;
+}
+#endif  // __AVX2__
+
+#if SSVIS_WIDE
+SSVIS_WIDE_BEGIN
 
 // project()'s first pass over a chunk of cn points from c0, 16 at a time:
 // the same operations in the same order as its loops (no contraction), so
@@ -638,17 +778,19 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     }
     const double start = omp_get_wtime();
     const float band_lo = float(r0), band_hi = float(r1);
-#if SSVIS_WIDE
+#if defined(__AVX2__)
     const ChunkPass pass{view, band_lo, band_hi, W, H, dummy, carried, payload == Payload::Intensity};
 #endif
     // Chunks of points: a branch-free pass (vectorized) computes each
     // point's pixel, or one of this thread's dummy slots when it is culled
     // or lands outside the band, into one of two buffers; the minima of
-    // the chunk before, in the other buffer, are taken after it, or with
-    // AVX-512 16 points per 16 transformed, so that the scatter's
-    // read-min-write chains and the transform's arithmetic overlap (the
-    // projection 3.6 -> 3.4 ms; in blocks of 16 or 64, GCC's vectorized
-    // loops ran slower). The minima do not depend on the order they are
+    // the chunk before, in the other buffer, are taken 16 points per 16
+    // transformed (chunk_wide, AVX-512) or 8 per 8 (chunk_avx2), so that
+    // the scatter's read-min-write chains and the transform's arithmetic
+    // overlap (the projection 3.6 -> 3.4 ms with AVX-512; with AVX2, against
+    // GCC's vectorized loops and the minima after each chunk, 4.11 -> 3.20
+    // ms; in blocks of 16 or 64, GCC's loops ran slower), or in a portable
+    // build after each chunk. The minima do not depend on the order they are
     // taken in. The key lines of this chunk's pixels are prefetched too,
     // every 4th point's (neighbours mostly share a line): they are read a
     // chunk later (with AVX-512 per 16 points, in chunk_wide; else after
@@ -705,7 +847,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
         // 3.64 -> 3.52 in a driver alternating the two frame by frame (2
         // lines a take 3.49, 3 lines 3.49, 8 lines 3.55); whole frames
         // alternating, 8.34 -> 8.09 and 8.32 -> 8.15 ms (their projection
-        // 3.23 -> 3.04, 3.27 -> 3.08). The narrow path prefetches them all
+        // 3.23 -> 3.04, 3.27 -> 3.08). A portable build prefetches them all
         // at once, here.
         {
           int64_t a0 = c0 + kChunk, a1 = unit[1];
@@ -719,32 +861,35 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
           if (carried)
             st.words_ahead = reinterpret_cast<const char*>(carried + a0),
             st.words_end = reinterpret_cast<const char*>(carried + a1);
-#if SSVIS_WIDE
-          if (!wide)
+#if !defined(__AVX2__)
+          stream_all();  // (the kernels take a few lines per 8 or 16 points)
 #endif
-            stream_all();
         }
         uint32_t* const cp = pix[cur];
         uint64_t* const ck = kk[cur];
         int valid = 0, stored = cn;  // the points that land, and those in the buffers to scatter
 #if SSVIS_WIDE
-        if (wide) {
+        if (wide)
           valid = chunk_wide(pts, c0, cn, checked, pass, cp, ck, st, stored);
-        } else
-#endif
-        if (payload == Payload::Color)
-          valid = chunk_narrow<Payload::Color>(pts, carried, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp, ck);
-        else if (payload == Payload::Intensity)
-          valid = chunk_narrow<Payload::Intensity>(pts, carried, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp,
-                                                   ck);
         else
-          valid = chunk_narrow<Payload::Index>(pts, carried, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp, ck);
-        landed += size_t(valid);
-#if SSVIS_WIDE
-        if (!wide)
 #endif
+#if defined(__AVX2__)
+          valid = chunk_avx2(pts, c0, cn, checked, pass, cp, ck, st, stored);
+#else
+        {
+          if (payload == Payload::Color)
+            valid = chunk_narrow<Payload::Color>(pts, carried, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp, ck);
+          else if (payload == Payload::Intensity)
+            valid = chunk_narrow<Payload::Intensity>(pts, carried, c0, cn, checked, view, band_lo, band_hi, W, H, dummy,
+                                                     cp, ck);
+          else
+            valid = chunk_narrow<Payload::Index>(pts, carried, c0, cn, checked, view, band_lo, band_hi, W, H, dummy, cp,
+                                                 ck);
           for (int f = 0; f < cn; f += kPrefetchStride) __builtin_prefetch(keys + cp[f], 1, 3);
-        take_rest();  // the chunk before (all of it in the narrow path, its rest in the wide one)
+        }
+#endif
+        landed += size_t(valid);
+        take_rest();  // the chunk before (all of it in a portable build, its rest in the kernels)
         st.pix = cp, st.kk = ck, st.pending = stored, st.taken = 0;
         cur ^= 1;
       }
