@@ -39,6 +39,23 @@ struct Scatter {
   const char *words_ahead = nullptr, *words_end = nullptr;
 };
 
+// The minima of the pixels pp[j] and keys pk[j] for j in [j0, j1) into the
+// key image; unrolled, N of them from j0.
+[[gnu::always_inline]] inline void take_minima(uint64_t* keys, const uint32_t* pp, const uint64_t* pk, int j0, int j1) {
+  for (int j = j0; j < j1; ++j) {
+    uint64_t& slot = keys[pp[j]];
+    slot = pk[j] < slot ? pk[j] : slot;
+  }
+}
+template <int N>
+[[gnu::always_inline]] inline void take_minima(uint64_t* keys, const uint32_t* pp, const uint64_t* pk, int j0) {
+#pragma GCC unroll 16
+  for (int j = j0; j < j0 + N; ++j) {
+    uint64_t& slot = keys[pp[j]];
+    slot = pk[j] < slot ? pk[j] : slot;
+  }
+}
+
 // The 8 corners of box b in camera space, corner c (bit 0: max x, bit 1:
 // max y, bit 2: max z) in lane c of each coordinate: the one transform of
 // the three box tests below, each a loop over the 8 lanes that vectorizes
@@ -263,18 +280,10 @@ int chunk_avx2(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
     for (int f = stored; f < stored + n; f += kPrefetchStride) __builtin_prefetch(keys + pix[f], 1, 3);
     stored += keep;
     if (taken + 8 <= pending) {
-#pragma GCC unroll 8
-      for (int j = taken; j < taken + 8; ++j) {
-        uint64_t& slot = keys[pp[j]];
-        slot = pk[j] < slot ? pk[j] : slot;
-      }
+      take_minima<8>(keys, pp, pk, taken);
       taken += 8;
     } else {
-#pragma GCC unroll 1
-      for (int j = taken; j < pending; ++j) {
-        uint64_t& slot = keys[pp[j]];
-        slot = pk[j] < slot ? pk[j] : slot;
-      }
+      take_minima(keys, pp, pk, taken, pending);
       taken = pending;
     }
   }
@@ -394,17 +403,10 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
     for (int f = stored; f < stored + n; f += kPrefetchStride) __builtin_prefetch(keys + pix[f], 1, 3);
     stored += keep;
     if (taken + 16 <= pending) {
-#pragma GCC unroll 16
-      for (int j = taken; j < taken + 16; ++j) {
-        uint64_t& slot = keys[pp[j]];
-        slot = pk[j] < slot ? pk[j] : slot;
-      }
+      take_minima<16>(keys, pp, pk, taken);
       taken += 16;
     } else {
-      for (int j = taken; j < pending; ++j) {
-        uint64_t& slot = keys[pp[j]];
-        slot = pk[j] < slot ? pk[j] : slot;
-      }
+      take_minima(keys, pp, pk, taken, pending);
       taken = pending;
     }
   }
@@ -793,8 +795,8 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     // build after each chunk. The minima do not depend on the order they are
     // taken in. The key lines of this chunk's pixels are prefetched too,
     // every 4th point's (neighbours mostly share a line): they are read a
-    // chunk later (with AVX-512 per 16 points, in chunk_wide; else after
-    // the chunk). Without, the scatter's
+    // chunk later (in the kernels per 16 or 8 points; in a portable build
+    // after the chunk). Without, the scatter's
     // loads waited on the key image (41% of chunk_wide's samples on the
     // compare after the load). In a driver that alternated the two frame
     // by frame on the bench path, the projection's mean 4.59 -> 4.20 ms
@@ -819,10 +821,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     };
     // The chunk before's minima not yet taken.
     auto take_rest = [&] {
-      for (int j = st.taken; j < st.pending; ++j) {
-        uint64_t& slot = keys[st.pix[j]];
-        slot = st.kk[j] < slot ? st.kk[j] : slot;
-      }
+      take_minima(keys, st.pix, st.kk, st.taken, st.pending);
       st.taken = st.pending;
     };
     auto reaches_band = [&](size_t u) { return !(units[u][3] < r0 || units[u][2] >= r1); };
