@@ -56,6 +56,47 @@ template <int N>
   }
 }
 
+// A kernel's copy of the Scatter for one chunk (chunk_avx2, chunk_wide): a
+// local object whose methods are inlined, so that its members live in
+// registers. Through a lambda that captured the state by reference, every
+// step read and wrote it in memory, since the kernels' stores may alias it
+// (40-odd scalar instructions per 16 points; see chunk_wide).
+struct ScatterRun {
+  uint64_t* const keys;
+  const uint32_t* const pp;  // the chunk before's pixels and keys
+  const uint64_t* const pk;
+  const int pending;
+  int taken;
+  const char* ahead;
+  const char* const ahead_end;
+  const char* words_ahead;
+  const char* const words_end;
+  explicit ScatterRun(const Scatter& s)
+      : keys(s.keys), pp(s.pix), pk(s.kk), pending(s.pending), taken(s.taken), ahead(s.ahead),
+        ahead_end(s.ahead_end), words_ahead(s.words_ahead), words_end(s.words_end) {}
+  void save(Scatter& s) const { s.taken = taken, s.ahead = ahead, s.words_ahead = words_ahead; }
+  // After a step of L points (n of them in the chunk, stored from pix[at]):
+  // a few lines of the next chunk's positions (kStreamLines per 16 points)
+  // and, where `words`, a line of its payload words (one per 16 points);
+  // the key lines of these pixels (every kPrefetchStride-th); L minima of
+  // the chunk before.
+  template <int L>
+  [[gnu::always_inline]] void step(const uint32_t* pix, int at, int n, bool words) {
+    static_assert(L % kPrefetchStride == 0 && 16 % L == 0);
+    for (int i = 0; i < kStreamLines * L / 16 && ahead < ahead_end; ++i, ahead += 64) __builtin_prefetch(ahead, 0, 3);
+    if (words && words_ahead < words_end) __builtin_prefetch(words_ahead, 0, 3), words_ahead += 64;
+#pragma GCC unroll 4
+    for (int f = at; f < at + n; f += kPrefetchStride) __builtin_prefetch(keys + pix[f], 1, 3);
+    if (taken + L <= pending) {
+      take_minima<L>(keys, pp, pk, taken);
+      taken += L;
+    } else {
+      take_minima(keys, pp, pk, taken, pending);
+      taken = pending;
+    }
+  }
+};
+
 // The 8 corners of box b in camera space, corner c (bit 0: max x, bit 1:
 // max y, bit 2: max z) in lane c of each coordinate: the one transform of
 // the three box tests below, each a loop over the 8 lanes that vectorizes
@@ -174,15 +215,7 @@ static_assert(kDummySlots == 16);
 // the pixels in that order; a last partial vector in point order.
 int chunk_avx2(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPass& c, uint32_t* pix,
                uint64_t* kk, Scatter& s, int& stored_out) {
-  uint64_t* const keys = s.keys;
-  const uint32_t* const pp = s.pix;
-  const uint64_t* const pk = s.kk;
-  const int pending = s.pending;
-  int taken = s.taken;
-  const char* ahead = s.ahead;
-  const char* const ahead_end = s.ahead_end;
-  const char* words_ahead = s.words_ahead;
-  const char* const words_end = s.words_end;
+  ScatterRun run(s);
   const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   int stored = 0;
   __m256 R[9], t[3];
@@ -271,23 +304,10 @@ int chunk_avx2(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
       _mm256_store_si256(reinterpret_cast<__m256i*>(zw), zb);
       for (int j = 0; j < n; ++j) pix[stored + j] = o[j], kk[stored + j] = uint64_t(zw[j]) << 32 | iw[j];
     }
-    // The next chunk's positions (3 lines per 8 points of 12 bytes; 2 a
-    // step, as chunk_wide's 4 per 16) and payload words (a line per 16).
-    for (int i = 0; i < kStreamLines / 2 && ahead < ahead_end; ++i, ahead += 64) __builtin_prefetch(ahead, 0, 3);
-    if ((j0 & 8) == 0 && words_ahead < words_end) __builtin_prefetch(words_ahead, 0, 3), words_ahead += 64;
-    static_assert(8 % kPrefetchStride == 0);
-#pragma GCC unroll 2
-    for (int f = stored; f < stored + n; f += kPrefetchStride) __builtin_prefetch(keys + pix[f], 1, 3);
+    run.step<8>(pix, stored, n, (j0 & 8) == 0);
     stored += keep;
-    if (taken + 8 <= pending) {
-      take_minima<8>(keys, pp, pk, taken);
-      taken += 8;
-    } else {
-      take_minima(keys, pp, pk, taken, pending);
-      taken = pending;
-    }
   }
-  s.taken = taken, s.ahead = ahead, s.words_ahead = words_ahead;
+  run.save(s);
   stored_out = stored;
   return valid;
 }
@@ -316,15 +336,7 @@ SSVIS_WIDE_BEGIN
 // and kk.
 int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPass& c, uint32_t* pix,
                uint64_t* kk, Scatter& s, int& stored_out) {
-  uint64_t* const keys = s.keys;
-  const uint32_t* const pp = s.pix;
-  const uint64_t* const pk = s.kk;
-  const int pending = s.pending;
-  int taken = s.taken;
-  const char* ahead = s.ahead;
-  const char* const ahead_end = s.ahead_end;
-  const char* words_ahead = s.words_ahead;
-  const char* const words_end = s.words_end;
+  ScatterRun run(s);
   const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   int stored = 0;  // pixels and keys in pix and kk
   __m512 R[9], t[3];
@@ -396,21 +408,10 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
       else
         _mm512_mask_storeu_epi64(kk + stored + 8 * h, __mmask8(live >> (8 * h)), key);
     }
-    for (int i = 0; i < kStreamLines && ahead < ahead_end; ++i, ahead += 64) __builtin_prefetch(ahead, 0, 3);
-    if (words_ahead < words_end) __builtin_prefetch(words_ahead, 0, 3), words_ahead += 64;
-    static_assert(16 % kPrefetchStride == 0);
-#pragma GCC unroll 4
-    for (int f = stored; f < stored + n; f += kPrefetchStride) __builtin_prefetch(keys + pix[f], 1, 3);
+    run.step<16>(pix, stored, n, true);
     stored += keep;
-    if (taken + 16 <= pending) {
-      take_minima<16>(keys, pp, pk, taken);
-      taken += 16;
-    } else {
-      take_minima(keys, pp, pk, taken, pending);
-      taken = pending;
-    }
   }
-  s.taken = taken, s.ahead = ahead, s.words_ahead = words_ahead;
+  run.save(s);
   stored_out = stored;
   return valid;
 }
