@@ -373,7 +373,8 @@ struct OcclusionMask {
 // AVX2 and AVX-512 kernels estimate each cosine, with a fused d.e and an
 // approximate reciprocal square root, and test again, in these operations,
 // every pixel whose estimated sum lies near the threshold: the same
-// verdicts.)
+// verdicts.) A pyramid of no level or of more than 32 is an Error (usage),
+// as is a level map that does not cover the image.
 void estimate_occlusion(const DepthPyramid& pyramid, const LevelMap& levels,
                         double threshold, OcclusionMask& out);
 
