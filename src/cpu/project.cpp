@@ -75,18 +75,22 @@ struct ScatterRun {
       : keys(s.keys), pp(s.pix), pk(s.kk), pending(s.pending), taken(s.taken), ahead(s.ahead),
         ahead_end(s.ahead_end), words_ahead(s.words_ahead), words_end(s.words_end) {}
   void save(Scatter& s) const { s.taken = taken, s.ahead = ahead, s.words_ahead = words_ahead; }
-  // After a step of L points (n of them in the chunk, stored from pix[at]):
-  // a few lines of the next chunk's positions (kStreamLines per 16 points)
-  // and, where `words`, a line of its payload words (one per 16 points);
-  // the key lines of these pixels (every kPrefetchStride-th); L minima of
-  // the chunk before.
+  // The key line of a pixel of this chunk (or a culled lane's dummy slot:
+  // harmless), for its minimum a chunk later. The kernels take every
+  // kPrefetchStride-th lane's pixel from the register; loaded back from the
+  // pixels just stored, the projection took longer: with AVX-512 by 3.5,
+  // 3.4 and 4.5% on the room, 2.0 and 2.5% on lms400 (bun0 +1.2%, within
+  // noise); with AVX2 by 9.3 and 10.3% on the room, 4.5% on lms400, 2.9%
+  // on bun0 (bench/ab/run).
+  void key_line(uint32_t pixel) const { __builtin_prefetch(keys + pixel, 1, 3); }
+  // After a step of L points: a few lines of the next chunk's positions
+  // (kStreamLines per 16 points) and, where `words`, a line of its payload
+  // words (one per 16 points); L minima of the chunk before.
   template <int L>
-  [[gnu::always_inline]] void step(const uint32_t* pix, int at, int n, bool words) {
-    static_assert(L % kPrefetchStride == 0 && 16 % L == 0);
+  [[gnu::always_inline]] void step(bool words) {
+    static_assert(16 % L == 0);
     for (int i = 0; i < kStreamLines * L / 16 && ahead < ahead_end; ++i, ahead += 64) __builtin_prefetch(ahead, 0, 3);
     if (words && words_ahead < words_end) __builtin_prefetch(words_ahead, 0, 3), words_ahead += 64;
-#pragma GCC unroll 4
-    for (int f = at; f < at + n; f += kPrefetchStride) __builtin_prefetch(keys + pix[f], 1, 3);
     if (taken + L <= pending) {
       take_minima<L>(keys, pp, pk, taken);
       taken += L;
@@ -304,7 +308,10 @@ int chunk_avx2(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
       _mm256_store_si256(reinterpret_cast<__m256i*>(zw), zb);
       for (int j = 0; j < n; ++j) pix[stored + j] = o[j], kk[stored + j] = uint64_t(zw[j]) << 32 | iw[j];
     }
-    run.step<8>(pix, stored, n, (j0 & 8) == 0);
+    static_assert(kPrefetchStride == 4);
+    run.key_line(uint32_t(_mm256_cvtsi256_si32(out)));
+    if (n > 4) run.key_line(uint32_t(_mm_cvtsi128_si32(_mm256_extracti128_si256(out, 1))));
+    run.step<8>((j0 & 8) == 0);
     stored += keep;
   }
   run.save(s);
@@ -408,7 +415,16 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
       else
         _mm512_mask_storeu_epi64(kk + stored + 8 * h, __mmask8(live >> (8 * h)), key);
     }
-    run.step<16>(pix, stored, n, true);
+    {
+      static_assert(kPrefetchStride == 4);
+      const __m128i q = _mm512_castsi512_si128(
+          _mm512_permutexvar_epi32(_mm512_setr_epi32(0, 4, 8, 12, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0), out));
+      run.key_line(uint32_t(_mm_cvtsi128_si32(q)));
+      if (n > 4) run.key_line(uint32_t(_mm_extract_epi32(q, 1)));
+      if (n > 8) run.key_line(uint32_t(_mm_extract_epi32(q, 2)));
+      if (n > 12) run.key_line(uint32_t(_mm_extract_epi32(q, 3)));
+    }
+    run.step<16>(true);
     stored += keep;
   }
   run.save(s);
