@@ -27,18 +27,6 @@ constexpr int kDummySlots = 16;
 // points (see project()).
 constexpr int kChunk = 512, kPrefetchStride = 4, kStreamLines = 4;
 
-// A thread's scatter across its chunks (see project()): the minima of the
-// chunk before, still to take, and the next chunk's positions and payload
-// words still to prefetch.
-struct Scatter {
-  uint64_t* keys;
-  const uint32_t* pix = nullptr;  // the chunk before's pixels and keys
-  const uint64_t* kk = nullptr;
-  int pending = 0, taken = 0;  // its points, and those already taken
-  const char *ahead = nullptr, *ahead_end = nullptr;
-  const char *words_ahead = nullptr, *words_end = nullptr;
-};
-
 // The minima of the pixels pp[j] and keys pk[j] for j in [j0, j1) into the
 // key image; unrolled, N of them from j0.
 [[gnu::always_inline]] inline void take_minima(uint64_t* keys, const uint32_t* pp, const uint64_t* pk, int j0, int j1) {
@@ -56,25 +44,20 @@ template <int N>
   }
 }
 
-// A kernel's copy of the Scatter for one chunk (chunk_avx2, chunk_wide): a
-// local object whose methods are inlined, so that its members live in
-// registers. Through a lambda that captured the state by reference, every
-// step read and wrote it in memory, since the kernels' stores may alias it
-// (40-odd scalar instructions per 16 points; see chunk_wide).
-struct ScatterRun {
-  uint64_t* const keys;
-  const uint32_t* const pp;  // the chunk before's pixels and keys
-  const uint64_t* const pk;
-  const int pending;
-  int taken;
-  const char* ahead;
-  const char* const ahead_end;
-  const char* words_ahead;
-  const char* const words_end;
-  explicit ScatterRun(const Scatter& s)
-      : keys(s.keys), pp(s.pix), pk(s.kk), pending(s.pending), taken(s.taken), ahead(s.ahead),
-        ahead_end(s.ahead_end), words_ahead(s.words_ahead), words_end(s.words_end) {}
-  void save(Scatter& s) const { s.taken = taken, s.ahead = ahead, s.words_ahead = words_ahead; }
+// A thread's scatter across its chunks (see project()): the minima of the
+// chunk before, still to take, and the next chunk's positions and payload
+// words still to prefetch. The kernels (chunk_avx2, chunk_wide) work on a
+// local copy for the chunk, whose members stay in registers: through a
+// lambda that captured this state by reference, every step read and wrote
+// it in memory, since the kernels' stores may alias it (40-odd scalar
+// instructions per 16 points; see chunk_wide).
+struct Scatter {
+  uint64_t* keys;
+  const uint32_t* pix = nullptr;  // the chunk before's pixels and keys
+  const uint64_t* kk = nullptr;
+  int pending = 0, taken = 0;  // its points, and those already taken
+  const char *ahead = nullptr, *ahead_end = nullptr;
+  const char *words_ahead = nullptr, *words_end = nullptr;
   // The key line of a pixel of this chunk (or a culled lane's dummy slot:
   // harmless), for its minimum a chunk later. The kernels take every
   // kPrefetchStride-th lane's pixel from the register; loaded back from the
@@ -92,12 +75,16 @@ struct ScatterRun {
     for (int i = 0; i < kStreamLines * L / 16 && ahead < ahead_end; ++i, ahead += 64) __builtin_prefetch(ahead, 0, 3);
     if (words && words_ahead < words_end) __builtin_prefetch(words_ahead, 0, 3), words_ahead += 64;
     if (taken + L <= pending) {
-      take_minima<L>(keys, pp, pk, taken);
+      take_minima<L>(keys, pix, kk, taken);
       taken += L;
     } else {
-      take_minima(keys, pp, pk, taken, pending);
-      taken = pending;
+      take_rest();
     }
+  }
+  // The chunk before's minima not yet taken.
+  void take_rest() {
+    take_minima(keys, pix, kk, taken, pending);
+    taken = pending;
   }
 };
 
@@ -219,7 +206,7 @@ static_assert(kDummySlots == 16);
 // the pixels in that order; a last partial vector in point order.
 int chunk_avx2(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPass& c, uint32_t* pix,
                uint64_t* kk, Scatter& s, int& stored_out) {
-  ScatterRun run(s);
+  Scatter run = s;  // (see Scatter)
   const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   int stored = 0;
   __m256 R[9], t[3];
@@ -314,7 +301,7 @@ int chunk_avx2(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
     run.step<8>((j0 & 8) == 0);
     stored += keep;
   }
-  run.save(s);
+  s = run;
   stored_out = stored;
   return valid;
 }
@@ -343,7 +330,7 @@ SSVIS_WIDE_BEGIN
 // and kk.
 int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPass& c, uint32_t* pix,
                uint64_t* kk, Scatter& s, int& stored_out) {
-  ScatterRun run(s);
+  Scatter run = s;  // (see Scatter)
   const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   int stored = 0;  // pixels and keys in pix and kk
   __m512 R[9], t[3];
@@ -427,7 +414,7 @@ int chunk_wide(const Vec3f* pts, int64_t c0, int cn, bool checked, const ChunkPa
     run.step<16>(true);
     stored += keep;
   }
-  run.save(s);
+  s = run;
   stored_out = stored;
   return valid;
 }
@@ -836,11 +823,6 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
       for (; st.ahead < st.ahead_end; st.ahead += 64) __builtin_prefetch(st.ahead, 0, 3);
       for (; st.words_ahead < st.words_end; st.words_ahead += 64) __builtin_prefetch(st.words_ahead, 0, 3);
     };
-    // The chunk before's minima not yet taken.
-    auto take_rest = [&] {
-      take_minima(keys, st.pix, st.kk, st.taken, st.pending);
-      st.taken = st.pending;
-    };
     auto reaches_band = [&](size_t u) { return !(units[u][3] < r0 || units[u][2] >= r1); };
     for (size_t u = 0; u < units.size(); ++u) {
       const auto& unit = units[u];
@@ -905,12 +887,12 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
         }
 #endif
         landed += size_t(valid);
-        take_rest();  // the chunk before (all of it in a portable build, its rest in the kernels)
+        st.take_rest();  // the chunk before (all of it in a portable build, its rest in the kernels)
         st.pix = cp, st.kk = ck, st.pending = stored, st.taken = 0;
         cur ^= 1;
       }
     }
-    take_rest();  // the last chunk
+    st.take_rest();  // the last chunk
     std::fill(keys + dummy, keys + dummy + kDummySlots, UINT64_MAX);  // the culled points' slots hold no point
     // Resolve the band's keys into depth and index or color (every pixel
     // written, so the images need no clearing), and clear them for the
