@@ -42,6 +42,7 @@ find_package(CLI11 REQUIRED)
 
 add_library(ssvis STATIC
   src/cloud.cpp
+  src/huge_pages.cpp
   src/camera.cpp
   src/scene.cpp
   src/renderer.cpp

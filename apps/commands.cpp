@@ -495,6 +495,7 @@ int run_bench(const BenchArgs& a) {
   parse_size(a.size, o.width, o.height);
   o.frames = a.frames;
   o.backend = a.backend;
+  o.huge_pages = a.huge_pages;
   o.methods.clear();
   std::stringstream ms(a.methods);
   for (std::string m; std::getline(ms, m, ',');) o.methods.push_back(parse_method(m));
@@ -521,6 +522,11 @@ int run_bench(const BenchArgs& a) {
   const BenchResult r = ssvis::run_bench(cloud, o);
   const BenchFloors& f = r.floors;
   std::printf("backend: %s\n", r.device.c_str());
+  if (r.huge_pages_asked)
+    std::printf(r.huge_pages ? "points: 2 MiB pages granted (%.2f s)\n"
+                             : "points: 2 MiB pages refused for some; they stay in 4 KiB pages (%.2f s; see "
+                               "/sys/kernel/mm/transparent_hugepage)\n",
+                r.huge_pages_s);
   std::printf("floors: stream the points %.2f ms (%.0f MB, %.1f GB/s); touch the frame buffers %.2f ms (%.0f MB)\n",
               f.stream_ms, f.stream_bytes / 1e6, f.stream_bytes / 1e6 / f.stream_ms, f.framebuffer_ms,
               f.framebuffer_bytes / 1e6);
@@ -628,6 +634,7 @@ int run_bench(const BenchArgs& a) {
     j["threads"] = r.threads;
     j["backend"] = backend_name(r.backend);
     j["memory_mib"] = {{"points", r.points_mib}, {"frame_state", r.frame_state_mib}, {"buffers", r.buffers_mib}};
+    if (r.huge_pages_asked) j["huge_pages"] = {{"points", r.huge_pages}, {"seconds", r.huge_pages_s}};
     j["device"] = r.device;
     j["floors"] = {{"stream_ms", f.stream_ms}, {"stream_bytes", f.stream_bytes},
                    {"framebuffer_ms", f.framebuffer_ms}, {"framebuffer_bytes", f.framebuffer_bytes},

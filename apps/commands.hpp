@@ -65,6 +65,7 @@ struct BenchArgs {
   std::string methods = "none,fixed,depth,density";
   std::string json;
   Backend backend = Backend::Cpu;
+  bool huge_pages = true;  // BenchOptions::huge_pages
   // The best stream floor read on this machine, kept between runs (JSON):
   // the floor targets are judged against it. Empty: not read or written.
   std::string floor_record = default_floor_record();

@@ -183,6 +183,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   bool no_floor_record = false;
   bench->add_flag("--no-floor-record", no_floor_record, "judge against this run's floor alone; read and write no record");
+  bool bench_small_pages = false;
+  bench->add_flag("--no-huge-pages", bench_small_pages,
+                  "cpu backend: leave the points in the pages they were loaded into (by default they are moved into "
+                  "2 MiB pages first, as a renderer of many frames would; the frame buffers always are)");
   bench->add_option("--backend", bench_backend, kBackendHelp)->capture_default_str();
   bench->add_option("--threads", bench_threads, "worker threads of the cpu backend, 0 = all cores")
       ->capture_default_str();
@@ -233,6 +237,7 @@ int main(int argc, char** argv) {
     if (*bench) {
       set_thread_count(bench_threads);
       if (no_floor_record) bn.floor_record.clear();
+      bn.huge_pages = !bench_small_pages;
       bn.backend = parse_backend(bench_backend);
       return cli::run_bench(bn);
     }

@@ -171,7 +171,7 @@ size_t bytes(const std::vector<T>& v) {
 }
 template <class T>
 size_t bytes(const Image<T>& i) {
-  return bytes(i.data);
+  return i.data.capacity() * sizeof(T);
 }
 template <class T>
 size_t bytes(const std::vector<Image<T>>& levels) {
@@ -181,6 +181,14 @@ size_t bytes(const std::vector<Image<T>>& levels) {
 }
 
 }  // namespace
+
+bool Renderer::use_huge_pages() {
+  bool all = true;
+  all &= cloud_.positions.empty() || advise_huge_pages(cloud_.positions.data(), cloud_.positions.size() * sizeof(Vec3f));
+  all &= cloud_.colors.empty() || advise_huge_pages(cloud_.colors.data(), cloud_.colors.size() * sizeof(uint32_t));
+  all &= cloud_.intensity.empty() || advise_huge_pages(cloud_.intensity.data(), cloud_.intensity.size() * sizeof(float));
+  return all;
+}
 
 size_t Renderer::memory_bytes() const {
   const FillScratch& f = fill_scratch_;

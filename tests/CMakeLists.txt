@@ -8,6 +8,7 @@ add_executable(ssvis_tests
   test_real.cpp
   test_eval.cpp
   test_lanes.cpp
+  test_memory.cpp
 )
 if(SSVIS_GL)
   target_sources(ssvis_tests PRIVATE test_gl.cpp)

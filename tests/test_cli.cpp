@@ -290,6 +290,11 @@ TEST(Cli, BenchRunsAndWritesJson) {
   // having colors, the colors its keys carry.
   EXPECT_EQ(j["floors"]["stream_bytes"].get<double>(), 20000.0 * 16);
   EXPECT_GT(j["memory_mib"]["frame_state"].get<double>(), 0.0);
+  // The points asked into 2 MiB pages first (granted or not, said).
+  ASSERT_TRUE(j.contains("huge_pages")) << j.dump();
+  EXPECT_TRUE(j["huge_pages"]["points"].is_boolean());
+  EXPECT_GE(j["huge_pages"]["seconds"].get<double>(), 0.0);
+  EXPECT_NE(r.out.find("points: 2 MiB pages"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("x floor"), std::string::npos);
   EXPECT_NE(r.out.find("frame state <= 64 MiB"), std::string::npos) << r.out;
   // The room has colors (no eye-dome lighting): each row is shaded as it is
@@ -316,9 +321,11 @@ TEST(Cli, BenchRunsAndWritesJson) {
   const bool moved = std::max(before, after) > 1.10 * std::min(before, after);
   EXPECT_EQ(r.out.find("the stream floor moved") != std::string::npos, moved) << r.out;
   EXPECT_EQ(r.out.find("(floor unsteady: see above)") != std::string::npos, moved) << r.out;
-  r = run("bench --frames 2 --points 20000 --size 64x48 --methods none --threads 1 --json " + o);
+  r = run("bench --frames 2 --points 20000 --size 64x48 --methods none --threads 1 --no-huge-pages --json " + o);
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_EQ(nlohmann::json::parse(read_file(o))["floors"]["thread_stream_ms"].size(), 1u);
+  EXPECT_FALSE(nlohmann::json::parse(read_file(o)).contains("huge_pages"));
+  EXPECT_EQ(r.out.find("points: 2 MiB pages"), std::string::npos) << r.out;
   EXPECT_EQ(r.out.find("threads: each one's share"), std::string::npos) << r.out;
   r = run("bench " + f.cloud + " --frames 2 --size 32x32 --methods depth");
   EXPECT_EQ(r.code, 0) << r.out;

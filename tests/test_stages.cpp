@@ -574,7 +574,7 @@ TEST(Project, PayloadCarriesTheNearestColorOrIntensity) {
   // The rules written out.
   std::vector<float> zmin(64 * 48, INFINITY);
   for (size_t i = 0; i < c.size(); ++i) zmin[size_t(pix[i])] = std::min(zmin[size_t(pix[i])], c.positions[i].z);
-  std::vector<uint32_t> lowest_index(64 * 48, kNoPoint), lowest_color(64 * 48, kNoPoint);
+  ImageData<uint32_t> lowest_index(64 * 48, kNoPoint), lowest_color(64 * 48, kNoPoint);
   for (size_t i = 0; i < c.size(); ++i) {
     const size_t k = size_t(pix[i]);
     if (c.positions[i].z != zmin[k]) continue;
@@ -611,7 +611,7 @@ TEST(Project, PayloadCarriesTheNearestColorOrIntensity) {
     if (pix[i] == 8 * 64 + 10 && c.positions[i].z == 2.0f) c.intensity[i] = std::bit_cast<float>(kNoPoint);
   c.intensity[7] = std::bit_cast<float>(0xffc01234u);
   c.intensity[100] = std::bit_cast<float>(0x7f800001u);
-  std::vector<uint32_t> lowest_bits(64 * 48, kNoPoint);
+  ImageData<uint32_t> lowest_bits(64 * 48, kNoPoint);
   for (size_t i = 0; i < c.size(); ++i) {
     const size_t k = size_t(pix[i]);
     if (c.positions[i].z == zmin[k]) lowest_bits[k] = std::min(lowest_bits[k], intensity_bits(c.intensity[i]));

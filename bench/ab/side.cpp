@@ -41,6 +41,10 @@ AbTimes SSVIS_AB_SIDE(const AbSetup& s, int view) {
     sort_morton(side->cloud);  // as ssvis bench does
     side->cameras = bench_path(side->cloud, room, s.frames, s.width, s.height);
     side->renderer = new Renderer(side->cloud);
+    // The points in 2 MiB pages, as ssvis bench has them, on a side that can.
+    [](auto& r) {
+      if constexpr (requires { r.use_huge_pages(); }) r.use_huge_pages();
+    }(*side->renderer);
   }
   RenderOptions o;
   o.method = s.method == 'n' ? Method::None : s.method == 'f' ? Method::Fixed : s.method == 'd' ? Method::Depth : Method::Density;

@@ -18,6 +18,9 @@ struct BenchOptions {
   std::vector<Method> methods{Method::None, Method::Fixed, Method::Depth, Method::Density};
   bool room_path = true;  // camera path through the built-in room (else an orbit of the cloud)
   Backend backend = Backend::Cpu;
+  // CPU: the points moved into 2 MiB pages before the floors and the frames
+  // (Renderer::use_huge_pages), as a renderer that draws many frames would.
+  bool huge_pages = true;
   // Called after each timed frame with its view (0 .. frames - 1) and method.
   std::function<void(int view, Method method)> on_frame;
 };
@@ -64,6 +67,10 @@ struct BenchResult {
   // cannot be read).
   double points_mib = 0, frame_state_mib = 0;
   double buffers_mib = 0;  // CPU: Renderer::memory_bytes() after the last frame
+  // CPU, with BenchOptions::huge_pages: whether the kernel moved every part
+  // of the points into 2 MiB pages, and the seconds it took.
+  bool huge_pages_asked = false, huge_pages = false;
+  double huge_pages_s = 0;
 };
 
 // The `n` cameras of the benchmark path: an ellipse through the built-in

@@ -3,6 +3,7 @@
 #pragma once
 #include <cstddef>
 #include <cstdint>
+#include <new>
 #include <vector>
 
 namespace ssvis {
@@ -12,11 +13,39 @@ struct Rgb8 {
   bool operator==(const Rgb8&) const = default;
 };
 
+// Asks the kernel to back the 2 MiB pages that lie wholly within [p, p +
+// bytes) with huge pages, now (Linux's MADV_COLLAPSE, 6.1 on). Advice only:
+// the contents stay; false where the kernel refused (an older kernel,
+// transparent huge pages off, no memory), and nothing changes then.
+bool advise_huge_pages(const void* p, size_t bytes);
+// Storage of at least 2 MiB aligned to 2 MiB and advised to be backed by
+// huge pages before its first touch (smaller: operator new's); freed by
+// free_big. Images are read and written all over every frame: with 4 KiB
+// pages their accesses miss the TLB.
+void* allocate_big(size_t bytes);
+void free_big(void* p, size_t bytes) noexcept;
+
+template <class T>
+struct BigAllocator {
+  using value_type = T;
+  BigAllocator() = default;
+  template <class U>
+  BigAllocator(const BigAllocator<U>&) {}
+  T* allocate(size_t n) { return static_cast<T*>(allocate_big(n * sizeof(T))); }
+  void deallocate(T* p, size_t n) noexcept { free_big(p, n * sizeof(T)); }
+  template <class U>
+  bool operator==(const BigAllocator<U>&) const { return true; }
+};
+
+// An image's pixels.
+template <class T>
+using ImageData = std::vector<T, BigAllocator<T>>;
+
 template <class T>
 struct Image {
   int width = 0;
   int height = 0;
-  std::vector<T> data;
+  ImageData<T> data;
 
   Image() = default;
   Image(int w, int h, T value = T()) { resize(w, h, value); }

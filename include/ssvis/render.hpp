@@ -167,6 +167,14 @@ class Renderer final : public FrameRenderer {
   void read_winners(Image<uint32_t>& out) const override;
   Backend backend() const override { return Backend::Cpu; }
   std::string describe() const override;
+  // Asks the kernel to back the cloud's points (positions, colors,
+  // intensities) with 2 MiB pages now, as the frame buffers are from their
+  // allocation: every frame streams them, and with 4 KiB pages the
+  // projection took 3-6% longer (docs/performance.md). Worth it for many
+  // frames: on the 2-core VM it took 0.33-0.38 s for 10M colored points.
+  // Advice only (Linux 6.1+ with transparent huge pages not off): false
+  // where the kernel refused any part, and nothing else changes.
+  bool use_huge_pages();
   // Bytes the renderer holds for its frames (every buffer's capacity): the
   // frame state the memory target is about (the cloud itself not counted).
   size_t memory_bytes() const;

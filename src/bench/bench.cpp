@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "ssvis/scene.hpp"
+#include "ssvis/timer.hpp"
 #ifdef SSVIS_HAVE_GL
 #include "ssvis/gl.hpp"
 #endif
@@ -166,6 +167,12 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   const double rss0 = resident_mib();
   std::unique_ptr<FrameRenderer> renderer = make_renderer(cloud, o.backend);
   r.device = renderer->describe();
+  if (auto* cpu = dynamic_cast<Renderer*>(renderer.get()); cpu && o.huge_pages) {
+    const Timer t;
+    r.huge_pages_asked = true;
+    r.huge_pages = cpu->use_huge_pages();
+    r.huge_pages_s = t.ms() / 1e3;
+  }
   auto floors = [&] {
 #ifdef SSVIS_HAVE_GL
     if (auto* gl = dynamic_cast<GlRenderer*>(renderer.get())) return gl->measure_floors(o.width, o.height);

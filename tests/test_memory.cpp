@@ -1,0 +1,114 @@
+// The large buffers' pages: images allocated in 2 MiB pages, the points
+// moved into them on request, nothing else changed.
+#include <cstdint>
+#include <cstring>
+#include <fstream>
+#include <numeric>
+#include <sstream>
+#include <string>
+
+#include "helpers.hpp"
+#include "ssvis/image.hpp"
+#include "ssvis/render.hpp"
+
+namespace ssvis {
+namespace {
+
+constexpr uintptr_t kHugePage = uintptr_t(1) << 21;
+
+// The system's transparent huge page mode ("always", "madvise", "never"),
+// or "" where it cannot be read.
+std::string thp_mode() {
+  std::ifstream in("/sys/kernel/mm/transparent_hugepage/enabled");
+  std::string line;
+  if (!std::getline(in, line)) return "";
+  const size_t a = line.find('['), b = line.find(']');
+  return a == std::string::npos || b == std::string::npos ? "" : line.substr(a + 1, b - a - 1);
+}
+
+// AnonHugePages (KiB) of the mapping that holds p, from /proc/self/smaps;
+// -1 where it cannot be read.
+long huge_kib_at(const void* p) {
+  std::ifstream in("/proc/self/smaps");
+  if (!in) return -1;
+  const uintptr_t a = uintptr_t(p);
+  std::string line;
+  bool inside = false;
+  while (std::getline(in, line)) {
+    uintptr_t lo = 0, hi = 0;
+    char dash = 0;
+    std::istringstream s(line);
+    if (s >> std::hex >> lo >> dash >> hi && dash == '-' && line.find(':') > line.find(' ')) {
+      inside = lo <= a && a < hi;
+      continue;
+    }
+    if (inside && line.rfind("AnonHugePages:", 0) == 0) return std::stol(line.substr(14));
+  }
+  return -1;
+}
+
+TEST(Memory, ImagesOf2MiBOrMoreStartOnA2MiBPage) {
+  Image<float> big(1024, 1024, 1.5f);  // 4 MiB
+  EXPECT_EQ(uintptr_t(big.data.data()) % kHugePage, 0u);
+  EXPECT_EQ(big.at(1023, 1023), 1.5f);
+  Image<uint64_t> odd(1000, 333, 7);  // 2.5 MiB, not a whole number of pages
+  EXPECT_EQ(uintptr_t(odd.data.data()) % kHugePage, 0u);
+  EXPECT_EQ(odd.data.back(), 7u);
+  // Smaller images come from operator new, and keep their values as ever.
+  Image<uint8_t> small(64, 48, 3);
+  EXPECT_EQ(std::accumulate(small.data.begin(), small.data.end(), 0), 3 * 64 * 48);
+  const Image<float> copy = big;
+  EXPECT_EQ(copy.data, big.data);
+  // A resize within the capacity keeps the storage (no allocation per frame).
+  const float* before = big.data.data();
+  big.resize(512, 512, 2.0f);
+  big.reshape(1024, 1024);
+  EXPECT_EQ(big.data.data(), before);
+  EXPECT_EQ(big.at(0, 0), 2.0f);
+}
+
+// Where the kernel backs madvised memory with huge pages, a large image is
+// in them from its first touch. (Skipped where THP is off or the mappings
+// cannot be read; a kernel short of free 2 MiB pages would fail it.)
+TEST(Memory, LargeImagesAreBackedByHugePages) {
+  const std::string mode = thp_mode();
+  if (mode != "always" && mode != "madvise") GTEST_SKIP() << "transparent huge pages: '" << mode << "'";
+  Image<uint64_t> keys(1024, 1024, ~uint64_t(0));  // 8 MiB, touched
+  const long kib = huge_kib_at(keys.data.data());
+  if (kib < 0) GTEST_SKIP() << "/proc/self/smaps not readable";
+  EXPECT_GE(kib, 2048) << "no 2 MiB page under an 8 MiB image (THP mode " << mode << ")";
+}
+
+TEST(Memory, AdvisingHugePagesKeepsTheContents) {
+  std::vector<uint32_t> v(3'000'000);  // 12 MB: a few whole 2 MiB pages inside
+  std::iota(v.begin(), v.end(), 0u);
+  advise_huge_pages(v.data(), v.size() * sizeof(uint32_t));  // granted or not
+  for (size_t i = 0; i < v.size(); ++i)
+    if (v[i] != uint32_t(i)) FAIL() << "word " << i << " changed";
+  // No whole 2 MiB page in it: nothing to ask, so nothing refused.
+  std::vector<uint32_t> few(1000, 5u);
+  EXPECT_TRUE(advise_huge_pages(few.data(), few.size() * sizeof(uint32_t)));
+  EXPECT_EQ(few[999], 5u);
+}
+
+// Moving the points into huge pages changes no frame.
+TEST(Memory, PointsInHugePagesGiveTheSameFrames) {
+  PointCloud c = test::random_cube(400'000, -1, 1, 5, true);  // 4.8 MB of positions
+  std::mt19937 rng(2);
+  for (size_t i = 0; i < c.size(); ++i) c.colors.push_back(uint32_t(rng()) & 0xffffffu);
+  const Camera cam = look_at({0.3, -2.5, 0.4}, {0, 0, 0}, {0, 0, 1}, 60, 160, 120);
+  Renderer r(c);
+  RenderOptions o;
+  const Frame a = r.render(cam, o);
+  const std::vector<Vec3f> positions = c.positions;
+  r.use_huge_pages();
+  ASSERT_EQ(c.positions.size(), positions.size());
+  EXPECT_EQ(std::memcmp(c.positions.data(), positions.data(), positions.size() * sizeof(Vec3f)), 0);
+  const Frame b = r.render(cam, o);
+  EXPECT_EQ(a.color.data, b.color.data);
+  EXPECT_EQ(a.depth.data, b.depth.data);
+  EXPECT_EQ(a.mask.data, b.mask.data);
+}
+
+}  // namespace
+}  // namespace ssvis
