@@ -8,6 +8,7 @@
 #include "ssvis/image.hpp"
 #if defined(__linux__)
 #include <sys/mman.h>
+#include <unistd.h>
 #endif
 
 namespace ssvis {
@@ -34,22 +35,54 @@ bool advise_huge_pages(const void* p, size_t bytes) {
 #endif
 }
 
+// Where the sanitizer watches the heap, big images stay on it (ASan does
+// not check mmap'd memory).
+#if defined(__linux__) && !defined(__SANITIZE_ADDRESS__)
+#define SSVIS_BIG_MMAP 1
+#else
+#define SSVIS_BIG_MMAP 0
+#endif
+
+#if SSVIS_BIG_MMAP
+namespace {
+size_t page_rounded(size_t bytes) {
+  const size_t page = size_t(sysconf(_SC_PAGESIZE));
+  return (bytes + page - 1) / page * page;
+}
+}  // namespace
+#endif
+
+// A mapping of its own, not malloc's: malloc serves large blocks from its
+// heap once some have been freed (its mmap threshold rises), memory already
+// touched in 4 KiB pages, which the advice no longer changes.
 void* allocate_big(size_t bytes) {
   if (bytes < kHugePage) return ::operator new(bytes);
-  // (Not rounded up: the pages past the last whole 2 MiB stay small.)
-  void* p = nullptr;
-  if (posix_memalign(&p, kHugePage, bytes) != 0) throw std::bad_alloc();
-#if defined(__linux__)
-  madvise(p, bytes & ~(kHugePage - 1), MADV_HUGEPAGE);
-#endif
+#if SSVIS_BIG_MMAP
+  const size_t len = page_rounded(bytes);
+  void* m = mmap(nullptr, len + kHugePage, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (m == MAP_FAILED) throw std::bad_alloc();
+  const uintptr_t lo = uintptr_t(m), hi = lo + len + kHugePage;
+  const uintptr_t a = (lo + kHugePage - 1) & ~uintptr_t(kHugePage - 1);
+  if (a > lo) munmap(m, a - lo);
+  if (hi > a + len) munmap(reinterpret_cast<void*>(a + len), hi - (a + len));
+  void* p = reinterpret_cast<void*>(a);
+  madvise(p, len & ~(kHugePage - 1), MADV_HUGEPAGE);
   return p;
+#else
+  return ::operator new(bytes, std::align_val_t(kHugePage));
+#endif
 }
 
 void free_big(void* p, size_t bytes) noexcept {
-  if (bytes < kHugePage)
+  if (bytes < kHugePage) {
     ::operator delete(p);
-  else
-    std::free(p);
+    return;
+  }
+#if SSVIS_BIG_MMAP
+  munmap(p, page_rounded(bytes));
+#else
+  ::operator delete(p, std::align_val_t(kHugePage));
+#endif
 }
 
 }  // namespace ssvis

@@ -68,9 +68,15 @@ TEST(Memory, ImagesOf2MiBOrMoreStartOnA2MiBPage) {
 }
 
 // Where the kernel backs madvised memory with huge pages, a large image is
-// in them from its first touch. (Skipped where THP is off or the mappings
-// cannot be read; a kernel short of free 2 MiB pages would fail it.)
+// in them from its first touch, however much the process allocated and
+// freed before (with posix_memalign this failed when the whole suite ran in
+// one process: malloc then served the image from its heap, in pages already
+// touched). Skipped where THP is off or the mappings cannot be read; a
+// kernel short of free 2 MiB pages would fail it.
 TEST(Memory, LargeImagesAreBackedByHugePages) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "under ASan big images stay on the heap";
+#endif
   const std::string mode = thp_mode();
   if (mode != "always" && mode != "madvise") GTEST_SKIP() << "transparent huge pages: '" << mode << "'";
   Image<uint64_t> keys(1024, 1024, ~uint64_t(0));  // 8 MiB, touched
