@@ -170,10 +170,12 @@ class Renderer final : public FrameRenderer {
   // Asks the kernel to back the cloud's points (positions, colors,
   // intensities) with 2 MiB pages now, as the frame buffers are from their
   // allocation: every frame streams them, and with 4 KiB pages the
-  // projection took 3-6% longer (docs/performance.md). Worth it for many
-  // frames: on the 2-core VM it took 0.33-0.38 s for 10M colored points.
-  // Advice only (Linux 6.1+ with transparent huge pages not off): false
-  // where the kernel refused any part, and nothing else changes.
+  // projection took about 3% longer (docs/performance.md, eighteenth
+  // round). For a long session only: on the 2-core VM the move took 0.30-
+  // 0.38 s for 10M colored points, which the 0.1 ms a frame it saves there
+  // pays back after about 3000 frames. Advice only (Linux 6.1 on, with
+  // transparent huge pages not off): false where the kernel refused some
+  // part; the points' values never change.
   bool use_huge_pages();
   // Bytes the renderer holds for its frames (every buffer's capacity): the
   // frame state the memory target is about (the cloud itself not counted).
