@@ -85,6 +85,42 @@ TEST(Memory, LargeImagesAreBackedByHugePages) {
   EXPECT_GE(kib, 2048) << "no 2 MiB page under an 8 MiB image (THP mode " << mode << ")";
 }
 
+// Images of 256 KiB .. 2 MiB share 2 MiB pages: blocks handed out from a
+// chunk never overlap, a freed block's chunk stays mapped while it holds
+// others, and a chunk whose blocks are all freed is filled again.
+TEST(Memory, MediumImagesShareHugePagesWithoutOverlap) {
+  std::mt19937 rng(4);
+  std::vector<Image<uint32_t>> images;
+  std::vector<uint32_t> stamp;
+  for (int round = 0; round < 6; ++round) {
+    for (int k = 0; k < 7; ++k) {
+      const int w = 256 + int(rng() % 400), h = 256 + int(rng() % 300);  // 256 KiB .. 1.6 MiB
+      images.emplace_back(w, h, uint32_t(rng()));
+      stamp.push_back(images.back().data[0]);
+    }
+    // Free every other one (their chunks keep the rest), then check all.
+    for (size_t i = round % 2; i < images.size(); i += 2) images[i] = Image<uint32_t>();
+    for (size_t i = 0; i < images.size(); ++i) {
+      if (images[i].data.empty()) continue;
+      const uint32_t v = stamp[i];
+      for (uint32_t x : images[i].data)
+        if (x != v) FAIL() << "image " << i << " overwritten (round " << round << ")";
+    }
+  }
+  images.clear();
+  Image<uint8_t> again(1024, 1024, 9);  // 1 MiB, from a chunk refilled or new
+  EXPECT_EQ(std::accumulate(again.data.begin(), again.data.end(), size_t(0)), size_t(9) << 20);
+  const std::string mode = thp_mode();
+#if !defined(__SANITIZE_ADDRESS__)
+  if (mode == "always" || mode == "madvise") {
+    const long kib = huge_kib_at(again.data.data());
+    if (kib >= 0) {
+      EXPECT_GE(kib, 2048) << "no 2 MiB page under a 1 MiB image (THP mode " << mode << ")";
+    }
+  }
+#endif
+}
+
 TEST(Memory, AdvisingHugePagesKeepsTheContents) {
   std::vector<uint32_t> v(3'000'000);  // 12 MB: a few whole 2 MiB pages inside
   std::iota(v.begin(), v.end(), 0u);
