@@ -3,7 +3,6 @@
 #pragma once
 #include <cstddef>
 #include <cstdint>
-#include <new>
 #include <vector>
 
 namespace ssvis {
@@ -18,10 +17,13 @@ struct Rgb8 {
 // the contents stay; false where the kernel refused (an older kernel,
 // transparent huge pages off, no memory), and nothing changes then.
 bool advise_huge_pages(const void* p, size_t bytes);
-// Storage of at least 2 MiB aligned to 2 MiB and advised to be backed by
-// huge pages before its first touch (smaller: operator new's); freed by
-// free_big. Images are read and written all over every frame: with 4 KiB
-// pages their accesses miss the TLB.
+// Storage for images, advised to be backed by 2 MiB pages before its first
+// touch (Linux): 2 MiB or more in a mapping of its own from a 2 MiB
+// boundary; 256 KiB to 2 MiB in a shared 2 MiB chunk; less from operator
+// new (and everything from operator new under ASan). Freed by free_big
+// with the same size. Images are read and written all over every frame:
+// with 4 KiB pages their accesses miss the TLB (docs/performance.md,
+// eighteenth round).
 void* allocate_big(size_t bytes);
 void free_big(void* p, size_t bytes) noexcept;
 
