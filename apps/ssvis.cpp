@@ -186,7 +186,8 @@ int main(int argc, char** argv) {
   bool bench_small_pages = false;
   bench->add_flag("--no-huge-pages", bench_small_pages,
                   "cpu backend: leave the points in the pages they were loaded into (by default they are moved into "
-                  "2 MiB pages first, as a renderer of many frames would; the frame buffers always are)");
+                  "2 MiB pages first, as a renderer of many frames would; the frame buffers are allocated in them either way, "
+                  "where the kernel allows)");
   bench->add_option("--backend", bench_backend, kBackendHelp)->capture_default_str();
   bench->add_option("--threads", bench_threads, "worker threads of the cpu backend, 0 = all cores")
       ->capture_default_str();
