@@ -165,13 +165,13 @@ Renderer::Renderer(const PointCloud& cloud) : cloud_(cloud) {
 
 namespace {
 
-template <class T>
-size_t bytes(const std::vector<T>& v) {
+template <class T, class A>
+size_t bytes(const std::vector<T, A>& v) {
   return v.capacity() * sizeof(T);
 }
 template <class T>
 size_t bytes(const Image<T>& i) {
-  return i.data.capacity() * sizeof(T);
+  return bytes(i.data);
 }
 template <class T>
 size_t bytes(const std::vector<Image<T>>& levels) {
@@ -183,11 +183,9 @@ size_t bytes(const std::vector<Image<T>>& levels) {
 }  // namespace
 
 bool Renderer::use_huge_pages() {
-  bool all = true;
-  all &= cloud_.positions.empty() || advise_huge_pages(cloud_.positions.data(), cloud_.positions.size() * sizeof(Vec3f));
-  all &= cloud_.colors.empty() || advise_huge_pages(cloud_.colors.data(), cloud_.colors.size() * sizeof(uint32_t));
-  all &= cloud_.intensity.empty() || advise_huge_pages(cloud_.intensity.data(), cloud_.intensity.size() * sizeof(float));
-  return all;
+  auto advise = [](const auto& v) { return v.empty() || advise_huge_pages(v.data(), v.size() * sizeof(v[0])); };
+  const bool positions = advise(cloud_.positions), colors = advise(cloud_.colors), intensity = advise(cloud_.intensity);
+  return positions && colors && intensity;
 }
 
 size_t Renderer::memory_bytes() const {

@@ -28,7 +28,7 @@ std::string thp_mode() {
 
 // AnonHugePages (KiB) of the mapping that holds p, from /proc/self/smaps;
 // -1 where it cannot be read.
-long huge_kib_at(const void* p) {
+long smaps_huge_kib(const void* p) {
   std::ifstream in("/proc/self/smaps");
   if (!in) return -1;
   const uintptr_t a = uintptr_t(p);
@@ -45,6 +45,26 @@ long huge_kib_at(const void* p) {
     if (inside && line.rfind("AnonHugePages:", 0) == 0) return std::stol(line.substr(14));
   }
   return -1;
+}
+
+// The huge-page KiB under an image's pixels at p, or -1 with `why` where
+// that cannot be checked here (ASan keeps images on the heap; THP off;
+// smaps unreadable).
+long huge_kib_under_image(const void* p, std::string& why) {
+#if defined(__SANITIZE_ADDRESS__)
+  (void)p;
+  why = "under ASan big images stay on the heap";
+  return -1;
+#else
+  const std::string mode = thp_mode();
+  if (mode != "always" && mode != "madvise") {
+    why = "transparent huge pages: '" + mode + "'";
+    return -1;
+  }
+  const long kib = smaps_huge_kib(p);
+  if (kib < 0) why = "/proc/self/smaps not readable";
+  return kib;
+#endif
 }
 
 TEST(Memory, ImagesOf2MiBOrMoreStartOnA2MiBPage) {
@@ -74,15 +94,11 @@ TEST(Memory, ImagesOf2MiBOrMoreStartOnA2MiBPage) {
 // touched). Skipped where THP is off or the mappings cannot be read; a
 // kernel short of free 2 MiB pages would fail it.
 TEST(Memory, LargeImagesAreBackedByHugePages) {
-#if defined(__SANITIZE_ADDRESS__)
-  GTEST_SKIP() << "under ASan big images stay on the heap";
-#endif
-  const std::string mode = thp_mode();
-  if (mode != "always" && mode != "madvise") GTEST_SKIP() << "transparent huge pages: '" << mode << "'";
   Image<uint64_t> keys(1024, 1024, ~uint64_t(0));  // 8 MiB, touched
-  const long kib = huge_kib_at(keys.data.data());
-  if (kib < 0) GTEST_SKIP() << "/proc/self/smaps not readable";
-  EXPECT_GE(kib, 2048) << "no 2 MiB page under an 8 MiB image (THP mode " << mode << ")";
+  std::string why;
+  const long kib = huge_kib_under_image(keys.data.data(), why);
+  if (kib < 0) GTEST_SKIP() << why;
+  EXPECT_GE(kib, 2048) << "no 2 MiB page under an 8 MiB image (THP mode " << thp_mode() << ")";
 }
 
 // Images of 256 KiB .. 2 MiB share 2 MiB pages: blocks handed out from a
@@ -110,15 +126,11 @@ TEST(Memory, MediumImagesShareHugePagesWithoutOverlap) {
   images.clear();
   Image<uint8_t> again(1024, 1024, 9);  // 1 MiB, from a chunk refilled or new
   EXPECT_EQ(std::accumulate(again.data.begin(), again.data.end(), size_t(0)), size_t(9) << 20);
-  const std::string mode = thp_mode();
-#if !defined(__SANITIZE_ADDRESS__)
-  if (mode == "always" || mode == "madvise") {
-    const long kib = huge_kib_at(again.data.data());
-    if (kib >= 0) {
-      EXPECT_GE(kib, 2048) << "no 2 MiB page under a 1 MiB image (THP mode " << mode << ")";
-    }
+  std::string why;
+  const long kib = huge_kib_under_image(again.data.data(), why);
+  if (kib >= 0) {
+    EXPECT_GE(kib, 2048) << "no 2 MiB page under a 1 MiB image (THP mode " << thp_mode() << ")";
   }
-#endif
 }
 
 TEST(Memory, AdvisingHugePagesKeepsTheContents) {
