@@ -543,6 +543,7 @@ TEST(Project, WidePathGivesTheSameKeys) {
       EXPECT_EQ(wide.index.data, narrow.index.data);
       EXPECT_EQ(ws.projected, ns.projected);
       EXPECT_EQ(ws.culled, ns.culled);
+      EXPECT_EQ(ws.pixels, ns.pixels);
       EXPECT_GT(ns.culled, 10000u);
       EXPECT_GT(ns.pixels, 4000u);
     }

@@ -437,6 +437,32 @@ size_t resolve_keys(uint64_t* keys, float* depth, uint32_t* index, size_t k0, si
   return found;
 }
 
+#if SSVIS_WIDE
+SSVIS_WIDE_BEGIN
+// resolve_keys 16 pixels at a time (the same words): GCC's AVX2 loop split
+// each 4 keys' halves with a dozen shuffles, and the resolve took 11% of
+// the projection's time (0.30 of 2.67 ms a thread on the bench path).
+size_t resolve_keys_wide(uint64_t* keys, float* depth, uint32_t* index, size_t k0, size_t k1) {
+  size_t found = 0;
+  const __m512i none = _mm512_set1_epi64(-1);
+  const __m512i hi = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+  const __m512i lo = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+  size_t k = k0;
+  for (; k + 16 <= k1; k += 16) {
+    const __m512i a = _mm512_loadu_si512(keys + k), b = _mm512_loadu_si512(keys + k + 8);
+    _mm512_storeu_si512(keys + k, none);
+    _mm512_storeu_si512(keys + k + 8, none);
+    const __mmask16 has = __mmask16(_mm512_cmpneq_epi64_mask(a, none) | (_mm512_cmpneq_epi64_mask(b, none) << 8));
+    // Empty pixels: depth 0 (the zero bits), index kNoPoint.
+    _mm512_storeu_si512(depth + k, _mm512_maskz_permutex2var_epi32(has, a, hi, b));
+    _mm512_storeu_si512(index + k, _mm512_mask_mov_epi32(_mm512_set1_epi32(int(kNoPoint)), has, _mm512_permutex2var_epi32(a, lo, b)));
+    found += size_t(std::popcount(unsigned(has)));
+  }
+  return found + resolve_keys(keys, depth, index, k, k1);
+}
+SSVIS_WIDE_END
+#endif
+
 }  // namespace
 
 ViewTransform view_transform(const PointCloud& cloud, const Camera& camera) {
@@ -904,6 +930,12 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     for (int y = r0; y < r1; ++y) {
       const size_t k0 = size_t(y) * size_t(W), k1 = k0 + size_t(W);
       if (reach[size_t(y)] != 0) {
+#if SSVIS_WIDE
+        if (wide) {
+          found += resolve_keys_wide(keys, depth, index, k0, k1);
+          continue;
+        }
+#endif
         found += resolve_keys(keys, depth, index, k0, k1);
         continue;
       }
