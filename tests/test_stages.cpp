@@ -2576,6 +2576,7 @@ TEST(Renderer, ShadesInTheFillWithoutLighting) {
   lit.shade = ShadeMode::Edl;
   r.render(cam, lit);
   EXPECT_FALSE(r.stats().shaded_in_fill);
+  EXPECT_GT(r.stats().ms_shade, 0.0);  // the lighting's pass timed on its own, not inside ms_fill
   EXPECT_EQ(r.filled().weight.size(), size_t(96 * 64));
   EXPECT_EQ(r.filled().color.size(), size_t(96 * 64));
   const size_t with_images = r.memory_bytes();
