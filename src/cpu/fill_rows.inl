@@ -297,7 +297,9 @@ template <bool open>
     S::store_u8(c.background + i0, n, background, background, 1, 0);
     const F none[3] = {zero, zero, zero};
     if (shade) {
-      mix_lanes(zero, none, shade->c, shade->bytes, n, nullptr, shaded + x0);
+      // Weight 0: mix_lanes would give every lane the background's bytes.
+      const I bytes[3] = {S::set1i(shade->bytes[0]), S::set1i(shade->bytes[1]), S::set1i(shade->bytes[2])};
+      S::store3_u8(&shaded[x0].r, n, bytes);
     } else {
       S::store(weight + x0, n, zero);
       S::store3(color + 3 * size_t(x0), n, none);
