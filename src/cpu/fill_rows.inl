@@ -198,6 +198,16 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
     uint8_t reads[4] = {0, 0, 0, 0};
     if constexpr (pruned) {
       const uint8_t* r = read + size_t(y) * size_t(w) + size_t(x0);
+      // 64 texels none of which is read (around a scan, most of a level's
+      // row): skipped with one test, not 64 / T.
+      if (x0 + 64 <= w) {
+        uint64_t q[8];
+        std::memcpy(q, r, sizeof q);
+        if (!((q[0] | q[1]) | (q[2] | q[3]) | ((q[4] | q[5]) | (q[6] | q[7])))) {
+          x0 += 64 - T;
+          continue;
+        }
+      }
       if (n == T)
         std::memcpy(reads, r, T);  // (a copy of a fixed size: no call)
       else
