@@ -2018,6 +2018,10 @@ TEST(Fill, AroundAScanSkipsOnlyWhatNoPixelReads) {
             fill(in.img, in.mask, albedo, fo, s3, f3);
             shade(f3, so, l3, want);
             EXPECT_EQ(want.data, shaded.data);
+            // Its depths and background test too (the runs of background
+            // pixels written in straight stores).
+            EXPECT_TRUE(same_bits(f3.depth.data, f2.depth.data));
+            EXPECT_EQ(s3.background.data, s2.background.data);
           }
           if (w != 203 || sectors != 7 || levels != FillOptions{}.levels || background_levels != 4) continue;
           // The case the shortcuts are for: most pixels background, most

@@ -457,6 +457,24 @@ unsigned fill_row(const Level0& c, int y, int fy, float* weight, float* color, c
   if (qy < 0 || qy >= c.pw_height) return kWholeRow;
   unsigned rest = 0;
   for (int x0 = 0; x0 < c.W; x0 += S::n) {
+    if constexpr (open) {
+      // 64 pixels, none of whose level-1 cells is near (around a scan, most
+      // of a row): what fill_group's groups would write (depth 0, background
+      // 1, the background's bytes), in straight stores. Not at the row's
+      // first or last group, which fill_row_rest finishes.
+      if (shade && x0 > 0 && x0 % 64 == 0 && x0 + 64 < c.W) {
+        uint64_t q[4];
+        std::memcpy(q, c.near1 + size_t(py) * size_t(c.nb1_width) + size_t(x0 >> 1), sizeof q);
+        if (!((q[0] | q[1]) | (q[2] | q[3]))) {
+          const size_t i0 = size_t(y) * size_t(c.W) + size_t(x0);
+          std::memset(c.depth_out + i0, 0, 64 * sizeof(float));
+          std::memset(c.background + i0, 1, 64);
+          std::memcpy(&shaded[x0].r, shade->run, sizeof shade->run);
+          x0 += 64 - S::n;
+          continue;
+        }
+      }
+    }
     const int last = std::min(x0 + S::n, c.W) - 1;
     const unsigned edge = (x0 == 0 ? kLeftPixel : 0u) |
                           ((last & 1) && (last >> 1) + 1 >= c.pw_width ? kRightPixel : 0u);
