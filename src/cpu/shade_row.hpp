@@ -6,9 +6,10 @@
 
 namespace ssvis {
 
+static_assert(sizeof(Rgb8) == 3, "rows of Rgb8 are written as bytes, 3 a pixel");
+
 // The background as the shading mixes it: its channels as 0..1, and its
 // bytes (what a pixel of weight 0 gets, in the vector kernels).
-static_assert(sizeof(Rgb8) == 3, "rows of Rgb8 are written as bytes, 3 a pixel");
 struct Background {
   float c[3];
   int32_t bytes[3];
