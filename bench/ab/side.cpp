@@ -50,5 +50,7 @@ AbTimes SSVIS_AB_SIDE(const AbSetup& s, int view) {
   o.method = s.method == 'n' ? Method::None : s.method == 'f' ? Method::Fixed : s.method == 'd' ? Method::Depth : Method::Density;
   side->renderer->render(side->cameras[size_t(view) % side->cameras.size()], o);
   const RenderStats& r = side->renderer->stats();
-  return {{r.ms_project, r.ms_pyramid, r.ms_levels, r.ms_occlusion, r.ms_fill, r.ms_total}};
+  // The fill with the shading: a separate stage only with eye-dome lighting,
+  // whose time was inside ms_fill before aead505.
+  return {{r.ms_project, r.ms_pyramid, r.ms_levels, r.ms_occlusion, r.ms_fill + r.ms_shade, r.ms_total}};
 }
