@@ -1,5 +1,6 @@
 // The large buffers' pages: images allocated in 2 MiB pages, the points
 // moved into them on request, nothing else changed.
+#include <algorithm>
 #include <cstdint>
 #include <cstring>
 #include <fstream>
@@ -47,6 +48,25 @@ long smaps_huge_kib(const void* p) {
   return -1;
 }
 
+// Free blocks of 2 MiB or more (order 9 and up of 4 KiB pages) in all
+// zones, from /proc/buddyinfo; -1 where it cannot be read.
+long free_huge_blocks() {
+  std::ifstream in("/proc/buddyinfo");
+  if (!in) return -1;
+  long blocks = 0;
+  std::string line;
+  while (std::getline(in, line)) {
+    // "Node 0, zone   Normal  c0 c1 ... c10": the counts after the zone's name.
+    std::istringstream s(line.substr(std::min(line.size(), line.find("zone") + 4)));
+    std::string zone;
+    s >> zone;
+    long count = 0;
+    for (int order = 0; s >> count; ++order)
+      if (order >= 9) blocks += count;
+  }
+  return blocks;
+}
+
 // The huge-page KiB under an image's pixels at p, or -1 with `why` where
 // that cannot be checked here (ASan keeps images on the heap; THP off;
 // smaps unreadable).
@@ -91,14 +111,17 @@ TEST(Memory, ImagesOf2MiBOrMoreStartOnA2MiBPage) {
 // in them from its first touch, however much the process allocated and
 // freed before (with posix_memalign this failed when the whole suite ran in
 // one process: malloc then served the image from its heap, in pages already
-// touched). Skipped where THP is off or the mappings cannot be read; a
-// kernel short of free 2 MiB pages would fail it.
+// touched). Skipped where THP is off or the mappings cannot be read, and,
+// without a huge page, where the kernel has no free 2 MiB block left (a
+// fragmented machine: nothing the library could change).
 TEST(Memory, LargeImagesAreBackedByHugePages) {
   Image<uint64_t> keys(1024, 1024, ~uint64_t(0));  // 8 MiB, touched
   std::string why;
   const long kib = huge_kib_under_image(keys.data.data(), why);
   if (kib < 0) GTEST_SKIP() << why;
-  EXPECT_GE(kib, 2048) << "no 2 MiB page under an 8 MiB image (THP mode " << thp_mode() << ")";
+  if (kib < 2048 && free_huge_blocks() == 0) GTEST_SKIP() << "the kernel has no free 2 MiB block (/proc/buddyinfo)";
+  EXPECT_GE(kib, 2048) << "no 2 MiB page under an 8 MiB image (THP mode " << thp_mode() << ", free 2 MiB blocks "
+                       << free_huge_blocks() << ")";
 }
 
 // Images of 256 KiB .. 2 MiB share 2 MiB pages: blocks handed out from a
