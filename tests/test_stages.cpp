@@ -1966,6 +1966,15 @@ TEST(Fill, AroundAScanSkipsOnlyWhatNoPixelReads) {
     // In front of cluster 0 (near pixel (0.3 w, h / 2 - 0.13 w)), a point on every 2nd pixel.
     const int px = int(0.3 * w), py = int(h / 2.0 - 0.13 * w);
     add_plane(c, cam, 1.5, 2, std::max(0, px - 12), std::max(0, py - 10), px + 12, py + 10);
+    // In the second image, points at the left and right edges (every 3rd
+    // pixel) in rows whose middle is background: the edge groups there take
+    // the pixel-by-pixel path for their edge pixel, those above and below
+    // (all background) do not. (Not in the first, whose shares of
+    // background are checked below.)
+    if (w == 256) {
+      add_plane(c, cam, 2.0, 3, 0, h / 2 - 8, 6, h / 2 + 8);
+      add_plane(c, cam, 2.0, 3, w - 7, h / 2 - 8, w, h / 2 + 8);
+    }
     std::mt19937 rng(9);
     c.colors.resize(c.size());
     for (auto& col : c.colors) col = pack_rgb(uint8_t(rng()), uint8_t(rng()), uint8_t(rng()));

@@ -478,6 +478,22 @@ unsigned fill_row(const Level0& c, int y, int fy, float* weight, float* color, c
     const int last = std::min(x0 + S::n, c.W) - 1;
     const unsigned edge = (x0 == 0 ? kLeftPixel : 0u) |
                           ((last & 1) && (last >> 1) + 1 >= c.pw_width ? kRightPixel : 0u);
+    if constexpr (open) {
+      // An edge group whose level-1 cells are all near no point is all
+      // background, its edge pixel too (see s.near1 in fill_impl): the
+      // group's own path writes it whole, shaded, and fill_row_rest has
+      // nothing left to do there.
+      if (edge) {
+        const int first = x0 >> 1, cells = (last >> 1) - first + 1;
+        const uint8_t* near = c.near1 + size_t(py) * size_t(c.nb1_width) + size_t(first);
+        bool none = true;
+        for (int i = 0; i < cells; ++i) none &= near[i] == 0;
+        if (none) {
+          fill_group<open>(c, x0, y, fy, weight, color, shade, shaded);
+          continue;
+        }
+      }
+    }
     fill_group<open>(c, x0, y, fy, weight, color, edge ? nullptr : shade, shaded);
     rest |= edge;
   }
