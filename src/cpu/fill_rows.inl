@@ -382,6 +382,14 @@ template <bool open>
     }
   }
 
+  if (S::bits(background) == S::bits(in_row)) {
+    // Every pixel background (none kept, none pushed): around a scan, the
+    // band near its points whose cells are not open but whose pixels the
+    // background test leaves unfilled. The push's weights are not needed.
+    unfilled(background);
+    return;
+  }
+
   // The push from level 1's four parents (the interior rule, sb = 1):
   // columns px = x >> 1 and qx = px -+ 1 of rows py and qy, within the
   // texels from (x0 >> 1) - 1; weights to lanes by one permute, the r g b z
