@@ -300,19 +300,18 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   }
   ShadeOptions so = o.shading;
   so.edl = edl;
-  if (edl) {
-    // Eye-dome lighting reads the filled depths around each pixel: the
-    // shading is a pass of its own, timed as such.
+  // Eye-dome lighting reads the filled depths around each pixel: there the
+  // shading is a pass of its own (below), timed as such.
+  if (edl)
     fill(points_, mask_, albedo_, o.fill, fill_scratch_, filled_);
-    if (lent) std::swap(albedo_.word, points_.index);
-    st.ms_fill = t.ms();
+  else
+    fill_and_shade(points_, mask_, albedo_, o.fill, so, fill_scratch_, log_depth_, filled_, frame_.color);
+  if (lent) std::swap(albedo_.word, points_.index);
+  st.ms_fill = t.ms();
+  if (edl) {
     t = Timer();
     shade(filled_, so, log_depth_, frame_.color);
     st.ms_shade = t.ms();
-  } else {
-    fill_and_shade(points_, mask_, albedo_, o.fill, so, fill_scratch_, log_depth_, filled_, frame_.color);
-    if (lent) std::swap(albedo_.word, points_.index);
-    st.ms_fill = t.ms();
   }
   st.shaded_in_fill = !edl;
 

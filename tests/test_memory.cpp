@@ -1,6 +1,5 @@
 // The large buffers' pages: images allocated in 2 MiB pages, the points
 // moved into them on request, nothing else changed.
-#include <algorithm>
 #include <cstdint>
 #include <cstring>
 #include <fstream>
@@ -57,7 +56,9 @@ long free_huge_blocks() {
   std::string line;
   while (std::getline(in, line)) {
     // "Node 0, zone   Normal  c0 c1 ... c10": the counts after the zone's name.
-    std::istringstream s(line.substr(std::min(line.size(), line.find("zone") + 4)));
+    const size_t zone_at = line.find("zone");
+    if (zone_at == std::string::npos) continue;
+    std::istringstream s(line.substr(zone_at + 4));
     std::string zone;
     s >> zone;
     long count = 0;

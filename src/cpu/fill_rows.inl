@@ -464,38 +464,39 @@ unsigned fill_row(const Level0& c, int y, int fy, float* weight, float* color, c
   const int py = y >> 1, qy = (y & 1) ? py + 1 : py - 1;
   if (qy < 0 || qy >= c.pw_height) return kWholeRow;
   unsigned rest = 0;
+  constexpr int R = Background::kRun;  // pixels a run (below)
+  static_assert(R % S::n == 0 && (R / 2) % 8 == 0);
   for (int x0 = 0; x0 < c.W; x0 += S::n) {
-    if constexpr (open) {
-      // 64 pixels, none of whose level-1 cells is near (around a scan, most
-      // of a row): what fill_group's groups would write (depth 0, background
-      // 1, the background's bytes), in straight stores. Not at the row's
-      // first or last group, which fill_row_rest finishes.
-      if (shade && x0 > 0 && x0 % 64 == 0 && x0 + 64 < c.W) {
-        uint64_t q[4];
-        std::memcpy(q, c.near1 + size_t(py) * size_t(c.nb1_width) + size_t(x0 >> 1), sizeof q);
-        if (!((q[0] | q[1]) | (q[2] | q[3]))) {
-          const size_t i0 = size_t(y) * size_t(c.W) + size_t(x0);
-          std::memset(c.depth_out + i0, 0, 64 * sizeof(float));
-          std::memset(c.background + i0, 1, 64);
-          std::memcpy(&shaded[x0].r, shade->run, sizeof shade->run);
-          x0 += 64 - S::n;
-          continue;
-        }
-      }
-    }
     const int last = std::min(x0 + S::n, c.W) - 1;
     const unsigned edge = (x0 == 0 ? kLeftPixel : 0u) |
                           ((last & 1) && (last >> 1) + 1 >= c.pw_width ? kRightPixel : 0u);
     if constexpr (open) {
+      const uint8_t* near = c.near1 + size_t(py) * size_t(c.nb1_width) + size_t(x0 >> 1);
+      // R pixels, none of whose level-1 cells is near (around a scan, most
+      // of a row): what fill_group's groups would write (depth 0, background
+      // 1, the background's bytes), in straight stores. Not at the row's
+      // first or last group (the edge groups, below).
+      if (shade && x0 > 0 && x0 % R == 0 && x0 + R < c.W) {
+        uint64_t q[R / 16];
+        std::memcpy(q, near, sizeof q);
+        uint64_t any = 0;
+        for (uint64_t v : q) any |= v;
+        if (!any) {
+          const size_t i0 = size_t(y) * size_t(c.W) + size_t(x0);
+          std::memset(c.depth_out + i0, 0, R * sizeof(float));
+          std::memset(c.background + i0, 1, R);
+          std::memcpy(&shaded[x0].r, shade->run, sizeof shade->run);
+          x0 += R - S::n;
+          continue;
+        }
+      }
       // An edge group whose level-1 cells are all near no point is all
       // background, its edge pixel too (see s.near1 in fill_impl): the
       // group's own path writes it whole, shaded, and fill_row_rest has
       // nothing left to do there.
       if (edge) {
-        const int first = x0 >> 1, cells = (last >> 1) - first + 1;
-        const uint8_t* near = c.near1 + size_t(py) * size_t(c.nb1_width) + size_t(first);
         bool none = true;
-        for (int i = 0; i < cells; ++i) none &= near[i] == 0;
+        for (int i = 0, cells = (last >> 1) - (x0 >> 1) + 1; i < cells; ++i) none &= near[i] == 0;
         if (none) {
           fill_group<open>(c, x0, y, fy, weight, color, shade, shaded);
           continue;

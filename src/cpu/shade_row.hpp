@@ -13,11 +13,12 @@ static_assert(sizeof(Rgb8) == 3, "rows of Rgb8 are written as bytes, 3 a pixel")
 struct Background {
   float c[3];
   int32_t bytes[3];
-  // 64 pixels of the background, r g b each (the fill's runs of background
-  // pixels are written from it).
-  uint8_t run[64 * 3];
+  // kRun pixels of the background, r g b each (the fill's runs of
+  // background pixels are written from it).
+  static constexpr int kRun = 64;
+  uint8_t run[kRun * 3];
   explicit Background(Rgb8 b) : c{b.r / 255.0f, b.g / 255.0f, b.b / 255.0f}, bytes{b.r, b.g, b.b} {
-    for (int i = 0; i < 64; ++i) run[3 * i] = b.r, run[3 * i + 1] = b.g, run[3 * i + 2] = b.b;
+    for (int i = 0; i < kRun; ++i) run[3 * i] = b.r, run[3 * i + 1] = b.g, run[3 * i + 2] = b.b;
   }
 };
 
