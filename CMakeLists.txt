@@ -37,6 +37,7 @@ endif()
 
 find_package(OpenMP REQUIRED)
 find_package(PNG REQUIRED)
+find_package(ZLIB REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 
@@ -67,7 +68,7 @@ add_library(ssvis STATIC
 target_include_directories(ssvis PUBLIC include PRIVATE src)
 # The evaluation runs tools/plot_eval.py from the source tree.
 set_source_files_properties(src/eval/eval.cpp PROPERTIES COMPILE_DEFINITIONS SSVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(ssvis PUBLIC OpenMP::OpenMP_CXX PRIVATE PNG::PNG nlohmann_json::nlohmann_json)
+target_link_libraries(ssvis PUBLIC OpenMP::OpenMP_CXX PRIVATE PNG::PNG ZLIB::ZLIB nlohmann_json::nlohmann_json)
 
 # The GL backend (issue: GPU backend): OpenGL 4.5 compute through libglvnd's
 # EGL and OpenGL libraries; shaders/ embedded into the library at build time.

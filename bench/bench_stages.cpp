@@ -9,7 +9,11 @@
 // whole-frame numbers come from `ssvis bench`.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
+#include <cstdio>
+
 #include "ssvis/bench.hpp"
+#include "ssvis/io.hpp"
 #include "ssvis/render.hpp"
 #include "ssvis/scene.hpp"
 
@@ -151,6 +155,27 @@ void BM_Floors(benchmark::State& st) {
   st.counters["framebuffer_ms"] = f.framebuffer_ms;
 }
 BENCHMARK(BM_Floors)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
+
+// The output, not a stage: the frame's color image (Arg 0) or its mask
+// (Arg 1) written as PNG, as `ssvis render --color` and `--mask` write them
+// after each view (into /tmp; bytes_per_second: the image's raw bytes).
+void BM_WritePng(benchmark::State& st) {
+  Setup& s = setup();
+  const bool mask = st.range(0) == 1;
+  Image<Rgb8> color(s.cam.width, s.cam.height);
+  Image<uint8_t> codes(s.cam.width, s.cam.height);
+  for (size_t i = 0; i < color.data.size(); ++i) {
+    const float w = std::min(s.filled.weight.data[i], 1.0f);
+    color.data[i] = Rgb8{uint8_t(255 * w * s.filled.color.data[i].x), uint8_t(255 * w * s.filled.color.data[i].y),
+                         uint8_t(255 * w * s.filled.color.data[i].z)};
+    codes.data[i] = s.mask.code.data[i];
+  }
+  const std::string path = "/tmp/ssvis_bench_write.png";
+  for (auto _ : st) mask ? write_png(path, codes) : write_png(path, color);
+  std::remove(path.c_str());
+  st.SetBytesProcessed(int64_t(st.iterations()) * int64_t(color.data.size()) * (mask ? 1 : 3));
+}
+BENCHMARK(BM_WritePng)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 

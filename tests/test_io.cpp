@@ -2,8 +2,15 @@
 // bad input (a clear Error(Input) naming the file and the place).
 #include <gtest/gtest.h>
 
+#include <omp.h>
+#include <zlib.h>
+
+#include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
+#include <random>
+#include <set>
 
 #include "helpers.hpp"
 #include "io/io_common.hpp"
@@ -509,5 +516,106 @@ TEST(Images, UnwritablePathIsAnOutputError) {
     ADD_FAILURE();
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::Output);
+  }
+}
+
+// The PNG writer's own zlib stream (see image_io.cpp): its chunks, and the
+// filter type of each row from the inflated IDAT data.
+struct PngParts {
+  std::vector<std::string> chunks;  // the chunk types in order
+  std::string inflated;             // the IDAT data, inflated
+};
+PngParts png_parts(const std::string& bytes) {
+  PngParts p;
+  EXPECT_EQ(bytes.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8));
+  std::string z;
+  for (size_t i = 8; i + 12 <= bytes.size();) {
+    const auto* b = reinterpret_cast<const uint8_t*>(bytes.data() + i);
+    const size_t n = size_t(b[0]) << 24 | size_t(b[1]) << 16 | size_t(b[2]) << 8 | b[3];
+    const std::string type = bytes.substr(i + 4, 4);
+    p.chunks.push_back(type);
+    if (type == "IDAT") z += bytes.substr(i + 8, n);
+    i += 12 + n;
+  }
+  std::string out(1 << 24, '\0');
+  uLongf len = uLongf(out.size());
+  EXPECT_EQ(uncompress(reinterpret_cast<Bytef*>(out.data()), &len, reinterpret_cast<const Bytef*>(z.data()),
+                       uLong(z.size())),
+            Z_OK);
+  out.resize(len);
+  p.inflated = out;
+  return p;
+}
+
+TEST(Images, PngRoundTripsThroughLibpngAtEverySize) {
+  // Sizes from one pixel to several strips (a strip holds about 256 KiB of
+  // filtered rows: 700 x 3 + 1 bytes a row gives 124 rows, so 300 rows make
+  // three strips); smooth ramps (sub or up win), noise (none wins) and flat
+  // runs, so every filter is chosen somewhere.
+  std::mt19937 rng(7);
+  for (auto [w, h] : {std::pair{1, 1}, {2, 1}, {1, 3}, {5, 4}, {700, 300}, {129, 2100}}) {
+    Image<Rgb8> c(w, h);
+    Image<uint8_t> g(w, h);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const int band = (y / 7) % 3;
+        const uint8_t v = band == 0 ? uint8_t(x + 2 * y) : band == 1 ? uint8_t(rng()) : uint8_t(y * 3);
+        c.at(x, y) = Rgb8{v, uint8_t(v ^ 0x55), uint8_t(band == 1 ? rng() : x)};
+        g.at(x, y) = v;
+      }
+    const std::string pc = dir() + "/c.png", pg = dir() + "/g.png";
+    write_png(pc, c);
+    write_png(pg, g);
+    EXPECT_EQ(read_png_rgb(pc).data, c.data) << w << "x" << h;
+    const Image<Rgb8> gray = read_png_rgb(pg);
+    ASSERT_EQ(gray.data.size(), g.data.size());
+    for (size_t i = 0; i < g.data.size(); ++i)
+      ASSERT_EQ(gray.data[i], (Rgb8{g.data[i], g.data[i], g.data[i]})) << w << "x" << h << " pixel " << i;
+    const PngParts p = png_parts(read_file(pc));
+    ASSERT_EQ(p.inflated.size(), size_t(h) * (size_t(w) * 3 + 1));
+    if (w == 700) {
+      EXPECT_EQ(std::count(p.chunks.begin(), p.chunks.end(), "IDAT"), 3) << "one IDAT a strip";
+      std::set<int> filters;
+      for (int y = 0; y < h; ++y) filters.insert(p.inflated[size_t(y) * (size_t(w) * 3 + 1)]);
+      EXPECT_EQ(filters, (std::set<int>{0, 1, 2}));
+    }
+    EXPECT_EQ(p.chunks.front(), "IHDR");
+    EXPECT_EQ(p.chunks.back(), "IEND");
+  }
+}
+
+TEST(Images, PngBytesDoNotDependOnTheThreadCount) {
+  Image<Rgb8> c(640, 500);
+  std::mt19937 rng(3);
+  for (Rgb8& p : c.data) p = Rgb8{uint8_t(rng() % 4), uint8_t(rng()), 7};
+  const int threads = omp_get_max_threads();
+  omp_set_num_threads(1);
+  write_png(dir() + "/one.png", c);
+  omp_set_num_threads(2);
+  write_png(dir() + "/two.png", c);
+  omp_set_num_threads(threads);
+  EXPECT_GT(png_parts(read_file(dir() + "/one.png")).chunks.size(), 4u) << "several strips";
+  EXPECT_EQ(read_file(dir() + "/one.png"), read_file(dir() + "/two.png"));
+}
+
+TEST(Images, PngWriteErrorsAreOutputErrors) {
+  auto kind_of = [](auto&& write) {
+    try {
+      write();
+    } catch (const Error& e) {
+      return std::pair{e.kind(), std::string(e.what())};
+    }
+    return std::pair{ErrorKind::Internal, std::string("no error")};
+  };
+  const auto empty = kind_of([] { write_png(dir() + "/e.png", Image<Rgb8>(0, 0)); });
+  EXPECT_EQ(empty.first, ErrorKind::Output);
+  EXPECT_NE(empty.second.find("0x0"), std::string::npos) << empty.second;
+  EXPECT_FALSE(std::filesystem::exists(dir() + "/e.png"));
+  // A device that takes no bytes: the write fails, and the device stays.
+  if (std::filesystem::exists("/dev/full")) {
+    const auto full = kind_of([] { write_png("/dev/full", Image<uint8_t>(64, 64)); });
+    EXPECT_EQ(full.first, ErrorKind::Output);
+    EXPECT_NE(full.second.find("write failed"), std::string::npos) << full.second;
+    EXPECT_TRUE(std::filesystem::exists("/dev/full"));
   }
 }

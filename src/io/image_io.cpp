@@ -1,11 +1,18 @@
-// PNG (libpng) and PFM images.
+// PNG (written with zlib, read with libpng) and PFM images.
 #include <png.h>
+#include <zlib.h>
 
+#include <algorithm>
+#include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <memory>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include "ssvis/error.hpp"
 #include "ssvis/io.hpp"
@@ -19,30 +26,146 @@ struct FileCloser {
   }
 };
 
+// PNG is written with zlib directly (and read back with libpng). Each row is
+// filtered with whichever of none, sub and up leaves the smaller sum of its
+// bytes' magnitudes, taken as signed (libpng's heuristic, over three of its
+// five filters), and the rows are compressed at deflate level 2 in strips of
+// about 256 KiB of filtered bytes, the strips in parallel. Each strip is a
+// raw deflate stream of its own ended by a sync flush (the last by the
+// stream's end), so that the strips concatenate into one zlib stream, as
+// pigz does; each is an IDAT chunk. The strips follow from the image's size
+// alone, so the file's bytes are the same for any thread count. The room's
+// 1024x1024 color image (1.5 MB) took 22 ms on 2 cores against 70-98 ms
+// through libpng at level 3 with all five filters tried, for 1.3% more
+// bytes (docs/performance.md, twentieth round).
+constexpr int kPngLevel = 2;
+constexpr size_t kPngStripBytes = size_t(1) << 18;
+
+void put32(std::vector<uint8_t>& out, uint32_t v) {
+  const uint8_t b[4] = {uint8_t(v >> 24), uint8_t(v >> 16), uint8_t(v >> 8), uint8_t(v)};
+  out.insert(out.end(), b, b + 4);
+}
+
+// A chunk of `type` around `data`: length, type, data, CRC of type and data.
+void put_chunk(std::vector<uint8_t>& out, const char* type, const uint8_t* data, size_t n) {
+  put32(out, uint32_t(n));
+  const size_t at = out.size();
+  out.insert(out.end(), type, type + 4);
+  if (n) out.insert(out.end(), data, data + n);
+  put32(out, uint32_t(crc32(0L, out.data() + at, uInt(out.size() - at))));
+}
+
+uint32_t magnitudes(const uint8_t* f, size_t n) {
+  uint32_t s = 0;
+  for (size_t i = 0; i < n; ++i) s += uint32_t(std::abs(int(int8_t(f[i]))));
+  return s;
+}
+
+// Row `r` (n bytes, bpp a pixel; `up` the row above, or null for the first)
+// filtered into out[0..n] (out[0]: the filter's type). sub and up: scratch.
+void filter_row(const uint8_t* r, const uint8_t* up, size_t n, size_t bpp, uint8_t* sub, uint8_t* upf,
+                uint8_t* out) {
+  for (size_t i = 0; i < n; ++i) sub[i] = uint8_t(r[i] - (i >= bpp ? r[i - bpp] : 0));
+  uint32_t best = magnitudes(r, n), s = magnitudes(sub, n);
+  const uint8_t* pick = r;
+  out[0] = 0;
+  if (s < best) best = s, pick = sub, out[0] = 1;
+  if (up) {
+    for (size_t i = 0; i < n; ++i) upf[i] = uint8_t(r[i] - up[i]);
+    if (magnitudes(upf, n) < best) pick = upf, out[0] = 2;
+  }
+  std::memcpy(out + 1, pick, n);
+}
+
 void write_png_raw(const std::string& path, int w, int h, int channels, const uint8_t* px) {
+  if (w < 1 || h < 1)
+    fail_output(path + ": cannot write a PNG of " + std::to_string(w) + "x" + std::to_string(h) + " pixels");
+  const size_t row = size_t(w) * size_t(channels), bpp = size_t(channels);
+  const int rows = int(std::clamp<size_t>(kPngStripBytes / (row + 1), 1, size_t(h)));
+  const int strips = (h + rows - 1) / rows;
+  const size_t n_strips = size_t(strips);
+  std::vector<std::vector<uint8_t>> idat(n_strips);
+  std::vector<uLong> adler(n_strips), length(n_strips);
+  int failed = Z_OK;  // a zlib error in some strip
+#pragma omp parallel
+  {
+    z_stream z{};
+    bool ready = deflateInit2(&z, kPngLevel, Z_DEFLATED, -15, 8, Z_DEFAULT_STRATEGY) == Z_OK;
+    std::vector<uint8_t> filtered, sub(row), upf(row);
+#pragma omp for schedule(dynamic)
+    for (int s = 0; s < strips; ++s) {
+      int rc = ready ? Z_OK : Z_MEM_ERROR;
+      const int y0 = s * rows, y1 = std::min(h, y0 + rows);
+      filtered.resize((row + 1) * size_t(y1 - y0));
+      for (int y = y0; y < y1; ++y)
+        filter_row(px + size_t(y) * row, y ? px + size_t(y - 1) * row : nullptr, row, bpp, sub.data(), upf.data(),
+                   filtered.data() + size_t(y - y0) * (row + 1));
+      adler[size_t(s)] = adler32(1L, filtered.data(), uInt(filtered.size()));
+      length[size_t(s)] = uLong(filtered.size());
+      std::vector<uint8_t>& out = idat[size_t(s)];
+      if (rc == Z_OK) rc = deflateReset(&z);
+      if (rc == Z_OK) {
+        out.resize(deflateBound(&z, uLong(filtered.size())) + 16);  // + the sync flush's empty block
+        z.next_in = filtered.data();
+        z.avail_in = uInt(filtered.size());
+        z.next_out = out.data();
+        z.avail_out = uInt(out.size());
+        const bool last = s == strips - 1;
+        rc = deflate(&z, last ? Z_FINISH : Z_SYNC_FLUSH);
+        if (rc == (last ? Z_STREAM_END : Z_OK) && z.avail_in == 0) {
+          rc = Z_OK;
+          out.resize(out.size() - z.avail_out);
+        } else if (rc == Z_OK || rc == Z_STREAM_END) {
+          rc = Z_BUF_ERROR;  // (the bound leaves room: not reached)
+        }
+      }
+      if (rc != Z_OK) {
+#pragma omp atomic write
+        failed = rc;
+      }
+    }
+    if (ready) deflateEnd(&z);
+  }
+  if (failed != Z_OK) fail_output(path + ": PNG compression failed (zlib error " + std::to_string(failed) + ")");
+
+  // The zlib stream: a header (deflate, 32 KiB window, no dictionary), the
+  // strips, the Adler-32 of all filtered bytes.
+  uLong sum = adler[0];
+  for (size_t s = 1; s < adler.size(); ++s) sum = adler32_combine(sum, adler[s], z_off_t(length[s]));
+  std::vector<uint8_t> head = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  uint8_t ihdr[13] = {};
+  for (int i = 0; i < 4; ++i) ihdr[i] = uint8_t(uint32_t(w) >> (24 - 8 * i)), ihdr[4 + i] = uint8_t(uint32_t(h) >> (24 - 8 * i));
+  ihdr[8] = 8;                          // bits a sample
+  ihdr[9] = channels == 3 ? 2 : 0;      // RGB or gray; compression, filter, interlace 0
+  put_chunk(head, "IHDR", ihdr, sizeof ihdr);
+  static_assert(0x7801 % 31 == 0);  // the header's check bits
+  idat.front().insert(idat.front().begin(), {uint8_t(0x78), uint8_t(0x01)});
+  for (int i = 0; i < 4; ++i) idat.back().push_back(uint8_t(sum >> (24 - 8 * i)));
+
   std::unique_ptr<FILE, FileCloser> f(std::fopen(path.c_str(), "wb"));
   if (!f) fail_output(path + ": cannot create file: " + std::strerror(errno));
-  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
-  png_infop info = png ? png_create_info_struct(png) : nullptr;
-  if (!png || !info) {
-    png_destroy_write_struct(&png, &info);
-    fail_output(path + ": cannot start the PNG encoder");
+  int err = 0;  // the first failure's errno
+  auto put = [&](const std::vector<uint8_t>& bytes) {
+    if (!err && std::fwrite(bytes.data(), 1, bytes.size(), f.get()) != bytes.size()) err = errno ? errno : EIO;
+  };
+  put(head);
+  std::vector<uint8_t> chunk;
+  for (const std::vector<uint8_t>& strip : idat) {
+    chunk.clear();
+    put_chunk(chunk, "IDAT", strip.data(), strip.size());
+    put(chunk);
   }
-  if (setjmp(png_jmpbuf(png))) {
-    png_destroy_write_struct(&png, &info);
-    fail_output(path + ": PNG write failed");
+  chunk.clear();
+  put_chunk(chunk, "IEND", nullptr, 0);
+  put(chunk);
+  if (!err && std::fflush(f.get()) != 0) err = errno ? errno : EIO;
+  if (std::fclose(f.release()) != 0 && !err) err = errno ? errno : EIO;
+  if (err) {
+    // No half-written file left behind (but never a device such as /dev/full).
+    std::error_code ec;
+    if (std::filesystem::is_regular_file(path, ec)) std::filesystem::remove(path, ec);
+    fail_output(path + ": write failed: " + std::strerror(err));
   }
-  png_init_io(png, f.get());
-  png_set_compression_level(png, 3);
-  png_set_IHDR(png, info, png_uint_32(w), png_uint_32(h), 8,
-               channels == 3 ? PNG_COLOR_TYPE_RGB : PNG_COLOR_TYPE_GRAY, PNG_INTERLACE_NONE,
-               PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
-  png_write_info(png, info);
-  for (int y = 0; y < h; ++y)
-    png_write_row(png, const_cast<png_bytep>(px + size_t(y) * size_t(w) * size_t(channels)));
-  png_write_end(png, nullptr);
-  png_destroy_write_struct(&png, &info);
-  if (std::fflush(f.get()) != 0) fail_output(path + ": write failed");
 }
 
 }  // namespace
