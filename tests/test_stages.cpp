@@ -2714,6 +2714,89 @@ TEST(PointOrder, MortonIsAPermutationThatGroupsNeighbours) {
   }
 }
 
+// Morton order checked without its bit interleaving (Chan's comparison: the
+// axis whose coordinates differ in the highest bit decides, z over y over x
+// at the same bit, as the keys interleave them x, y, z from the bottom).
+bool morton_less(const std::array<uint32_t, 3>& a, const std::array<uint32_t, 3>& b) {
+  auto below = [](uint32_t u, uint32_t v) { return u < v && u < (u ^ v); };  // msb(u) < msb(v)
+  int axis = 0;
+  for (int k = 1; k < 3; ++k)
+    if (!below(a[size_t(k)] ^ b[size_t(k)], a[size_t(axis)] ^ b[size_t(axis)])) axis = k;
+  return a[size_t(axis)] < b[size_t(axis)];
+}
+
+TEST(PointOrder, MortonSortIsTheCurvesOrderWithTiesByIndex) {
+  // Integer coordinates over 0 .. 2^21 - 1 on the longest axis: the curve's
+  // cells are then the coordinates themselves. Many repeated points (equal
+  // keys), so that the radix sort's stability shows.
+  constexpr uint32_t kLast = (1u << 21) - 1;
+  std::mt19937 rng(5);
+  PointCloud c;
+  auto add = [&](uint32_t x, uint32_t y, uint32_t z) {
+    c.positions.push_back({float(x), float(y), float(z)});
+    c.colors.push_back(uint32_t(c.positions.size()));  // the original index, to follow
+  };
+  add(0, 0, 0);
+  add(kLast, 5, 9);
+  for (int i = 0; i < 60000; ++i) {
+    const int r = int(rng() % 4);
+    const uint32_t span = r == 0 ? kLast + 1 : r == 1 ? 4096u : 16u;  // far, near and very near
+    add(uint32_t(rng() % span), uint32_t(rng() % span) / 2, uint32_t(rng() % span) / 3);
+    if (rng() % 5 == 0) c.positions.push_back(c.positions[rng() % c.positions.size()]), c.colors.push_back(uint32_t(c.positions.size()));
+  }
+  std::vector<std::vector<uint32_t>> orders;
+  for (int threads : {1, 2}) {
+    set_thread_count(threads);
+    PointCloud d = c;
+    orders.push_back(sort_morton(d));
+    const std::vector<uint32_t>& order = orders.back();
+    ASSERT_EQ(order.size(), c.size());
+    for (size_t i = 0; i < order.size(); ++i) ASSERT_EQ(d.colors[i], c.colors[order[i]]);
+    for (size_t i = 1; i < order.size(); ++i) {
+      const Vec3f p = d.positions[i - 1], q = d.positions[i];
+      const std::array<uint32_t, 3> a{uint32_t(p.x), uint32_t(p.y), uint32_t(p.z)}, b{uint32_t(q.x), uint32_t(q.y), uint32_t(q.z)};
+      ASSERT_FALSE(morton_less(b, a)) << "position " << i;
+      if (a == b) ASSERT_LT(order[i - 1], order[i]) << "equal keys keep their index order, position " << i;
+    }
+  }
+  set_thread_count(0);
+  EXPECT_EQ(orders[0], orders[1]);
+}
+
+TEST(PointOrder, MortonSortLeavesNonFinitePointsOutOfTheBounds) {
+  // Points with a NaN or infinite coordinate do not move the bounds, so the
+  // finite points keep the order they have without them.
+  PointCloud finite = random_cube(5000, -2, 2, 3, false);
+  PointCloud mixed = finite;
+  const float bad[] = {NAN, INFINITY, -INFINITY};
+  for (int i = 0; i < 300; ++i) {
+    Vec3f p{0.5f, -0.25f, 1.0f};
+    (i % 3 == 0 ? p.x : i % 3 == 1 ? p.y : p.z) = bad[i % 3 == 2 ? 0 : (i / 3) % 3];
+    mixed.positions.push_back(p);
+  }
+  const std::vector<uint32_t> alone = sort_morton(finite), with = sort_morton(mixed);
+  std::vector<uint32_t> finite_part;
+  for (uint32_t i : with)
+    if (i < alone.size()) finite_part.push_back(i);
+  EXPECT_EQ(finite_part, alone);
+  std::vector<uint32_t> sorted = with;
+  std::sort(sorted.begin(), sorted.end());
+  for (uint32_t i = 0; i < sorted.size(); ++i) ASSERT_EQ(sorted[i], i) << "a permutation";
+  // A cloud with no finite coordinate at all.
+  PointCloud none;
+  for (int i = 0; i < 10; ++i) none.positions.push_back({NAN, INFINITY, -INFINITY});
+  EXPECT_EQ(sort_morton(none).size(), 10u);
+  // Colors that do not match the positions: refused, not read past.
+  PointCloud torn = random_cube(100, 0, 1, 4, false);
+  torn.colors.assign(99, 0);
+  try {
+    sort_morton(torn);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Internal);
+  }
+}
+
 TEST(PointOrder, BatchesBoundTheirPointsAndCullingChangesNothing) {
   const PointCloud c = random_cube(50000, -3, 3, 5, true);
   const PointBatches b = make_batches(c, 1000);
