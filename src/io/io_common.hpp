@@ -8,6 +8,7 @@
 #include <cstring>
 #include <string>
 #include <string_view>
+#include <type_traits>
 #include <vector>
 
 #include "ssvis/cloud.hpp"
@@ -43,24 +44,38 @@ enum class Scalar { I8, U8, I16, U16, I32, U32, I64, U64, F32, F64 };
 int scalar_size(Scalar t);
 
 // Loads a scalar at p (unaligned) in the given byte order and widens it.
+// (Each size a fixed copy: through a copy of scalar_size(t) bytes, every
+// value cost a call to memcpy, a third of a 10M-point PLY's load.)
+template <class T>
+T load_order(const uint8_t* p, bool big_endian) {
+  T v;
+  if constexpr (sizeof(T) == 1) {
+    std::memcpy(&v, p, 1);
+  } else {
+    using U = std::conditional_t<sizeof(T) == 2, uint16_t, std::conditional_t<sizeof(T) == 4, uint32_t, uint64_t>>;
+    U u;
+    std::memcpy(&u, p, sizeof u);
+    if (big_endian) {
+      if constexpr (sizeof(T) == 2) u = __builtin_bswap16(u);
+      if constexpr (sizeof(T) == 4) u = __builtin_bswap32(u);
+      if constexpr (sizeof(T) == 8) u = __builtin_bswap64(u);
+    }
+    std::memcpy(&v, &u, sizeof v);
+  }
+  return v;
+}
 inline double load_scalar(const uint8_t* p, Scalar t, bool big_endian) {
-  uint8_t b[8];
-  const int n = scalar_size(t);
-  if (big_endian)
-    for (int i = 0; i < n; ++i) b[i] = p[n - 1 - i];
-  else
-    std::memcpy(b, p, size_t(n));
   switch (t) {
-    case Scalar::I8: return double(int8_t(b[0]));
-    case Scalar::U8: return double(b[0]);
-    case Scalar::I16: { int16_t v; std::memcpy(&v, b, 2); return v; }
-    case Scalar::U16: { uint16_t v; std::memcpy(&v, b, 2); return v; }
-    case Scalar::I32: { int32_t v; std::memcpy(&v, b, 4); return v; }
-    case Scalar::U32: { uint32_t v; std::memcpy(&v, b, 4); return v; }
-    case Scalar::I64: { int64_t v; std::memcpy(&v, b, 8); return double(v); }
-    case Scalar::U64: { uint64_t v; std::memcpy(&v, b, 8); return double(v); }
-    case Scalar::F32: { float v; std::memcpy(&v, b, 4); return v; }
-    case Scalar::F64: { double v; std::memcpy(&v, b, 8); return v; }
+    case Scalar::I8: return double(load_order<int8_t>(p, big_endian));
+    case Scalar::U8: return double(load_order<uint8_t>(p, big_endian));
+    case Scalar::I16: return double(load_order<int16_t>(p, big_endian));
+    case Scalar::U16: return double(load_order<uint16_t>(p, big_endian));
+    case Scalar::I32: return double(load_order<int32_t>(p, big_endian));
+    case Scalar::U32: return double(load_order<uint32_t>(p, big_endian));
+    case Scalar::I64: return double(load_order<int64_t>(p, big_endian));
+    case Scalar::U64: return double(load_order<uint64_t>(p, big_endian));
+    case Scalar::F32: return double(load_order<float>(p, big_endian));
+    case Scalar::F64: return load_order<double>(p, big_endian);
   }
   return 0;
 }

@@ -1,6 +1,9 @@
 // PLY reader and writer (Greg Turk's format: ascii, binary_little_endian,
 // binary_big_endian). Only the "vertex" element is read; other elements and
 // properties are skipped.
+#include <algorithm>
+#include <array>
+#include <cmath>
 #include <fstream>
 #include <optional>
 #include <vector>
@@ -230,13 +233,38 @@ PointCloud read_ply(const std::string& path, const Bytes& f) {
       fail_at(path, p, "file ends inside the vertex data: " + std::to_string(vert.count) + " vertices of " + std::to_string(stride) + " bytes need " + std::to_string(vert.count * stride) + " bytes, " + std::to_string(size - p) + " remain");
     std::vector<size_t> off(vert.props.size());
     for (size_t k = 0, o = 0; k < vert.props.size(); ++k) off[k] = o, o += size_t(scalar_size(vert.props[k].type));
-    out.reserve(size_t(vert.count));
     auto get = [&](const uint8_t* rec, int k) { return load_scalar(rec + off[size_t(k)], vert.props[size_t(k)].type, be); };
-    for (uint64_t n = 0; n < vert.count; ++n) {
-      const uint8_t* rec = d + p + size_t(n) * stride;
-      if (!emit([&](int k) { return get(rec, k); }))
-        fail_at(path, size_t(rec - d), "vertex " + std::to_string(n) + ": coordinate is not finite");
+    // The vertices in parallel, into arrays sized up front (what emit does,
+    // vertex by vertex: 10M of them took 0.5 s of one core); the offset from
+    // the first, as CloudBuilder takes it. A coordinate that is not finite
+    // is reported at the first such vertex, as the one-by-one loop did.
+    const size_t count = size_t(vert.count);
+    if (count == 0) return cloud;
+    const uint8_t* const v0 = d + p;
+    if (!emit([&](int k) { return get(v0, k); })) fail_at(path, p, "vertex 0: coordinate is not finite");
+    cloud.positions.resize(count);
+    if (has_rgb) cloud.colors.resize(count);
+    if (has_int) cloud.intensity.resize(count);
+    const Scalar tr = has_rgb ? vert.props[size_t(L.r)].type : Scalar::U8, tg = has_rgb ? vert.props[size_t(L.g)].type : Scalar::U8,
+                 tb = has_rgb ? vert.props[size_t(L.b)].type : Scalar::U8;
+    const std::array<double, 3> o = cloud.offset;
+    size_t bad = count;  // the first vertex with a coordinate that is not finite
+#pragma omp parallel for schedule(static) reduction(min : bad)
+    for (int64_t i = 1; i < int64_t(count); ++i) {
+      const size_t n = size_t(i);
+      const uint8_t* rec = v0 + n * stride;
+      const double x = get(rec, L.x), y = get(rec, L.y), z = get(rec, L.z);
+      if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) {
+        bad = std::min(bad, n);
+        continue;
+      }
+      cloud.positions[n] = Vec3f{float(x - o[0]), float(y - o[1]), float(z - o[2])};
+      if (has_rgb)
+        cloud.colors[n] = pack_rgb(color_value(get(rec, L.r), tr), color_value(get(rec, L.g), tg), color_value(get(rec, L.b), tb));
+      if (has_int) cloud.intensity[n] = float(get(rec, L.i));
     }
+    if (bad < count)
+      fail_at(path, p + bad * stride, "vertex " + std::to_string(bad) + ": coordinate is not finite");
     return cloud;
   }
 
