@@ -16,6 +16,7 @@
 #include "io/io_common.hpp"
 #include "ssvis/error.hpp"
 #include "ssvis/io.hpp"
+#include "ssvis/render.hpp"
 
 using namespace ssvis;
 using ssvis::test::read_file;
@@ -93,6 +94,65 @@ TEST(Ply, RoundTripKeepsPointsColorsIntensityAndLargeCoordinates) {
     ASSERT_EQ(r.colors[i], c.colors[i]) << "point " << i;
     ASSERT_EQ(r.intensity[i], c.intensity[i]) << "point " << i;
   }
+}
+
+TEST(Ply, LargeBinaryReadsTheSameOnAnyThreadCount) {
+  // Enough vertices that the parallel read splits them; big endian shorts
+  // and unsigned colors from a float, so the per-type loads are all used.
+  const int n = 60000;
+  std::string head = "ply\nformat binary_big_endian 1.0\nelement vertex " + std::to_string(n) +
+                     "\nproperty double x\nproperty short y\nproperty float z\nproperty uchar red\n"
+                     "property ushort green\nproperty float blue\nproperty int intensity\nend_header\n";
+  auto be = [](std::string& s, auto v) {
+    char b[sizeof v];
+    std::memcpy(b, &v, sizeof v);
+    for (size_t i = sizeof v; i-- > 0;) s.push_back(b[i]);
+  };
+  std::string data;
+  for (int i = 0; i < n; ++i) {
+    be(data, 1000.25 + i);
+    be(data, int16_t(i % 3000 - 1500));
+    be(data, float(i) * 0.5f);
+    be(data, uint8_t(i % 256));
+    be(data, uint16_t(i % 256));
+    be(data, float(i % 7) / 6.0f);
+    be(data, int32_t(i - 100));
+  }
+  std::vector<PointCloud> got;
+  for (int threads : {1, 2}) {
+    set_thread_count(threads);
+    got.push_back(read_text_file("large_be.ply", head + data));
+  }
+  set_thread_count(0);
+  const PointCloud& c = got[0];
+  ASSERT_EQ(c.size(), size_t(n));
+  for (int i = 0; i < n; i += 997) {
+    EXPECT_EQ(world(c, size_t(i)), (Vec3d{1000.25 + i, double(i % 3000 - 1500), double(float(i) * 0.5f)})) << i;
+    EXPECT_EQ(c.intensity[size_t(i)], float(i - 100)) << i;
+  }
+  EXPECT_EQ(c.offset, (std::array<double, 3>{1000, -1500, 0})) << "from the first vertex";
+  EXPECT_EQ(got[1].positions.size(), c.positions.size());
+  for (size_t i = 0; i < c.size(); ++i) {
+    ASSERT_EQ(got[1].positions[i].x, c.positions[i].x) << i;
+    ASSERT_EQ(got[1].positions[i].y, c.positions[i].y) << i;
+    ASSERT_EQ(got[1].positions[i].z, c.positions[i].z) << i;
+  }
+  EXPECT_EQ(got[1].colors, c.colors);
+  EXPECT_EQ(got[1].intensity, c.intensity);
+  // Two vertices that are not finite, far apart: the first is named, on any
+  // thread count.
+  const size_t record = 8 + 2 + 4 + 1 + 2 + 4 + 4;
+  std::string bad = data;
+  for (size_t v : {size_t(41234), size_t(7001)}) {
+    std::string nan;
+    be(nan, double(NAN));
+    bad.replace(v * record, 8, nan);
+  }
+  for (int threads : {1, 2}) {
+    set_thread_count(threads);
+    expect_bad("large_nan.ply", head + bad, "vertex 7001:");
+  }
+  set_thread_count(0);
 }
 
 TEST(Ply, AsciiWithFacesAndOtherProperties) {
