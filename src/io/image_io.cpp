@@ -35,7 +35,7 @@ struct FileCloser {
 // stream's end), so that the strips concatenate into one zlib stream, as
 // pigz does; each is an IDAT chunk. The strips follow from the image's size
 // alone, so the file's bytes are the same for any thread count. The room's
-// 1024x1024 color image (1.5 MB) took 22 ms on 2 cores against 70-98 ms
+// 1024x1024 color image (1.5 MB) took 22-27 ms on 2 cores against 98-131 ms
 // through libpng at level 3 with all five filters tried, for 1.3% more
 // bytes (docs/performance.md, twentieth round).
 constexpr int kPngLevel = 2;
