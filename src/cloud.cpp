@@ -56,19 +56,16 @@ void permute(std::vector<T>& v, const std::vector<uint32_t>& order) {
   for (int64_t i = 0; i < int64_t(order.size()); ++i) v[size_t(i)] = out[size_t(i)];
 }
 
-}  // namespace
-
-namespace {
-
 // (key, index) pairs into ascending key order, equal keys in the order they
 // come (so by index, as std::sort of the pairs gave): a least significant
 // digit first radix sort, 11 bits a pass up to the keys' highest set bit, a
 // pass whose digit is the same in every key skipped. Each pass in parallel:
 // the threads count the digits of fixed shares of the pairs, then each moves
 // its share from offsets that put the shares in order, so the result does
-// not depend on the thread count. At 10M points (63-bit keys) 0.2-0.3 s on
-// 2 cores against 1.0 s for std::sort (docs/performance.md, twentieth
-// round); it takes a second buffer of the pairs.
+// not depend on the thread count. At 10M points (63-bit keys) the passes
+// took 0.15-0.41 s on 2 cores, and sort_morton 0.39-0.89 s against
+// 1.30-1.37 s with std::sort (docs/performance.md, twentieth round). It
+// takes a second buffer of the pairs.
 using Keyed = ImageData<std::pair<uint64_t, uint32_t>>;  // (see permute)
 void radix_sort(Keyed& a) {
   constexpr int kBits = 11;
@@ -125,7 +122,7 @@ std::vector<uint32_t> sort_morton(PointCloud& c) {
   std::iota(order.begin(), order.end(), 0u);
   if (n < 2) return order;
   // The bounds of the finite coordinates; a coordinate that is not finite
-  // takes the curve's last cell on its axis.
+  // takes the curve's last cell on its axis (the first for -inf).
   float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
   for (const Vec3f& p : c.positions) {
     const float v[3] = {p.x, p.y, p.z};

@@ -2756,7 +2756,9 @@ TEST(PointOrder, MortonSortIsTheCurvesOrderWithTiesByIndex) {
       const Vec3f p = d.positions[i - 1], q = d.positions[i];
       const std::array<uint32_t, 3> a{uint32_t(p.x), uint32_t(p.y), uint32_t(p.z)}, b{uint32_t(q.x), uint32_t(q.y), uint32_t(q.z)};
       ASSERT_FALSE(morton_less(b, a)) << "position " << i;
-      if (a == b) ASSERT_LT(order[i - 1], order[i]) << "equal keys keep their index order, position " << i;
+      if (a == b) {
+        ASSERT_LT(order[i - 1], order[i]) << "equal keys keep their index order, position " << i;
+      }
     }
   }
   set_thread_count(0);

@@ -47,7 +47,10 @@ struct PointCloud {
 // position, the point's old index, to reorder other per-point arrays with.
 // Rendering a reordered cloud gives the same image except where two points
 // have exactly the same depth on one pixel (the lower index wins, where the
-// keys carry indices: see Payload).
+// keys carry indices: see Payload). The curve spans the finite coordinates'
+// bounds; a coordinate that is not finite goes to its axis's last cell
+// (-inf to the first). The order is the same for any thread count. Throws
+// Error(Internal) when the colors or intensities are not one a point.
 std::vector<uint32_t> sort_morton(PointCloud& cloud);
 
 }  // namespace ssvis

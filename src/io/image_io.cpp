@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <new>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -86,38 +87,47 @@ void write_png_raw(const std::string& path, int w, int h, int channels, const ui
   const size_t n_strips = size_t(strips);
   std::vector<std::vector<uint8_t>> idat(n_strips);
   std::vector<uLong> adler(n_strips), length(n_strips);
-  int failed = Z_OK;  // a zlib error in some strip
+  int failed = Z_OK;  // a zlib error in some strip (Z_MEM_ERROR: no memory)
 #pragma omp parallel
   {
     z_stream z{};
-    bool ready = deflateInit2(&z, kPngLevel, Z_DEFLATED, -15, 8, Z_DEFAULT_STRATEGY) == Z_OK;
-    std::vector<uint8_t> filtered, sub(row), upf(row);
+    const bool ready = deflateInit2(&z, kPngLevel, Z_DEFLATED, -15, 8, Z_DEFAULT_STRATEGY) == Z_OK;
+    std::vector<uint8_t> filtered, sub, upf;
 #pragma omp for schedule(dynamic)
     for (int s = 0; s < strips; ++s) {
       int rc = ready ? Z_OK : Z_MEM_ERROR;
-      const int y0 = s * rows, y1 = std::min(h, y0 + rows);
-      filtered.resize((row + 1) * size_t(y1 - y0));
-      for (int y = y0; y < y1; ++y)
-        filter_row(px + size_t(y) * row, y ? px + size_t(y - 1) * row : nullptr, row, bpp, sub.data(), upf.data(),
-                   filtered.data() + size_t(y - y0) * (row + 1));
-      adler[size_t(s)] = adler32(1L, filtered.data(), uInt(filtered.size()));
-      length[size_t(s)] = uLong(filtered.size());
-      std::vector<uint8_t>& out = idat[size_t(s)];
-      if (rc == Z_OK) rc = deflateReset(&z);
-      if (rc == Z_OK) {
-        out.resize(deflateBound(&z, uLong(filtered.size())) + 16);  // + the sync flush's empty block
-        z.next_in = filtered.data();
-        z.avail_in = uInt(filtered.size());
-        z.next_out = out.data();
-        z.avail_out = uInt(out.size());
-        const bool last = s == strips - 1;
-        rc = deflate(&z, last ? Z_FINISH : Z_SYNC_FLUSH);
-        if (rc == (last ? Z_STREAM_END : Z_OK) && z.avail_in == 0) {
-          rc = Z_OK;
-          out.resize(out.size() - z.avail_out);
-        } else if (rc == Z_OK || rc == Z_STREAM_END) {
-          rc = Z_BUF_ERROR;  // (the bound leaves room: not reached)
+      try {  // (no exception may leave the parallel region)
+        const int y0 = s * rows, y1 = std::min(h, y0 + rows);
+        if (rc == Z_OK) {
+          sub.resize(row), upf.resize(row);
+          filtered.resize((row + 1) * size_t(y1 - y0));
+          for (int y = y0; y < y1; ++y)
+            filter_row(px + size_t(y) * row, y ? px + size_t(y - 1) * row : nullptr, row, bpp, sub.data(), upf.data(),
+                       filtered.data() + size_t(y - y0) * (row + 1));
+          adler[size_t(s)] = adler32(1L, filtered.data(), uInt(filtered.size()));
+          length[size_t(s)] = uLong(filtered.size());
+          rc = deflateReset(&z);
         }
+        if (rc == Z_OK) {
+          std::vector<uint8_t>& out = idat[size_t(s)];
+          out.resize(deflateBound(&z, uLong(filtered.size())) + 16);  // + the sync flush's empty block
+          z.next_in = filtered.data();
+          z.avail_in = uInt(filtered.size());
+          z.next_out = out.data();
+          z.avail_out = uInt(out.size());
+          const bool last = s == strips - 1;
+          rc = deflate(&z, last ? Z_FINISH : Z_SYNC_FLUSH);
+          // Done when all input is in and, for a flush, room was left over
+          // (with none left zlib may hold part of the flush back).
+          if (rc == (last ? Z_STREAM_END : Z_OK) && z.avail_in == 0 && (last || z.avail_out > 0)) {
+            rc = Z_OK;
+            out.resize(out.size() - z.avail_out);
+          } else if (rc == Z_OK || rc == Z_STREAM_END) {
+            rc = Z_BUF_ERROR;  // (the bound leaves room: not reached)
+          }
+        }
+      } catch (const std::bad_alloc&) {
+        rc = Z_MEM_ERROR;
       }
       if (rc != Z_OK) {
 #pragma omp atomic write
