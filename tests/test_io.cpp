@@ -425,6 +425,44 @@ TEST(Las, FormatsScaleOffsetColorsAndPrecision) {
   }
 }
 
+TEST(Las, LargeFileReadsTheSameOnAnyThreadCount) {
+  // More points than the colors' first look (65536 records), so that a
+  // 16-bit color past it must be found by the parallel scan.
+  const size_t n = 70000;
+  std::vector<std::array<double, 3>> pts(n);
+  std::vector<std::array<uint16_t, 3>> rgb(n);
+  for (size_t i = 0; i < n; ++i) {
+    pts[i] = {589500 + 0.001 * double(i), 4200100 - 0.002 * double(i), double(i % 100)};
+    rgb[i] = {uint16_t(i % 256), uint16_t((i * 3) % 256), 7};
+  }
+  for (bool wide : {false, true}) {
+    if (wide) rgb[69001] = {300, 0, 0};
+    std::vector<PointCloud> got;
+    for (int threads : {1, 2}) {
+      set_thread_count(threads);
+      got.push_back(read_text_file("large.las", make_las(2, 2, pts, rgb)));
+    }
+    set_thread_count(0);
+    const PointCloud& c = got[0];
+    ASSERT_EQ(c.size(), n);
+    for (size_t i = 0; i < n; i += 4999) {
+      // (Up to 140 units from the offset: float keeps 8e-6 there.)
+      for (int a = 0; a < 3; ++a) EXPECT_NEAR(world(c, i)[size_t(a)], pts[i][size_t(a)], 1e-5) << i;
+      EXPECT_EQ(c.intensity[i], float(uint16_t(100 + i))) << i;
+      const uint32_t r = rgb[i][0], g = rgb[i][1], b = rgb[i][2];
+      EXPECT_EQ(c.colors[i], wide ? pack_rgb(r >> 8, g >> 8, b >> 8) : pack_rgb(r, g, b)) << i << (wide ? " wide" : "");
+    }
+    for (size_t i = 0; i < n; ++i) {
+      ASSERT_EQ(got[1].positions[i].x, c.positions[i].x) << i;
+      ASSERT_EQ(got[1].positions[i].y, c.positions[i].y) << i;
+      ASSERT_EQ(got[1].positions[i].z, c.positions[i].z) << i;
+    }
+    EXPECT_EQ(got[1].colors, c.colors);
+    EXPECT_EQ(got[1].intensity, c.intensity);
+    EXPECT_EQ(got[1].offset, c.offset);
+  }
+}
+
 TEST(Las, BadInput) {
   const std::vector<std::array<double, 3>> pts = {{589500, 4200100, 1}, {589501, 4200101, 2}};
   const std::vector<std::array<uint16_t, 3>> rgb = {{1, 2, 3}, {4, 5, 6}};

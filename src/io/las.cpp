@@ -1,5 +1,8 @@
 // LAS reader, versions 1.0 to 1.4, uncompressed, point data formats 0 to 10
 // (ASPRS LAS specification 1.4 R15). Coordinates are X * scale + offset.
+#include <algorithm>
+#include <array>
+#include <cmath>
 #include <vector>
 
 #include "io_common.hpp"
@@ -51,32 +54,62 @@ PointCloud read_las(const std::string& path, const Bytes& f) {
 
   const int rgb = kRgbOffset[format];
   PointCloud cloud;
-  CloudBuilder out(cloud, rgb >= 0, true);
-  out.reserve(size_t(count));
+  if (count == 0) return cloud;
+  const uint8_t* const records = d + data_offset;
   // Colors are 16 bit by the specification, but many writers store 8-bit
   // values; if no channel exceeds 255, use them as they are.
+  // (16-bit colors show at once, as a rule: the first records one by one,
+  // the rest, if need be, in parallel.)
   bool wide = false;
-  if (rgb >= 0)
-    for (uint64_t n = 0; n < count && !wide; ++n) {
-      const uint8_t* r = d + data_offset + size_t(n) * rec_len + rgb;
-      wide = load_le<uint16_t>(r) > 255 || load_le<uint16_t>(r + 2) > 255 || load_le<uint16_t>(r + 4) > 255;
-    }
-  for (uint64_t n = 0; n < count; ++n) {
-    const uint8_t* r = d + data_offset + size_t(n) * rec_len;
-    const double x = load_le<int32_t>(r) * scale[0] + offset[0];
-    const double y = load_le<int32_t>(r + 4) * scale[1] + offset[1];
-    const double z = load_le<int32_t>(r + 8) * scale[2] + offset[2];
-    if (!out.add(x, y, z)) fail_at(path, size_t(r - d), "point " + std::to_string(n) + ": coordinate is not finite");
-    out.intensity(float(load_le<uint16_t>(r + 12)));
-    if (rgb >= 0) {
-      uint32_t c[3];
-      for (int k = 0; k < 3; ++k) {
-        const uint16_t v = load_le<uint16_t>(r + rgb + 2 * k);
-        c[k] = wide ? uint32_t(v >> 8) : uint32_t(v);
-      }
-      out.color(pack_rgb(c[0], c[1], c[2]));
+  if (rgb >= 0) {
+    auto wide_at = [&](size_t i) {
+      const uint8_t* r = records + i * rec_len + rgb;
+      return load_le<uint16_t>(r) > 255 || load_le<uint16_t>(r + 2) > 255 || load_le<uint16_t>(r + 4) > 255;
+    };
+    const size_t head = size_t(std::min<uint64_t>(count, 65536));
+    for (size_t i = 0; i < head && !wide; ++i) wide = wide_at(i);
+    if (!wide) {
+#pragma omp parallel for schedule(static) reduction(|| : wide)
+      for (int64_t i = int64_t(head); i < int64_t(count); ++i) wide = wide || wide_at(size_t(i));
     }
   }
+  auto position = [&](const uint8_t* r, int a) { return load_le<int32_t>(r + 4 * a) * scale[a] + offset[a]; };
+  auto color = [&](const uint8_t* r) {
+    uint32_t c[3];
+    for (int k = 0; k < 3; ++k) {
+      const uint16_t v = load_le<uint16_t>(r + rgb + 2 * k);
+      c[k] = wide ? uint32_t(v >> 8) : uint32_t(v);
+    }
+    return pack_rgb(c[0], c[1], c[2]);
+  };
+  // The first point sets the offset (as CloudBuilder takes it); the rest in
+  // parallel into arrays sized up front, a point that is not finite
+  // reported at the first such one (as PLY's reader does).
+  {
+    CloudBuilder first(cloud, rgb >= 0, true);
+    if (!first.add(position(records, 0), position(records, 1), position(records, 2)))
+      fail_at(path, data_offset, "point 0: coordinate is not finite");
+  }
+  const size_t n = size_t(count);
+  cloud.positions.resize(n);
+  cloud.intensity.resize(n);
+  if (rgb >= 0) cloud.colors.resize(n);
+  const std::array<double, 3> o = cloud.offset;
+  size_t bad = n;  // the first point with a coordinate that is not finite
+#pragma omp parallel for schedule(static) reduction(min : bad)
+  for (int64_t i = 0; i < int64_t(n); ++i) {
+    const size_t k = size_t(i);
+    const uint8_t* r = records + k * rec_len;
+    const double x = position(r, 0), y = position(r, 1), z = position(r, 2);
+    if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) {
+      bad = std::min(bad, k);
+      continue;
+    }
+    cloud.positions[k] = Vec3f{float(x - o[0]), float(y - o[1]), float(z - o[2])};
+    cloud.intensity[k] = float(load_le<uint16_t>(r + 12));
+    if (rgb >= 0) cloud.colors[k] = color(r);
+  }
+  if (bad < n) fail_at(path, data_offset + bad * rec_len, "point " + std::to_string(bad) + ": coordinate is not finite");
   return cloud;
 }
 
