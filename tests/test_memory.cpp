@@ -2,6 +2,7 @@
 // moved into them on request, nothing else changed.
 #include <cstdint>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <numeric>
 #include <sstream>
@@ -9,6 +10,7 @@
 
 #include "helpers.hpp"
 #include "ssvis/image.hpp"
+#include "ssvis/io.hpp"
 #include "ssvis/render.hpp"
 
 namespace ssvis {
@@ -167,6 +169,30 @@ TEST(Memory, AdvisingHugePagesKeepsTheContents) {
   std::vector<uint32_t> few(1000, 5u);
   EXPECT_TRUE(advise_huge_pages(few.data(), few.size() * sizeof(uint32_t)));
   EXPECT_EQ(few[999], 5u);
+}
+
+// The readers reserve a cloud's arrays and advise them into huge pages
+// before the first touch (CloudBuilder::reserve). A 3M-point PLY's 36 MB of
+// positions are in 2 MiB pages as loaded (above glibc's largest mmap
+// threshold, 32 MiB, they are a mapping of their own, untouched; a smaller
+// array may reuse heap pages already touched, which the advice leaves be).
+// Skipped as the test above.
+TEST(Memory, LoadedPointsAreInHugePages) {
+  PointCloud c = test::random_cube(3'000'000, -1, 1, 6, false);
+  const std::string path = test::temp_dir("memory") + "/points.ply";
+  write_ply(path, c);
+  c = PointCloud();
+  const PointCloud r = read_cloud(path);
+  ASSERT_EQ(r.size(), 3'000'000u);
+  std::filesystem::remove(path);
+  // (The advice covers the whole 2 MiB pages inside the array, a mapping
+  // of its own from the first 2 MiB boundary.)
+  const uintptr_t inside = (uintptr_t(r.positions.data()) + kHugePage - 1) & ~uintptr_t(kHugePage - 1);
+  std::string why;
+  const long kib = huge_kib_under_image(reinterpret_cast<const void*>(inside), why);
+  if (kib < 0) GTEST_SKIP() << why;
+  if (kib < 2048 && free_huge_blocks() == 0) GTEST_SKIP() << "the kernel has no free 2 MiB block (/proc/buddyinfo)";
+  EXPECT_GE(kib, 2048) << "no 2 MiB page under 36 MB of loaded positions (THP mode " << thp_mode() << ")";
 }
 
 // Moving the points into huge pages changes no frame.

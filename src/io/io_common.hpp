@@ -13,6 +13,7 @@
 
 #include "ssvis/cloud.hpp"
 #include "ssvis/error.hpp"
+#include "ssvis/image.hpp"
 
 namespace ssvis::io {
 
@@ -126,10 +127,14 @@ class CloudBuilder {
  public:
   CloudBuilder(PointCloud& cloud, bool color, bool intensity)
       : c_(cloud), color_(color), intensity_(intensity) {}
+  // Room for n points, advised into 2 MiB pages before their first touch
+  // (a 10M-point cloud's 200 MB in 4 KiB pages took 49K page faults, a
+  // fifth of a LAS load; see advise_huge_pages).
   void reserve(size_t n) {
     c_.positions.reserve(n);
     if (color_) c_.colors.reserve(n);
     if (intensity_) c_.intensity.reserve(n);
+    advise(c_.positions), advise(c_.colors), advise(c_.intensity);
   }
   // False when a coordinate is not finite (the caller reports where).
   bool add(double x, double y, double z) {
@@ -143,6 +148,10 @@ class CloudBuilder {
   void intensity(float v) { c_.intensity.push_back(v); }
 
  private:
+  template <class T>
+  static void advise(const std::vector<T>& v) {
+    if (v.capacity()) advise_huge_pages(v.data(), v.capacity() * sizeof(T));
+  }
   PointCloud& c_;
   bool color_, intensity_;
 };

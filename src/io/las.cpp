@@ -87,6 +87,7 @@ PointCloud read_las(const std::string& path, const Bytes& f) {
   // reported at the first such one (as PLY's reader does).
   {
     CloudBuilder first(cloud, rgb >= 0, true);
+    first.reserve(size_t(count));
     if (!first.add(position(records, 0), position(records, 1), position(records, 2)))
       fail_at(path, data_offset, "point 0: coordinate is not finite");
   }

@@ -240,6 +240,7 @@ PointCloud read_ply(const std::string& path, const Bytes& f) {
     // is reported at the first such vertex, as the one-by-one loop did.
     const size_t count = size_t(vert.count);
     if (count == 0) return cloud;
+    out.reserve(count);
     const uint8_t* const v0 = d + p;
     if (!emit([&](int k) { return get(v0, k); })) fail_at(path, p, "vertex 0: coordinate is not finite");
     cloud.positions.resize(count);
