@@ -43,41 +43,34 @@ uint64_t spread3(uint64_t v) {
   return v;
 }
 
-// v[i] = v[order[i]], through a buffer in 2 MiB pages (see ImageData):
-// with a new vector of 4 KiB pages its page faults took most of the time
-// (0.40 -> 0.09 s for 10M points' positions and colors).
+// v[i] = v[order[i]], through `scratch` (room for v's values).
 template <class T>
-void permute(std::vector<T>& v, const std::vector<uint32_t>& order) {
+void permute(std::vector<T>& v, const std::vector<uint32_t>& order, void* scratch) {
   if (v.empty()) return;
-  ImageData<T> out(v.size());
+  T* const out = static_cast<T*>(scratch);
 #pragma omp parallel for schedule(static)
   for (int64_t i = 0; i < int64_t(order.size()); ++i) out[size_t(i)] = v[order[size_t(i)]];
 #pragma omp parallel for schedule(static)
   for (int64_t i = 0; i < int64_t(order.size()); ++i) v[size_t(i)] = out[size_t(i)];
 }
 
-// (key, index) pairs into ascending key order, equal keys in the order they
-// come (so by index, as std::sort of the pairs gave): a least significant
-// digit first radix sort, 11 bits a pass up to the keys' highest set bit, a
-// pass whose digit is the same in every key skipped. Each pass in parallel:
-// the threads count the digits of fixed shares of the pairs, then each moves
+// Words into ascending order of their bits from `low` up, words equal there
+// in the order they come: a least significant digit first radix sort, 11
+// bits a pass from bit `low` to the words' highest set bit, a pass whose
+// digit is the same in every word skipped. Each pass in parallel: the
+// threads count the digits of fixed shares of the words, then each moves
 // its share from offsets that put the shares in order, so the result does
-// not depend on the thread count. At 10M points (63-bit keys) the passes
-// took 0.15-0.41 s on 2 cores, and sort_morton 0.39-0.89 s against
-// 1.30-1.37 s with std::sort (docs/performance.md, twentieth round). It
-// takes a second buffer of the pairs.
-using Keyed = ImageData<std::pair<uint64_t, uint32_t>>;  // (see permute)
-void radix_sort(Keyed& a) {
+// not depend on the thread count. `b`: room for as many words. Returns a or
+// b, whichever holds the sorted words.
+uint64_t* radix_sort(uint64_t* a, uint64_t* b, size_t n, int low) {
   constexpr int kBits = 11;
   constexpr size_t kBuckets = size_t(1) << kBits;
-  const size_t n = a.size();
   uint64_t any = 0;
 #pragma omp parallel for reduction(| : any) schedule(static)
-  for (int64_t i = 0; i < int64_t(n); ++i) any |= a[size_t(i)].first;
+  for (int64_t i = 0; i < int64_t(n); ++i) any |= a[size_t(i)];
   const int top = 64 - std::countl_zero(any);
-  Keyed b(n);
   std::vector<size_t> count;
-  for (int shift = 0; shift < top; shift += kBits) {
+  for (int shift = low; shift < top; shift += kBits) {
     bool skip = false;
 #pragma omp parallel
     {
@@ -86,7 +79,7 @@ void radix_sort(Keyed& a) {
       count.assign(nt * kBuckets, 0);
       const size_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
       size_t* c = count.data() + t * kBuckets;
-      for (size_t i = i0; i < i1; ++i) ++c[(a[i].first >> shift) & (kBuckets - 1)];
+      for (size_t i = i0; i < i1; ++i) ++c[(a[i] >> shift) & (kBuckets - 1)];
 #pragma omp barrier
 #pragma omp single
       {
@@ -101,14 +94,26 @@ void radix_sort(Keyed& a) {
           }
           largest = std::max(largest, in_digit);
         }
-        skip = largest == n;  // every key has this digit: the order stays
+        skip = largest == n;  // every word has this digit: the order stays
       }
       if (!skip)
-        for (size_t i = i0; i < i1; ++i) b[c[(a[i].first >> shift) & (kBuckets - 1)]++] = a[i];
+        for (size_t i = i0; i < i1; ++i) b[c[(a[i] >> shift) & (kBuckets - 1)]++] = a[i];
     }
-    if (!skip) a.swap(b);
+    if (!skip) std::swap(a, b);
   }
+  return a;
 }
+
+// A buffer from allocate_big (in 2 MiB pages: in 4 KiB pages the faults of
+// the sort's buffers took most of its time), its values not initialized.
+struct Scratch {
+  explicit Scratch(size_t bytes) : bytes(bytes), p(allocate_big(bytes)) {}
+  ~Scratch() { free_big(p, bytes); }
+  Scratch(const Scratch&) = delete;
+  Scratch& operator=(const Scratch&) = delete;
+  size_t bytes;
+  void* p;
+};
 
 }  // namespace
 
@@ -131,27 +136,67 @@ std::vector<uint32_t> sort_morton(PointCloud& c) {
   }
   for (int k = 0; k < 3; ++k)
     if (!(lo[k] <= hi[k])) lo[k] = hi[k] = 0;  // no finite value on this axis
-  // One scale for all axes keeps the curve's cells cubic.
-  const float ext = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], 1e-30f});
+  // One scale for all axes keeps the curve's cells cubic (2^21 a side).
   constexpr uint64_t kLast = (1u << 21) - 1;
+  const float ext = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], 1e-30f});
   const double s = double(kLast) / double(ext);
   auto cell = [&](float v, int k) {
     const double q = double(v - lo[k]) * s;  // NaN or +-inf where v is not finite
     return q >= 0 && q < double(kLast) ? uint64_t(q) : q >= 0 || std::isnan(q) ? kLast : 0;
   };
-  Keyed keys(n);
+  auto code = [&](size_t i) {  // the 63-bit Morton code of point i's cell
+    const Vec3f p = c.positions[i];
+    return spread3(cell(p.x, 0)) | spread3(cell(p.y, 1)) << 1 | spread3(cell(p.z, 2)) << 2;
+  };
+  // The points in order of their code, equal codes by index. Each point's
+  // word holds the top bits of its code above its index (10M points: 24
+  // bits of index under the code's top 40, cells of 2^13 a side, 1 mm in
+  // an 8 m room), so that one sort of 64-bit words, 4 passes of a radix
+  // sort, orders them but for points whose codes share those bits: the
+  // runs of such points (seldom more than one or two) are then put in the
+  // full code's order one by one. Words, not (code, index) pairs: half the
+  // bytes to move, and 4 passes, not 6 (sort_morton at 10M points 1.0-1.1
+  // -> 0.5 s in a slow minute; docs/performance.md, twentieth round).
+  const int index_bits = std::max(1, int(std::bit_width(uint64_t(n - 1))));
+  const int top_bits = std::min(63, 64 - index_bits);
+  // One buffer for the words and the sort's second copy, then for the
+  // permutes' values (12 bytes a point at most): the kernel zeroes each
+  // fresh page, and fresh buffers for each step took that time twice.
+  Scratch scratch(2 * n * sizeof(uint64_t));
+  uint64_t* const words = static_cast<uint64_t*>(scratch.p);
 #pragma omp parallel for schedule(static)
-  for (int64_t i = 0; i < int64_t(n); ++i) {
-    const Vec3f p = c.positions[size_t(i)];
-    keys[size_t(i)] = {spread3(cell(p.x, 0)) | spread3(cell(p.y, 1)) << 1 | spread3(cell(p.z, 2)) << 2, uint32_t(i)};
+  for (int64_t i = 0; i < int64_t(n); ++i) words[size_t(i)] = code(size_t(i)) >> (63 - top_bits) << index_bits | uint64_t(i);
+  uint64_t* const sorted = radix_sort(words, words + n, n, index_bits);
+  const uint64_t index_mask = (uint64_t(1) << index_bits) - 1;
+  if (top_bits < 63) {
+    // Each thread the runs that start in its share of the words (a run that
+    // starts before it belongs to the thread before).
+#pragma omp parallel
+    {
+      const size_t t = size_t(omp_get_thread_num()), nt = size_t(omp_get_num_threads());
+      size_t a = n * t / nt;
+      const size_t end = n * (t + 1) / nt;
+      while (a > 0 && a < end && (sorted[a] >> index_bits) == (sorted[a - 1] >> index_bits)) ++a;
+      std::vector<std::pair<uint64_t, uint64_t>> run;  // (code, word)
+      while (a < end) {
+        size_t b = a + 1;
+        while (b < n && (sorted[b] >> index_bits) == (sorted[a] >> index_bits)) ++b;
+        if (b - a > 1) {
+          run.clear();
+          for (size_t i = a; i < b; ++i) run.emplace_back(code(size_t(sorted[i] & index_mask)), sorted[i]);
+          std::sort(run.begin(), run.end());  // by code, then (the word's low bits) by index
+          for (size_t i = a; i < b; ++i) sorted[i] = run[i - a].second;
+        }
+        a = b;
+      }
+    }
   }
-  radix_sort(keys);  // ties by index: deterministic
 #pragma omp parallel for schedule(static)
-  for (int64_t i = 0; i < int64_t(n); ++i) order[size_t(i)] = keys[size_t(i)].second;
-  keys = {};
-  permute(c.positions, order);
-  permute(c.colors, order);
-  permute(c.intensity, order);
+  for (int64_t i = 0; i < int64_t(n); ++i) order[size_t(i)] = uint32_t(sorted[size_t(i)] & index_mask);
+  static_assert(sizeof(Vec3f) <= 2 * sizeof(uint64_t));
+  permute(c.positions, order, scratch.p);
+  permute(c.colors, order, scratch.p);
+  permute(c.intensity, order, scratch.p);
   return order;
 }
 

@@ -2727,9 +2727,12 @@ bool morton_less(const std::array<uint32_t, 3>& a, const std::array<uint32_t, 3>
 
 TEST(PointOrder, MortonSortIsTheCurvesOrderWithTiesByIndex) {
   // Integer coordinates over 0 .. 2^21 - 1 on the longest axis: the curve's
-  // cells are then the coordinates themselves. Many repeated points (equal
-  // keys), so that the radix sort's stability shows.
-  constexpr uint32_t kLast = (1u << 21) - 1;
+  // cells are then the coordinates themselves. Points near and very near
+  // each other, whose codes share their top bits (sort_morton sorts by those
+  // first, then puts such runs in order), and a fifth of the points repeat
+  // earlier ones (equal codes), so that the order of equal codes shows.
+  constexpr size_t kPoints = 50000;
+  const uint32_t last = (1u << 21) - 1;
   std::mt19937 rng(5);
   PointCloud c;
   auto add = [&](uint32_t x, uint32_t y, uint32_t z) {
@@ -2737,12 +2740,16 @@ TEST(PointOrder, MortonSortIsTheCurvesOrderWithTiesByIndex) {
     c.colors.push_back(uint32_t(c.positions.size()));  // the original index, to follow
   };
   add(0, 0, 0);
-  add(kLast, 5, 9);
-  for (int i = 0; i < 60000; ++i) {
+  add(last, 5, 9);
+  while (c.size() < kPoints) {
+    if (rng() % 5 == 0) {
+      const Vec3f p = c.positions[rng() % c.positions.size()];
+      add(uint32_t(p.x), uint32_t(p.y), uint32_t(p.z));
+      continue;
+    }
     const int r = int(rng() % 4);
-    const uint32_t span = r == 0 ? kLast + 1 : r == 1 ? 4096u : 16u;  // far, near and very near
+    const uint32_t span = r == 0 ? last + 1 : r == 1 ? 4096u : 16u;  // far, near and very near
     add(uint32_t(rng() % span), uint32_t(rng() % span) / 2, uint32_t(rng() % span) / 3);
-    if (rng() % 5 == 0) c.positions.push_back(c.positions[rng() % c.positions.size()]), c.colors.push_back(uint32_t(c.positions.size()));
   }
   std::vector<std::vector<uint32_t>> orders;
   for (int threads : {1, 2}) {
