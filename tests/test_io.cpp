@@ -513,6 +513,58 @@ TEST(Text, ColumnsByCountAndHeader) {
   EXPECT_EQ(c.intensity[1], 8.0f);
 }
 
+TEST(Text, LargeFilesReadInPartsAsLineByLine) {
+  // About 9 MB: three parts of 4 MiB of whole lines (read_text), with
+  // comments and blank lines in each, colors 0..1 but for one value in the
+  // last part (so all are 0..255), and a header.
+  std::string text = "X Y Z Intensity R G B\n";
+  const size_t n = 300000;
+  for (size_t i = 0; i < n; ++i) {
+    if (i % 1000 == 7) text += "# a comment\n\n";
+    const bool big = i == n - 5;
+    text += std::to_string(1000 + int(i % 5000)) + "." + std::to_string(i % 10) + " " + std::to_string(-int(i % 777)) +
+            " " + std::to_string(i % 31) + " " + std::to_string(i % 100) + " " + (big ? "2" : "0.5") + " 0.25 " +
+            (i % 2 ? "1" : "0") + "\n";
+  }
+  ASSERT_GT(text.size(), size_t(8) << 20);
+  std::vector<PointCloud> got;
+  for (int threads : {1, 2}) {
+    set_thread_count(threads);
+    got.push_back(read_text_file("large.xyz", text));
+  }
+  set_thread_count(0);
+  const PointCloud& c = got[0];
+  ASSERT_EQ(c.size(), n);
+  for (size_t i = 0; i < n; i += 12345) {
+    EXPECT_EQ(world(c, i), (Vec3d{1000 + double(i % 5000) + 0.1 * double(i % 10), -double(i % 777), double(i % 31)})) << i;
+    EXPECT_EQ(c.intensity[i], float(i % 100)) << i;
+    EXPECT_EQ(c.colors[i], pack_rgb(i == n - 5 ? 2 : 1, 0, i % 2)) << i << ": 0..255, one value being over 1";
+  }
+  for (size_t i = 0; i < n; ++i) {
+    ASSERT_EQ(got[1].positions[i].x, c.positions[i].x) << i;
+    ASSERT_EQ(got[1].positions[i].y, c.positions[i].y) << i;
+  }
+  EXPECT_EQ(got[1].colors, c.colors);
+  EXPECT_EQ(got[1].intensity, c.intensity);
+  // A bad value deep in the last part, and one in the second: the first is
+  // named, by its line in the file (the header and the comment lines count).
+  std::string bad = text;
+  auto line_start = [&](size_t line) {  // 1-based
+    size_t at = 0;
+    for (size_t l = 1; l < line; ++l) at = bad.find('\n', at) + 1;
+    return at;
+  };
+  for (size_t line : {size_t(290001), size_t(150001)}) {
+    const size_t at = line_start(line);
+    bad.replace(at, bad.find(' ', at) - at, "1e999x");
+  }
+  for (int threads : {1, 2}) {
+    set_thread_count(threads);
+    expect_bad("large_bad.xyz", bad, "line 150001:");
+  }
+  set_thread_count(0);
+}
+
 TEST(Text, BadInput) {
   expect_bad("bad.xyz", "1 2 3\n4 5\n", "line 2");
   expect_bad("word.xyz", "1 2 3\n4 five 6\n", "line 2");

@@ -8,7 +8,11 @@
 // '#' or '//' lines are skipped anywhere. Colors are 0..255, or 0..1 when no
 // color value in the file exceeds 1.
 #include <algorithm>
+#include <array>
+#include <cmath>
 #include <memory>
+#include <new>
+#include <string>
 #include <vector>
 
 #include "io_common.hpp"
@@ -63,75 +67,190 @@ bool columns_from_header(const std::vector<std::string_view>& tok, Columns& c) {
 
 }  // namespace
 
+namespace {
+
+// One data line's values (after the first: ncols and the columns known).
+enum class Line { Skip, Point, Bad };
+Line data_line(std::string_view line, size_t ncols, std::vector<std::string_view>& tok, double v[64],
+               std::string& why) {
+  split(line, tok);
+  if (tok.empty() || tok[0].substr(0, 1) == "#") return Line::Skip;
+  if (tok.size() != ncols) {
+    why = std::string("expected ") + std::to_string(ncols) + " values, found " + std::to_string(tok.size());
+    return Line::Bad;
+  }
+  for (size_t k = 0; k < tok.size(); ++k)
+    if (!parse_double(tok[k], v[k])) {
+      why = std::string("'").append(tok[k]) + "' is not a number";
+      return Line::Bad;
+    }
+  return Line::Point;
+}
+
+// The points of a run of whole lines, parsed on their own (see read_text).
+struct Part {
+  std::vector<Vec3f> positions;
+  std::vector<float> intensity, rgb;  // rgb: raw values, three a point
+  float rgb_max = 0;
+  size_t lines = 0;  // lines read (up to and with the bad one)
+  bool bad = false;
+  std::string why;
+};
+
+void parse_part(std::string_view text, size_t ncols, const Columns& col, const std::array<double, 3>& offset,
+                Part& out) {
+  std::vector<std::string_view> tok;
+  double v[64];
+  // A rough count from the text's length, to reserve once.
+  const size_t guess = text.size() / 24 + 1;
+  out.positions.reserve(guess);
+  if (col.i >= 0) out.intensity.reserve(guess);
+  if (col.r >= 0) out.rgb.reserve(3 * guess);
+  for (size_t pos = 0; pos < text.size();) {
+    size_t e = text.find('\n', pos);
+    if (e == std::string_view::npos) e = text.size();
+    const std::string_view line = text.substr(pos, e - pos);
+    pos = e + 1;
+    ++out.lines;
+    const Line kind = data_line(line, ncols, tok, v, out.why);
+    if (kind == Line::Skip) continue;
+    if (kind == Line::Bad) {
+      out.bad = true;
+      return;
+    }
+    if (!std::isfinite(v[col.x]) || !std::isfinite(v[col.y]) || !std::isfinite(v[col.z])) {
+      out.bad = true, out.why = "coordinate is not finite";
+      return;
+    }
+    out.positions.push_back(Vec3f{float(v[col.x] - offset[0]), float(v[col.y] - offset[1]), float(v[col.z] - offset[2])});
+    if (col.i >= 0) out.intensity.push_back(float(v[col.i]));
+    if (col.r >= 0)
+      for (int c : {col.r, col.g, col.b}) {
+        if (!std::isfinite(v[c]) || v[c] < 0) {
+          out.bad = true, out.why = "color value is negative or not finite";
+          out.positions.pop_back();
+          return;
+        }
+        out.rgb.push_back(float(v[c]));
+        out.rgb_max = std::max(out.rgb_max, float(v[c]));
+      }
+  }
+}
+
+}  // namespace
+
+// The lines up to and with the first data line one by one (headers and the
+// columns); the rest in parts of about 4 MiB of whole lines, parsed in
+// parallel and joined in order (the parts follow from the file alone, so
+// the cloud is the same for any thread count; an error names the first bad
+// line, as reading line by line did). 2M points of x y z r g b (69 MB):
+// 0.50-0.54 -> 0.29-0.33 s (docs/performance.md, twentieth round).
 PointCloud read_text(const std::string& path, const Bytes& f) {
   const std::string_view all = f.view();
-  std::vector<std::string_view> tok, header;
+  std::vector<std::string_view> tok;
   Columns col;
-  bool have_header = false, started = false;
+  bool have_header = false;
   size_t ncols = 0;
   PointCloud cloud;
-  std::vector<float> rgb;  // raw color values, scaled once the range is known
-  float rgb_max = 0;
   size_t pos = 0, line_no = 0;
-  std::unique_ptr<CloudBuilder> out;
-  while (pos < all.size()) {
+  double v[64];
+  bool started = false;
+  while (pos < all.size() && !started) {
     size_t e = all.find('\n', pos);
     if (e == std::string_view::npos) e = all.size();
     std::string_view line = all.substr(pos, e - pos);
     pos = e + 1;
     ++line_no;
     split(line, tok);
-    if (tok.empty() || tok[0].substr(0, 1) == "#" || (tok[0].substr(0, 2) == "//" && !started && !columns_from_header(tok, col)))
+    if (tok.empty() || tok[0].substr(0, 1) == "#" || (tok[0].substr(0, 2) == "//" && !columns_from_header(tok, col)))
       continue;
-    double v[64];
     const size_t n = std::min<size_t>(tok.size(), 64);
     bool numeric = tok.size() >= 3 && tok.size() <= 64;
     for (size_t k = 0; k < n && numeric; ++k) numeric = parse_double(tok[k], v[k]);
-    if (!started) {
-      if (!numeric) {
-        header = tok;
-        have_header = columns_from_header(tok, col);
-        if (!have_header) col = Columns{};
-        continue;
-      }
-      started = true;
-      ncols = tok.size();
-      if (!have_header) {
-        if (ncols == 4 || ncols == 7) col.i = 3;
-        if (ncols == 6) col.r = 3, col.g = 4, col.b = 5;
-        if (ncols == 7) col.r = 4, col.g = 5, col.b = 6;
-      }
-      const int maxc = std::max({col.x, col.y, col.z, col.r, col.g, col.b, col.i});
-      if (maxc >= int(ncols))
-        fail_line(path, line_no, std::string("the header names ") + std::to_string(maxc + 1) + " columns, the line has " + std::to_string(ncols));
-      out = std::make_unique<CloudBuilder>(cloud, false, col.i >= 0);
-      // A rough count from the line length, to reserve once.
-      const size_t guess = all.size() / std::max<size_t>(8, line.size() + 1) + 1;
-      cloud.positions.reserve(guess);
-      if (col.i >= 0) cloud.intensity.reserve(guess);
-      if (col.r >= 0) rgb.reserve(3 * guess);
-    } else if (tok.size() != ncols || !numeric) {
-      if (tok.size() != ncols)
-        fail_line(path, line_no, std::string("expected ") + std::to_string(ncols) + " values, found " + std::to_string(tok.size()));
-      for (size_t k = 0; k < tok.size(); ++k)
-        if (!parse_double(tok[k], v[k])) fail_line(path, line_no, std::string("'").append(tok[k]) + "' is not a number");
+    if (!numeric) {
+      have_header = columns_from_header(tok, col);
+      if (!have_header) col = Columns{};
+      continue;
     }
-    if (!out->add(v[col.x], v[col.y], v[col.z])) fail_line(path, line_no, "coordinate is not finite");
-    if (col.i >= 0) out->intensity(float(v[col.i]));
-    if (col.r >= 0) {
-      for (int c : {col.r, col.g, col.b}) {
-        if (!std::isfinite(v[c]) || v[c] < 0) fail_line(path, line_no, "color value is negative or not finite");
-        rgb.push_back(float(v[c]));
-        rgb_max = std::max(rgb_max, float(v[c]));
-      }
+    started = true;
+    ncols = tok.size();
+    if (!have_header) {
+      if (ncols == 4 || ncols == 7) col.i = 3;
+      if (ncols == 6) col.r = 3, col.g = 4, col.b = 5;
+      if (ncols == 7) col.r = 4, col.g = 5, col.b = 6;
     }
+    const int maxc = std::max({col.x, col.y, col.z, col.r, col.g, col.b, col.i});
+    if (maxc >= int(ncols))
+      fail_line(path, line_no, std::string("the header names ") + std::to_string(maxc + 1) + " columns, the line has " + std::to_string(ncols));
   }
   if (!started) fail_input(path + ": no data line (expected at least 3 numbers per line)");
+  // The first point: the offset (as CloudBuilder takes it), and its checks.
+  {
+    CloudBuilder first(cloud, false, col.i >= 0);
+    if (!first.add(v[col.x], v[col.y], v[col.z])) fail_line(path, line_no, "coordinate is not finite");
+  }
+  Part head;
+  if (col.i >= 0) head.intensity.push_back(float(v[col.i]));
+  if (col.r >= 0)
+    for (int c : {col.r, col.g, col.b}) {
+      if (!std::isfinite(v[c]) || v[c] < 0) fail_line(path, line_no, "color value is negative or not finite");
+      head.rgb.push_back(float(v[c]));
+      head.rgb_max = std::max(head.rgb_max, float(v[c]));
+    }
+  // The rest, in parts that end after a newline.
+  constexpr size_t kPart = size_t(4) << 20;
+  std::vector<std::string_view> texts;
+  for (size_t a = std::min(pos, all.size()); a < all.size();) {
+    size_t b = std::min(all.size(), a + kPart);
+    if (b < all.size()) {
+      const size_t nl = all.find('\n', b);
+      b = nl == std::string_view::npos ? all.size() : nl + 1;
+    }
+    texts.push_back(all.substr(a, b - a));
+    a = b;
+  }
+  std::vector<Part> parts(texts.size());
+#pragma omp parallel for schedule(dynamic)
+  for (int64_t k = 0; k < int64_t(texts.size()); ++k) {
+    try {  // (no exception may leave the parallel region)
+      parse_part(texts[size_t(k)], ncols, col, cloud.offset, parts[size_t(k)]);
+    } catch (const std::bad_alloc&) {
+      parts[size_t(k)].bad = true, parts[size_t(k)].why = "out of memory";
+    }
+  }
+  size_t total = 1;
+  for (const Part& part : parts) {
+    if (part.bad) fail_line(path, line_no + part.lines, part.why);
+    line_no += part.lines;
+    total += part.positions.size();
+  }
+  // Joined in order.
+  CloudBuilder(cloud, false, col.i >= 0).reserve(total);
+  std::vector<size_t> at(parts.size() + 1, 1);
+  for (size_t k = 0; k < parts.size(); ++k) at[k + 1] = at[k] + parts[k].positions.size();
+  cloud.positions.resize(total);
+  if (col.i >= 0) cloud.intensity.resize(total), cloud.intensity[0] = head.intensity[0];
+  std::vector<float> rgb(col.r >= 0 ? 3 * total : 0);
+  float rgb_max = head.rgb_max;
+  for (size_t c = 0; c < head.rgb.size(); ++c) rgb[c] = head.rgb[c];
+  for (const Part& part : parts) rgb_max = std::max(rgb_max, part.rgb_max);
+#pragma omp parallel for schedule(dynamic)
+  for (int64_t k = 0; k < int64_t(parts.size()); ++k) {
+    const Part& part = parts[size_t(k)];
+    const size_t a = at[size_t(k)];
+    std::copy(part.positions.begin(), part.positions.end(), cloud.positions.begin() + int64_t(a));
+    if (col.i >= 0) std::copy(part.intensity.begin(), part.intensity.end(), cloud.intensity.begin() + int64_t(a));
+    if (col.r >= 0) std::copy(part.rgb.begin(), part.rgb.end(), rgb.begin() + int64_t(3 * a));
+  }
   if (!rgb.empty()) {
+    // Colors are 0..255, or 0..1 when no value in the file exceeds 1.
     const float s = rgb_max <= 1.0f ? 255.0f : 1.0f;
-    cloud.colors.resize(cloud.size());
-    for (size_t k = 0; k < cloud.size(); ++k)
-      cloud.colors[k] = pack_rgb(clamp8(rgb[3 * k] * s), clamp8(rgb[3 * k + 1] * s), clamp8(rgb[3 * k + 2] * s));
+    cloud.colors.resize(total);
+#pragma omp parallel for schedule(static)
+    for (int64_t k = 0; k < int64_t(total); ++k) {
+      const size_t i = size_t(k);
+      cloud.colors[i] = pack_rgb(clamp8(rgb[3 * i] * s), clamp8(rgb[3 * i + 1] * s), clamp8(rgb[3 * i + 2] * s));
+    }
   }
   return cloud;
 }
