@@ -1,6 +1,8 @@
 // Shared pieces of the point cloud readers: a read-only file mapping, bounds-
 // checked little/big endian loads, number parsing, and the cloud builder.
 #pragma once
+#include <algorithm>
+#include <array>
 #include <bit>
 #include <charconv>
 #include <cmath>
@@ -155,6 +157,33 @@ class CloudBuilder {
   PointCloud& c_;
   bool color_, intensity_;
 };
+
+// Fills a cloud of n points whose first position is in place (CloudBuilder
+// set the offset from it), the records in parallel: `coords(i, x, y, z)`
+// loads point i's world coordinates (i >= 1), `rest(i)` stores its other
+// values into arrays already sized (every i, 0 too). Returns the first
+// point with a coordinate that is not finite (n if none; where one is, the
+// cloud is to be dropped).
+template <class Coords, class Rest>
+size_t fill_points(PointCloud& cloud, size_t n, Coords&& coords, Rest&& rest) {
+  cloud.positions.resize(n);
+  const std::array<double, 3> o = cloud.offset;
+  rest(0);
+  size_t bad = n;
+#pragma omp parallel for schedule(static) reduction(min : bad)
+  for (int64_t i = 1; i < int64_t(n); ++i) {
+    const size_t k = size_t(i);
+    double x, y, z;
+    coords(k, x, y, z);
+    if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) {
+      bad = std::min(bad, k);
+      continue;
+    }
+    cloud.positions[k] = Vec3f{float(x - o[0]), float(y - o[1]), float(z - o[2])};
+    rest(k);
+  }
+  return bad;
+}
 
 // A file's bytes as the readers see them.
 struct Bytes {

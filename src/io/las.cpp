@@ -92,24 +92,19 @@ PointCloud read_las(const std::string& path, const Bytes& f) {
       fail_at(path, data_offset, "point 0: coordinate is not finite");
   }
   const size_t n = size_t(count);
-  cloud.positions.resize(n);
   cloud.intensity.resize(n);
   if (rgb >= 0) cloud.colors.resize(n);
-  const std::array<double, 3> o = cloud.offset;
-  size_t bad = n;  // the first point with a coordinate that is not finite
-#pragma omp parallel for schedule(static) reduction(min : bad)
-  for (int64_t i = 0; i < int64_t(n); ++i) {
-    const size_t k = size_t(i);
-    const uint8_t* r = records + k * rec_len;
-    const double x = position(r, 0), y = position(r, 1), z = position(r, 2);
-    if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) {
-      bad = std::min(bad, k);
-      continue;
-    }
-    cloud.positions[k] = Vec3f{float(x - o[0]), float(y - o[1]), float(z - o[2])};
-    cloud.intensity[k] = float(load_le<uint16_t>(r + 12));
-    if (rgb >= 0) cloud.colors[k] = color(r);
-  }
+  const size_t bad = fill_points(
+      cloud, n,
+      [&](size_t k, double& x, double& y, double& z) {
+        const uint8_t* r = records + k * rec_len;
+        x = position(r, 0), y = position(r, 1), z = position(r, 2);
+      },
+      [&](size_t k) {
+        const uint8_t* r = records + k * rec_len;
+        cloud.intensity[k] = float(load_le<uint16_t>(r + 12));
+        if (rgb >= 0) cloud.colors[k] = color(r);
+      });
   if (bad < n) fail_at(path, data_offset + bad * rec_len, "point " + std::to_string(bad) + ": coordinate is not finite");
   return cloud;
 }

@@ -243,27 +243,22 @@ PointCloud read_ply(const std::string& path, const Bytes& f) {
     out.reserve(count);
     const uint8_t* const v0 = d + p;
     if (!emit([&](int k) { return get(v0, k); })) fail_at(path, p, "vertex 0: coordinate is not finite");
-    cloud.positions.resize(count);
     if (has_rgb) cloud.colors.resize(count);
     if (has_int) cloud.intensity.resize(count);
     const Scalar tr = has_rgb ? vert.props[size_t(L.r)].type : Scalar::U8, tg = has_rgb ? vert.props[size_t(L.g)].type : Scalar::U8,
                  tb = has_rgb ? vert.props[size_t(L.b)].type : Scalar::U8;
-    const std::array<double, 3> o = cloud.offset;
-    size_t bad = count;  // the first vertex with a coordinate that is not finite
-#pragma omp parallel for schedule(static) reduction(min : bad)
-    for (int64_t i = 1; i < int64_t(count); ++i) {
-      const size_t n = size_t(i);
-      const uint8_t* rec = v0 + n * stride;
-      const double x = get(rec, L.x), y = get(rec, L.y), z = get(rec, L.z);
-      if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) {
-        bad = std::min(bad, n);
-        continue;
-      }
-      cloud.positions[n] = Vec3f{float(x - o[0]), float(y - o[1]), float(z - o[2])};
-      if (has_rgb)
-        cloud.colors[n] = pack_rgb(color_value(get(rec, L.r), tr), color_value(get(rec, L.g), tg), color_value(get(rec, L.b), tb));
-      if (has_int) cloud.intensity[n] = float(get(rec, L.i));
-    }
+    const size_t bad = fill_points(
+        cloud, count,
+        [&](size_t n, double& x, double& y, double& z) {
+          const uint8_t* rec = v0 + n * stride;
+          x = get(rec, L.x), y = get(rec, L.y), z = get(rec, L.z);
+        },
+        [&](size_t n) {
+          const uint8_t* rec = v0 + n * stride;
+          if (has_rgb)
+            cloud.colors[n] = pack_rgb(color_value(get(rec, L.r), tr), color_value(get(rec, L.g), tg), color_value(get(rec, L.b), tb));
+          if (has_int) cloud.intensity[n] = float(get(rec, L.i));
+        });
     if (bad < count)
       fail_at(path, p + bad * stride, "vertex " + std::to_string(bad) + ": coordinate is not finite");
     return cloud;
