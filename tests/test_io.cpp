@@ -312,6 +312,72 @@ TEST(Pcd, AsciiBinaryAndCompressedAgree) {
   }
 }
 
+TEST(Pcd, LargeBinaryAndCompressedSkipNaNsAsOneByOne) {
+  // More points than a part of the parallel read (65536), the first few
+  // and many others NaN (an organized cloud's holes), so the offset comes
+  // from a later point and the kept points shift; binary and compressed.
+  const size_t n = 200000;
+  auto value = [](size_t i, int k) {
+    if (i < 3 || i % 7 == 0) return float(NAN);
+    return float(500 + int(i % 1000)) + 0.25f * float(k) + (k == 2 ? float(i % 13) : 0.0f);
+  };
+  const std::string head = "VERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 1\nWIDTH " +
+                           std::to_string(n) + "\nHEIGHT 1\nPOINTS " + std::to_string(n) + "\n";
+  auto make = [&](size_t inf_at, size_t inf_at2) {
+    std::string records, soa[4];
+    for (size_t i = 0; i < n; ++i) {
+      for (int k = 0; k < 3; ++k) {
+        const float v = (i == inf_at || i == inf_at2) && k == 1 ? INFINITY : value(i, k);
+        put(records, v), put(soa[k], v);
+      }
+      const float f = rgb_float(uint32_t(i % 256), 7, uint32_t(i % 3));
+      put(records, f), put(soa[3], f);
+    }
+    const std::string raw = soa[0] + soa[1] + soa[2] + soa[3], z = lzf_literals(raw);
+    std::string c = head + "DATA binary_compressed\n";
+    put(c, uint32_t(z.size()));
+    put(c, uint32_t(raw.size()));
+    return std::pair{head + "DATA binary\n" + records, c + z};
+  };
+  const auto [binary, compressed] = make(n, n);
+  std::vector<PointCloud> got;
+  for (int threads : {1, 2})
+    for (const std::string* bytes : {&binary, &compressed}) {
+      set_thread_count(threads);
+      got.push_back(read_text_file("large.pcd", *bytes));
+    }
+  set_thread_count(0);
+  const PointCloud& c = got[0];
+  std::vector<size_t> kept;
+  for (size_t i = 0; i < n; ++i)
+    if (!std::isnan(value(i, 0))) kept.push_back(i);
+  ASSERT_EQ(c.size(), kept.size());
+  EXPECT_EQ(c.offset, (std::array<double, 3>{double(std::round(value(kept[0], 0))), std::round(double(value(kept[0], 1))),
+                                             std::round(double(value(kept[0], 2)))}))
+      << "from the first point kept";
+  for (size_t j = 0; j < kept.size(); j += 3333) {
+    const size_t i = kept[j];
+    EXPECT_EQ(world(c, j), (Vec3d{value(i, 0), value(i, 1), value(i, 2)})) << j;
+    EXPECT_EQ(c.colors[j], pack_rgb(uint32_t(i % 256), 7, uint32_t(i % 3))) << j;
+  }
+  for (size_t g = 1; g < got.size(); ++g) {
+    ASSERT_EQ(got[g].size(), c.size()) << g;
+    for (size_t j = 0; j < c.size(); ++j) {
+      ASSERT_EQ(got[g].positions[j].x, c.positions[j].x) << g << " " << j;
+      ASSERT_EQ(got[g].positions[j].z, c.positions[j].z) << g << " " << j;
+    }
+    EXPECT_EQ(got[g].colors, c.colors) << g;
+  }
+  // Two infinite coordinates in different parts: the first is named.
+  const auto [bad_binary, bad_compressed] = make(150001, 70001);
+  for (int threads : {1, 2}) {
+    set_thread_count(threads);
+    expect_bad("inf.pcd", bad_binary, "point 70001:");
+    expect_bad("inf_c.pcd", bad_compressed, "point 70001:");
+  }
+  set_thread_count(0);
+}
+
 TEST(Pcd, IntensityAndCountsAboveOne) {
   const std::string s =
       "FIELDS x y z intensity normal\nSIZE 4 4 4 4 4\nTYPE F F F F F\nCOUNT 1 1 1 1 3\n"

@@ -1,6 +1,9 @@
 // PCD reader (the Point Cloud Library's format, v0.7 and older): DATA ascii,
 // binary (records of all fields), binary_compressed (LZF over the fields laid
 // out one after another).
+#include <algorithm>
+#include <array>
+#include <cmath>
 #include <vector>
 
 #include "io_common.hpp"
@@ -34,6 +37,68 @@ bool to_scalar(char type, int size, Scalar& s) {
 // Packed rgb/rgba: 0x(AA)RRGGBB in the bits of a 4-byte field.
 uint32_t unpack_rgb(uint32_t bits) {
   return pack_rgb((bits >> 16) & 0xff, (bits >> 8) & 0xff, bits & 0xff);
+}
+
+// The points of binary PCD data in parallel, in order, points with a NaN
+// coordinate skipped (organized clouds): `xyz(i, x, y, z)` loads point i's
+// coordinates, `rgb(i)` its packed color bits, `inten(i)` its intensity.
+// Counted in fixed parts first (the parts follow from n alone, so the cloud
+// does not depend on the thread count), then written at their offsets.
+// Returns the first point with an infinite coordinate (n if none), as the
+// one-by-one loop stopped at.
+template <class Xyz, class Rgb, class Inten>
+size_t fill_kept(PointCloud& cloud, size_t n, bool color, bool intensity, Xyz&& xyz, Rgb&& rgb, Inten&& inten) {
+  constexpr size_t kPart = 65536;
+  const size_t parts = (n + kPart - 1) / kPart;
+  std::vector<size_t> kept(parts + 1, 0);
+  auto state = [&](size_t i, double& x, double& y, double& z) {  // 0 skip, 1 keep, 2 bad
+    xyz(i, x, y, z);
+    if (std::isnan(x) || std::isnan(y) || std::isnan(z)) return 0;
+    return std::isfinite(x) && std::isfinite(y) && std::isfinite(z) ? 1 : 2;
+  };
+  size_t bad = n;
+#pragma omp parallel for schedule(static) reduction(min : bad)
+  for (int64_t q = 0; q < int64_t(parts); ++q) {
+    size_t count = 0;
+    for (size_t i = size_t(q) * kPart, e = std::min(n, i + kPart); i < e; ++i) {
+      double x, y, z;
+      const int st = state(i, x, y, z);
+      count += st == 1;
+      if (st == 2) bad = std::min(bad, i);
+    }
+    kept[size_t(q) + 1] = count;
+  }
+  if (bad < n) return bad;
+  for (size_t q = 0; q < parts; ++q) kept[q + 1] += kept[q];
+  const size_t total = kept[parts];
+  if (total == 0) return n;
+  // The first point sets the offset (as CloudBuilder takes it).
+  CloudBuilder out(cloud, color, intensity);
+  out.reserve(total);
+  for (size_t i = 0; i < n; ++i) {
+    double x, y, z;
+    if (state(i, x, y, z) == 1) {
+      out.add(x, y, z);
+      break;
+    }
+  }
+  cloud.positions.resize(total);
+  if (color) cloud.colors.resize(total);
+  if (intensity) cloud.intensity.resize(total);
+  const std::array<double, 3> o = cloud.offset;
+#pragma omp parallel for schedule(static)
+  for (int64_t q = 0; q < int64_t(parts); ++q) {
+    size_t at = kept[size_t(q)];
+    for (size_t i = size_t(q) * kPart, e = std::min(n, i + kPart); i < e; ++i) {
+      double x, y, z;
+      if (state(i, x, y, z) != 1) continue;
+      cloud.positions[at] = Vec3f{float(x - o[0]), float(y - o[1]), float(z - o[2])};
+      if (color) cloud.colors[at] = unpack_rgb(rgb(i));
+      if (intensity) cloud.intensity[at] = float(inten(i));
+      ++at;
+    }
+  }
+  return n;
 }
 
 }  // namespace
@@ -169,14 +234,15 @@ PointCloud read_pcd(const std::string& path, const Bytes& f) {
   if (data == "binary") {
     if (rec == 0 || points > (size - data_start) / rec)
       fail_at(path, data_start, "file ends inside the point data: " + std::to_string(points) + " points of " + std::to_string(rec) + " bytes need " + std::to_string(points * rec) + " bytes, " + std::to_string(size - data_start) + " remain");
-    out.reserve(size_t(points));
-    for (uint64_t n = 0; n < points; ++n) {
-      const uint8_t* r = d + data_start + size_t(n) * rec;
-      auto get = [&](int k) { return load_scalar(r + off[size_t(k)], fields[size_t(k)].scalar, false); };
-      emit(get(fx), get(fy), get(fz), frgb >= 0 ? load_le<uint32_t>(r + off[size_t(frgb)]) : 0,
-           fint >= 0 ? get(fint) : 0,
-           [&](const std::string& m) { fail_at(path, size_t(r - d), "point " + std::to_string(n) + ": " + m); });
-    }
+    const uint8_t* const r0 = d + data_start;
+    auto get = [&](size_t n, int k) { return load_scalar(r0 + n * rec + off[size_t(k)], fields[size_t(k)].scalar, false); };
+    const size_t n = size_t(points);
+    const size_t bad = fill_kept(
+        cloud, n, frgb >= 0, fint >= 0,
+        [&](size_t i, double& x, double& y, double& z) { x = get(i, fx), y = get(i, fy), z = get(i, fz); },
+        [&](size_t i) { return load_le<uint32_t>(r0 + i * rec + off[size_t(frgb)]); },
+        [&](size_t i) { return get(i, fint); });
+    if (bad < n) fail_at(path, data_start + bad * rec, "point " + std::to_string(bad) + ": coordinate is infinite");
     return cloud;
   }
 
@@ -192,14 +258,15 @@ PointCloud read_pcd(const std::string& path, const Bytes& f) {
     if (!lzf_decompress(d + data_start + 8, csize, buf.data(), buf.size()))
       fail_at(path, data_start + 8, "corrupt LZF data");
     // Fields one after another: field i starts at points * off[i].
-    out.reserve(size_t(points));
-    for (uint64_t n = 0; n < points; ++n) {
-      auto at = [&](int k) { return buf.data() + size_t(points) * off[size_t(k)] + size_t(n) * size_t(fields[size_t(k)].size * fields[size_t(k)].count); };
-      auto get = [&](int k) { return load_scalar(at(k), fields[size_t(k)].scalar, false); };
-      emit(get(fx), get(fy), get(fz), frgb >= 0 ? load_le<uint32_t>(at(frgb)) : 0,
-           fint >= 0 ? get(fint) : 0,
-           [&](const std::string& m) { fail_input(path + ": point " + std::to_string(n) + ": " + m); });
-    }
+    const size_t n = size_t(points);
+    auto at = [&](size_t i, int k) { return buf.data() + n * off[size_t(k)] + i * size_t(fields[size_t(k)].size * fields[size_t(k)].count); };
+    auto get = [&](size_t i, int k) { return load_scalar(at(i, k), fields[size_t(k)].scalar, false); };
+    const size_t bad = fill_kept(
+        cloud, n, frgb >= 0, fint >= 0,
+        [&](size_t i, double& x, double& y, double& z) { x = get(i, fx), y = get(i, fy), z = get(i, fz); },
+        [&](size_t i) { return load_le<uint32_t>(at(i, frgb)); },
+        [&](size_t i) { return get(i, fint); });
+    if (bad < n) fail_input(path + ": point " + std::to_string(bad) + ": coordinate is infinite");
     return cloud;
   }
   fail_line(path, lines.line_no(), "unknown DATA type '" + data + "'");
