@@ -158,17 +158,27 @@ class CloudBuilder {
   bool color_, intensity_;
 };
 
-// Fills a cloud of n points whose first position is in place (CloudBuilder
-// set the offset from it), the records in parallel: `coords(i, x, y, z)`
-// loads point i's world coordinates (i >= 1), `rest(i)` stores its other
-// values into arrays already sized (every i, 0 too). Returns the first
-// point with a coordinate that is not finite (n if none; where one is, the
-// cloud is to be dropped).
+// Reads a cloud of n >= 1 points of fixed-size records: the first sets the
+// offset (as CloudBuilder takes it), then the rest in parallel into arrays
+// sized up front (colors and intensities where `color` and `intensity`).
+// `coords(i, x, y, z)` loads point i's world coordinates, `rest(i)` stores
+// its other values. Returns the first point with a coordinate that is not
+// finite (n if none; where one is, the cloud is to be dropped), as a loop
+// point by point would stop at.
 template <class Coords, class Rest>
-size_t fill_points(PointCloud& cloud, size_t n, Coords&& coords, Rest&& rest) {
+size_t fill_points(PointCloud& cloud, size_t n, bool color, bool intensity, Coords&& coords, Rest&& rest) {
+  {
+    CloudBuilder first(cloud, color, intensity);
+    first.reserve(n);
+    double x, y, z;
+    coords(size_t(0), x, y, z);
+    if (!first.add(x, y, z)) return 0;
+  }
   cloud.positions.resize(n);
+  if (color) cloud.colors.resize(n);
+  if (intensity) cloud.intensity.resize(n);
   const std::array<double, 3> o = cloud.offset;
-  rest(0);
+  rest(size_t(0));
   size_t bad = n;
 #pragma omp parallel for schedule(static) reduction(min : bad)
   for (int64_t i = 1; i < int64_t(n); ++i) {

@@ -82,20 +82,10 @@ PointCloud read_las(const std::string& path, const Bytes& f) {
     }
     return pack_rgb(c[0], c[1], c[2]);
   };
-  // The first point sets the offset (as CloudBuilder takes it); the rest in
-  // parallel into arrays sized up front, a point that is not finite
-  // reported at the first such one (as PLY's reader does).
-  {
-    CloudBuilder first(cloud, rgb >= 0, true);
-    first.reserve(size_t(count));
-    if (!first.add(position(records, 0), position(records, 1), position(records, 2)))
-      fail_at(path, data_offset, "point 0: coordinate is not finite");
-  }
+  // In parallel; a point that is not finite reported at the first such one.
   const size_t n = size_t(count);
-  cloud.intensity.resize(n);
-  if (rgb >= 0) cloud.colors.resize(n);
   const size_t bad = fill_points(
-      cloud, n,
+      cloud, n, rgb >= 0, true,
       [&](size_t k, double& x, double& y, double& z) {
         const uint8_t* r = records + k * rec_len;
         x = position(r, 0), y = position(r, 1), z = position(r, 2);

@@ -234,21 +234,15 @@ PointCloud read_ply(const std::string& path, const Bytes& f) {
     std::vector<size_t> off(vert.props.size());
     for (size_t k = 0, o = 0; k < vert.props.size(); ++k) off[k] = o, o += size_t(scalar_size(vert.props[k].type));
     auto get = [&](const uint8_t* rec, int k) { return load_scalar(rec + off[size_t(k)], vert.props[size_t(k)].type, be); };
-    // The vertices in parallel, into arrays sized up front (what emit does,
-    // vertex by vertex: 10M of them took 0.5 s of one core); the offset from
-    // the first, as CloudBuilder takes it. A coordinate that is not finite
-    // is reported at the first such vertex, as the one-by-one loop did.
+    // The vertices in parallel (what emit does, vertex by vertex: 10M of
+    // them took 0.5 s of one core; see fill_points).
     const size_t count = size_t(vert.count);
     if (count == 0) return cloud;
-    out.reserve(count);
     const uint8_t* const v0 = d + p;
-    if (!emit([&](int k) { return get(v0, k); })) fail_at(path, p, "vertex 0: coordinate is not finite");
-    if (has_rgb) cloud.colors.resize(count);
-    if (has_int) cloud.intensity.resize(count);
     const Scalar tr = has_rgb ? vert.props[size_t(L.r)].type : Scalar::U8, tg = has_rgb ? vert.props[size_t(L.g)].type : Scalar::U8,
                  tb = has_rgb ? vert.props[size_t(L.b)].type : Scalar::U8;
     const size_t bad = fill_points(
-        cloud, count,
+        cloud, count, has_rgb, has_int,
         [&](size_t n, double& x, double& y, double& z) {
           const uint8_t* rec = v0 + n * stride;
           x = get(rec, L.x), y = get(rec, L.y), z = get(rec, L.z);
