@@ -152,13 +152,14 @@ PointCloud read_text(const std::string& path, const Bytes& f) {
   bool have_header = false;
   size_t ncols = 0;
   PointCloud cloud;
-  size_t pos = 0, line_no = 0;
+  size_t pos = 0, line_no = 0, first = 0;  // first: where the first data line starts
   double v[64];
   bool started = false;
   while (pos < all.size() && !started) {
     size_t e = all.find('\n', pos);
     if (e == std::string_view::npos) e = all.size();
     std::string_view line = all.substr(pos, e - pos);
+    first = pos;
     pos = e + 1;
     ++line_no;
     split(line, tok);
@@ -184,23 +185,17 @@ PointCloud read_text(const std::string& path, const Bytes& f) {
       fail_line(path, line_no, std::string("the header names ") + std::to_string(maxc + 1) + " columns, the line has " + std::to_string(ncols));
   }
   if (!started) fail_input(path + ": no data line (expected at least 3 numbers per line)");
-  // The first point: the offset (as CloudBuilder takes it), and its checks.
+  // The first point sets the offset (as CloudBuilder takes it); the parts
+  // from its line on read it again with the rest (and check its values).
   {
-    CloudBuilder first(cloud, false, col.i >= 0);
-    if (!first.add(v[col.x], v[col.y], v[col.z])) fail_line(path, line_no, "coordinate is not finite");
+    CloudBuilder builder(cloud, false, col.i >= 0);
+    if (!builder.add(v[col.x], v[col.y], v[col.z])) fail_line(path, line_no, "coordinate is not finite");
   }
-  Part head;
-  if (col.i >= 0) head.intensity.push_back(float(v[col.i]));
-  if (col.r >= 0)
-    for (int c : {col.r, col.g, col.b}) {
-      if (!std::isfinite(v[c]) || v[c] < 0) fail_line(path, line_no, "color value is negative or not finite");
-      head.rgb.push_back(float(v[c]));
-      head.rgb_max = std::max(head.rgb_max, float(v[c]));
-    }
-  // The rest, in parts that end after a newline.
+  --line_no;  // the lines before the parts
+  // Parts that end after a newline.
   constexpr size_t kPart = size_t(4) << 20;
   std::vector<std::string_view> texts;
-  for (size_t a = std::min(pos, all.size()); a < all.size();) {
+  for (size_t a = first; a < all.size();) {
     size_t b = std::min(all.size(), a + kPart);
     if (b < all.size()) {
       const size_t nl = all.find('\n', b);
@@ -218,39 +213,34 @@ PointCloud read_text(const std::string& path, const Bytes& f) {
       parts[size_t(k)].bad = true, parts[size_t(k)].why = "out of memory";
     }
   }
-  size_t total = 1;
-  for (const Part& part : parts) {
+  std::vector<size_t> at(parts.size() + 1, 0);  // each part's first point
+  float rgb_max = 0;
+  for (size_t k = 0; k < parts.size(); ++k) {
+    const Part& part = parts[k];
     if (part.bad) fail_line(path, line_no + part.lines, part.why);
     line_no += part.lines;
-    total += part.positions.size();
+    at[k + 1] = at[k] + part.positions.size();
+    rgb_max = std::max(rgb_max, part.rgb_max);
   }
-  // Joined in order.
-  CloudBuilder(cloud, false, col.i >= 0).reserve(total);
-  std::vector<size_t> at(parts.size() + 1, 1);
-  for (size_t k = 0; k < parts.size(); ++k) at[k + 1] = at[k] + parts[k].positions.size();
+  // Joined in order; colors are 0..255, or 0..1 when no value in the file
+  // exceeds 1.
+  const size_t total = at.back();
+  CloudBuilder(cloud, col.r >= 0, col.i >= 0).reserve(total);
   cloud.positions.resize(total);
-  if (col.i >= 0) cloud.intensity.resize(total), cloud.intensity[0] = head.intensity[0];
-  std::vector<float> rgb(col.r >= 0 ? 3 * total : 0);
-  float rgb_max = head.rgb_max;
-  for (size_t c = 0; c < head.rgb.size(); ++c) rgb[c] = head.rgb[c];
-  for (const Part& part : parts) rgb_max = std::max(rgb_max, part.rgb_max);
+  if (col.i >= 0) cloud.intensity.resize(total);
+  if (col.r >= 0) cloud.colors.resize(total);
+  const float scale = rgb_max <= 1.0f ? 255.0f : 1.0f;
 #pragma omp parallel for schedule(dynamic)
   for (int64_t k = 0; k < int64_t(parts.size()); ++k) {
     const Part& part = parts[size_t(k)];
     const size_t a = at[size_t(k)];
     std::copy(part.positions.begin(), part.positions.end(), cloud.positions.begin() + int64_t(a));
     if (col.i >= 0) std::copy(part.intensity.begin(), part.intensity.end(), cloud.intensity.begin() + int64_t(a));
-    if (col.r >= 0) std::copy(part.rgb.begin(), part.rgb.end(), rgb.begin() + int64_t(3 * a));
-  }
-  if (!rgb.empty()) {
-    // Colors are 0..255, or 0..1 when no value in the file exceeds 1.
-    const float s = rgb_max <= 1.0f ? 255.0f : 1.0f;
-    cloud.colors.resize(total);
-#pragma omp parallel for schedule(static)
-    for (int64_t k = 0; k < int64_t(total); ++k) {
-      const size_t i = size_t(k);
-      cloud.colors[i] = pack_rgb(clamp8(rgb[3 * i] * s), clamp8(rgb[3 * i + 1] * s), clamp8(rgb[3 * i + 2] * s));
-    }
+    if (col.r >= 0)
+      for (size_t i = 0; i < part.positions.size(); ++i) {
+        const float* c = &part.rgb[3 * i];
+        cloud.colors[a + i] = pack_rgb(clamp8(c[0] * scale), clamp8(c[1] * scale), clamp8(c[2] * scale));
+      }
   }
   return cloud;
 }
