@@ -42,18 +42,8 @@ struct FileCloser {
 constexpr int kPngLevel = 2;
 constexpr size_t kPngStripBytes = size_t(1) << 18;
 
-void put32(std::vector<uint8_t>& out, uint32_t v) {
-  const uint8_t b[4] = {uint8_t(v >> 24), uint8_t(v >> 16), uint8_t(v >> 8), uint8_t(v)};
-  out.insert(out.end(), b, b + 4);
-}
-
-// A chunk of `type` around `data`: length, type, data, CRC of type and data.
-void put_chunk(std::vector<uint8_t>& out, const char* type, const uint8_t* data, size_t n) {
-  put32(out, uint32_t(n));
-  const size_t at = out.size();
-  out.insert(out.end(), type, type + 4);
-  if (n) out.insert(out.end(), data, data + n);
-  put32(out, uint32_t(crc32(0L, out.data() + at, uInt(out.size() - at))));
+void put32(uint8_t* out, uint32_t v) {
+  out[0] = uint8_t(v >> 24), out[1] = uint8_t(v >> 16), out[2] = uint8_t(v >> 8), out[3] = uint8_t(v);
 }
 
 uint32_t magnitudes(const uint8_t* f, size_t n) {
@@ -109,19 +99,22 @@ void write_png_raw(const std::string& path, int w, int h, int channels, const ui
           rc = deflateReset(&z);
         }
         if (rc == Z_OK) {
+          // Room for the zlib header before the first strip and the
+          // Adler-32 after the last, so that each strip is written as it is.
+          const bool last = s == strips - 1;
+          const size_t lead = s == 0 ? 2 : 0, tail = last ? 4 : 0;
           std::vector<uint8_t>& out = idat[size_t(s)];
-          out.resize(deflateBound(&z, uLong(filtered.size())) + 16);  // + the sync flush's empty block
+          out.resize(lead + deflateBound(&z, uLong(filtered.size())) + 16 + tail);  // + the sync flush's empty block
           z.next_in = filtered.data();
           z.avail_in = uInt(filtered.size());
-          z.next_out = out.data();
-          z.avail_out = uInt(out.size());
-          const bool last = s == strips - 1;
+          z.next_out = out.data() + lead;
+          z.avail_out = uInt(out.size() - lead - tail);
           rc = deflate(&z, last ? Z_FINISH : Z_SYNC_FLUSH);
           // Done when all input is in and, for a flush, room was left over
           // (with none left zlib may hold part of the flush back).
           if (rc == (last ? Z_STREAM_END : Z_OK) && z.avail_in == 0 && (last || z.avail_out > 0)) {
             rc = Z_OK;
-            out.resize(out.size() - z.avail_out);
+            out.resize(out.size() - z.avail_out);  // (the tail's room stays at the end)
           } else if (rc == Z_OK || rc == Z_STREAM_END) {
             rc = Z_BUF_ERROR;  // (the bound leaves room: not reached)
           }
@@ -142,32 +135,34 @@ void write_png_raw(const std::string& path, int w, int h, int channels, const ui
   // strips, the Adler-32 of all filtered bytes.
   uLong sum = adler[0];
   for (size_t s = 1; s < adler.size(); ++s) sum = adler32_combine(sum, adler[s], z_off_t(length[s]));
-  std::vector<uint8_t> head = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
   uint8_t ihdr[13] = {};
-  for (int i = 0; i < 4; ++i) ihdr[i] = uint8_t(uint32_t(w) >> (24 - 8 * i)), ihdr[4 + i] = uint8_t(uint32_t(h) >> (24 - 8 * i));
-  ihdr[8] = 8;                          // bits a sample
-  ihdr[9] = channels == 3 ? 2 : 0;      // RGB or gray; compression, filter, interlace 0
-  put_chunk(head, "IHDR", ihdr, sizeof ihdr);
+  put32(ihdr, uint32_t(w)), put32(ihdr + 4, uint32_t(h));
+  ihdr[8] = 8;                      // bits a sample
+  ihdr[9] = channels == 3 ? 2 : 0;  // RGB or gray; compression, filter, interlace 0
   static_assert(0x7801 % 31 == 0);  // the header's check bits
-  idat.front().insert(idat.front().begin(), {uint8_t(0x78), uint8_t(0x01)});
-  for (int i = 0; i < 4; ++i) idat.back().push_back(uint8_t(sum >> (24 - 8 * i)));
+  idat.front()[0] = 0x78, idat.front()[1] = 0x01;
+  put32(idat.back().data() + idat.back().size() - 4, uint32_t(sum));
 
   std::unique_ptr<FILE, FileCloser> f(std::fopen(path.c_str(), "wb"));
   if (!f) fail_output(path + ": cannot create file: " + std::strerror(errno));
   int err = 0;  // the first failure's errno
-  auto put = [&](const std::vector<uint8_t>& bytes) {
-    if (!err && std::fwrite(bytes.data(), 1, bytes.size(), f.get()) != bytes.size()) err = errno ? errno : EIO;
+  auto put = [&](const void* bytes, size_t n) {
+    if (!err && n && std::fwrite(bytes, 1, n, f.get()) != n) err = errno ? errno : EIO;
   };
-  put(head);
-  std::vector<uint8_t> chunk;
-  for (const std::vector<uint8_t>& strip : idat) {
-    chunk.clear();
-    put_chunk(chunk, "IDAT", strip.data(), strip.size());
-    put(chunk);
-  }
-  chunk.clear();
-  put_chunk(chunk, "IEND", nullptr, 0);
-  put(chunk);
+  // A chunk: length, type, data, the CRC of type and data.
+  auto chunk = [&](const char* type, const uint8_t* data, size_t n) {
+    uint8_t head[8], crc[4];
+    put32(head, uint32_t(n));
+    std::memcpy(head + 4, type, 4);
+    const uLong of_type = crc32(0L, head + 4, 4);  // (crc32 of a null buffer would restart at 0)
+    put32(crc, uint32_t(n ? crc32(of_type, data, uInt(n)) : of_type));
+    put(head, 8), put(data, n), put(crc, 4);
+  };
+  static const uint8_t kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  put(kSignature, 8);
+  chunk("IHDR", ihdr, sizeof ihdr);
+  for (const std::vector<uint8_t>& strip : idat) chunk("IDAT", strip.data(), strip.size());
+  chunk("IEND", nullptr, 0);
   if (!err && std::fflush(f.get()) != 0) err = errno ? errno : EIO;
   if (std::fclose(f.release()) != 0 && !err) err = errno ? errno : EIO;
   if (err) {
