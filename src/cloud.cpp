@@ -123,9 +123,11 @@ std::vector<uint32_t> sort_morton(PointCloud& c) {
     throw Error(ErrorKind::Internal, "sort_morton: " + std::to_string(n) + " positions but " +
                                          std::to_string(c.colors.size()) + " colors and " +
                                          std::to_string(c.intensity.size()) + " intensities");
-  std::vector<uint32_t> order(n);
-  std::iota(order.begin(), order.end(), 0u);
-  if (n < 2) return order;
+  std::vector<uint32_t> order(n);  // (filled from the sorted words below)
+  if (n < 2) {
+    std::iota(order.begin(), order.end(), 0u);
+    return order;
+  }
   // The bounds of the finite coordinates; a coordinate that is not finite
   // takes the curve's last cell on its axis (the first for -inf).
   float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
