@@ -7,6 +7,7 @@
 #include <array>
 #include <bit>
 #include <cstdint>
+#include <cstring>
 #if defined(__SSE2__)
 #include <immintrin.h>
 #endif
@@ -108,6 +109,18 @@ struct Level0 {
 };
 
 #endif  // __AVX2__
+
+// Whether the N bytes at p are all 0, by one test of their words OR'd
+// together (the kernels' runs of texels or cells that nothing reads).
+template <size_t N>
+[[gnu::always_inline]] inline bool zero_bytes(const uint8_t* p) {
+  static_assert(N % 8 == 0);
+  uint64_t q[N / 8];
+  std::memcpy(q, p, sizeof q);
+  uint64_t any = 0;
+  for (uint64_t v : q) any |= v;
+  return any == 0;
+}
 
 // The fill's passes at 8 lanes (at8) and 16 (at16).
 #define SSVIS_KERNELS "fill_rows.inl"

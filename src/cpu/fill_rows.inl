@@ -200,13 +200,9 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
       const uint8_t* r = read + size_t(y) * size_t(w) + size_t(x0);
       // 64 texels none of which is read (around a scan, most of a level's
       // row): skipped with one test, not 64 / T.
-      if (x0 + 64 <= w) {
-        uint64_t q[8];
-        std::memcpy(q, r, sizeof q);
-        if (!((q[0] | q[1]) | (q[2] | q[3]) | ((q[4] | q[5]) | (q[6] | q[7])))) {
-          x0 += 64 - T;
-          continue;
-        }
+      if (x0 + 64 <= w && zero_bytes<64>(r)) {
+        x0 += 64 - T;
+        continue;
       }
       if (n == T)
         std::memcpy(reads, r, T);  // (a copy of a fixed size: no call)
@@ -477,11 +473,7 @@ unsigned fill_row(const Level0& c, int y, int fy, float* weight, float* color, c
       // 1, the background's bytes), in straight stores. Not at the row's
       // first or last group (the edge groups, below).
       if (shade && x0 > 0 && x0 % R == 0 && x0 + R < c.W) {
-        uint64_t q[R / 16];
-        std::memcpy(q, near, sizeof q);
-        uint64_t any = 0;
-        for (uint64_t v : q) any |= v;
-        if (!any) {
+        if (zero_bytes<R / 2>(near)) {  // (a level-1 cell a pixel pair)
           const size_t i0 = size_t(y) * size_t(c.W) + size_t(x0);
           std::memset(c.depth_out + i0, 0, R * sizeof(float));
           std::memset(c.background + i0, 1, R);
