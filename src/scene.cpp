@@ -40,11 +40,16 @@ void add_chair(Scene& s, double x, double y, int back_side /*0 -y,1 +y,2 -x,3 +x
 
 }  // namespace
 
-double Scene::raycast(const Vec3d& o, const Vec3d& d, int* hit) const {
+namespace {
+
+// Scene::raycast's test of each box in turn (B: SceneBox or SceneIndex's
+// copy of the bounds, in the scene's order); bi receives the box's index.
+template <class B>
+double first_hit_in_order(const std::vector<B>& boxes, const Vec3d& o, const Vec3d& d, int& bi) {
   double best = std::numeric_limits<double>::infinity();
-  int bi = -1;
+  bi = -1;
   for (size_t b = 0; b < boxes.size(); ++b) {
-    const SceneBox& bx = boxes[b];
+    const B& bx = boxes[b];
     double t0 = -std::numeric_limits<double>::infinity(), t1 = best;
     bool miss = false;
     for (int a = 0; a < 3 && !miss; ++a) {
@@ -62,6 +67,180 @@ double Scene::raycast(const Vec3d& o, const Vec3d& d, int* hit) const {
     if (miss) continue;
     const double t = t0 > 0 ? t0 : t1;  // from inside a box: its far side
     if (t > 0 && t < best) best = t, bi = int(b);
+  }
+  return best;
+}
+
+// The distances t0 (entry) and t1 (exit) of the ray o + t d through the box
+// [lo, hi], unclipped; false where it misses. The same quotients and
+// comparisons as first_hit_in_order, with inv[a] = 1 / d[a] taken once.
+[[gnu::always_inline]] inline bool slabs(const Vec3d& lo, const Vec3d& hi, const Vec3d& o, const Vec3d& d,
+                                         const Vec3d& inv, double& t0, double& t1) {
+  t0 = -std::numeric_limits<double>::infinity();
+  t1 = std::numeric_limits<double>::infinity();
+  for (int a = 0; a < 3; ++a) {
+    if (d[a] == 0) {
+      if (o[a] < lo[a] || o[a] > hi[a]) return false;
+      continue;
+    }
+    double ta = (lo[a] - o[a]) * inv[a], tb = (hi[a] - o[a]) * inv[a];
+    if (ta > tb) std::swap(ta, tb);
+    t0 = std::max(t0, ta);
+    t1 = std::min(t1, tb);
+  }
+  return !(t0 > t1);
+}
+
+double area(const Vec3d& lo, const Vec3d& hi) {
+  const double x = hi[0] - lo[0], y = hi[1] - lo[1], z = hi[2] - lo[2];
+  return x * y + y * z + z * x;
+}
+
+// A path from the root holds at most this many nodes (deeper, a node is a
+// leaf of all its boxes): the traversal's stack is this long.
+constexpr int kMostDepth = 48;
+
+}  // namespace
+
+double Scene::raycast(const Vec3d& o, const Vec3d& d, int* hit) const {
+  int bi = -1;
+  const double best = first_hit_in_order(boxes, o, d, bi);
+  if (hit) *hit = bi;
+  return best;
+}
+
+// Built top down by the surface area heuristic (each split the one of least
+// area x boxes on both sides, over the boxes sorted by their centres on each
+// axis), leaves of 1 to 4 boxes.
+SceneIndex::SceneIndex(const Scene& scene) {
+  by_index_.reserve(scene.boxes.size());
+  for (size_t i = 0; i < scene.boxes.size(); ++i)
+    by_index_.push_back(Box{scene.boxes[i].min, scene.boxes[i].max, int(i)});
+  boxes_ = by_index_;
+  if (boxes_.empty()) return;
+  nodes_.reserve(2 * boxes_.size());
+  std::vector<double> right_area(boxes_.size() + 1);
+  auto bounds = [&](size_t first, size_t count, Vec3d& lo, Vec3d& hi) {
+    lo = boxes_[first].min, hi = boxes_[first].max;
+    for (size_t i = first + 1; i < first + count; ++i)
+      for (size_t a = 0; a < 3; ++a) lo[a] = std::min(lo[a], boxes_[i].min[a]), hi[a] = std::max(hi[a], boxes_[i].max[a]);
+  };
+  auto sort_on = [&](size_t first, size_t count, size_t a) {
+    std::sort(boxes_.begin() + std::ptrdiff_t(first), boxes_.begin() + std::ptrdiff_t(first + count),
+              [a](const Box& p, const Box& q) {
+                const double cp = p.min[a] + p.max[a], cq = q.min[a] + q.max[a];
+                return cp < cq || (cp == cq && p.index < q.index);
+              });
+  };
+  auto build = [&](auto& self, size_t first, size_t count, int depth) -> void {
+    const size_t at = nodes_.size();
+    depth_ = std::max(depth_, depth);
+    nodes_.push_back(Node{});
+    bounds(first, count, nodes_[at].min, nodes_[at].max);
+    const double parent = area(nodes_[at].min, nodes_[at].max);
+    // The best split: boxes [first, first + left) and the rest, on axis best_axis.
+    double best_cost = std::numeric_limits<double>::infinity();
+    size_t best_axis = 0, left = 0;
+    if (count > 1 && depth < kMostDepth) {
+      for (size_t a = 0; a < 3; ++a) {
+        sort_on(first, count, a);
+        Vec3d lo = boxes_[first + count - 1].min, hi = boxes_[first + count - 1].max;
+        for (size_t k = count - 1; k >= 1; --k) {  // right_area[k]: boxes k .. count - 1
+          for (size_t c = 0; c < 3; ++c)
+            lo[c] = std::min(lo[c], boxes_[first + k].min[c]), hi[c] = std::max(hi[c], boxes_[first + k].max[c]);
+          right_area[k] = area(lo, hi);
+        }
+        lo = boxes_[first].min, hi = boxes_[first].max;
+        for (size_t k = 1; k < count; ++k) {  // boxes 0 .. k - 1 left
+          for (size_t c = 0; c < 3; ++c)
+            lo[c] = std::min(lo[c], boxes_[first + k - 1].min[c]),
+            hi[c] = std::max(hi[c], boxes_[first + k - 1].max[c]);
+          const double cost = area(lo, hi) * double(k) + right_area[k] * double(count - k);
+          if (cost < best_cost) best_cost = cost, best_axis = a, left = k;
+        }
+      }
+    }
+    // A leaf where a split costs more than testing every box (a node's test
+    // counted as one box's), unless it holds more than 4.
+    const bool leaf = left == 0 || (count <= 4 && parent + best_cost >= parent * double(count));
+    if (leaf) {
+      nodes_[at].first = uint32_t(first);
+      nodes_[at].count = uint32_t(count);
+      return;
+    }
+    sort_on(first, count, best_axis);
+    self(self, first, left, depth + 1);
+    nodes_[at].first = uint32_t(nodes_.size());
+    nodes_[at].count = 0;
+    self(self, first + left, count - left, depth + 1);
+  };
+  build(build, 0, boxes_.size(), 1);
+}
+
+// Scene::raycast's result is the least of the boxes' distances t (entry, or
+// exit from inside) that are > 0, and of equal ones the lowest index: its
+// clip of each box to the best distance so far only drops boxes that could
+// not beat it. A node's slab distances bound those of the boxes below it
+// (its bounds contain theirs, and rounding keeps order), so a node entered
+// beyond the best distance, or left before 0, is skipped. Origins or
+// directions that are not finite, or a direction whose 1 / d overflows (a
+// component below 2^-1024), take the boxes in the scene's order instead:
+// there a NaN could make the result depend on the order.
+double SceneIndex::raycast(const Vec3d& o, const Vec3d& d, int* hit) const {
+  Vec3d inv{};
+  bool plain = true;
+  for (int a = 0; a < 3; ++a) {
+    plain = plain && std::isfinite(o[a]) && std::isfinite(d[a]);
+    if (d[a] != 0) inv[a] = 1.0 / d[a], plain = plain && std::isfinite(inv[a]);
+  }
+  int bi = -1;
+  double best = std::numeric_limits<double>::infinity();
+  if (!plain) {
+    best = first_hit_in_order(by_index_, o, d, bi);
+  } else if (!nodes_.empty()) {
+    struct Entry {
+      uint32_t node;
+      double t0;
+    };
+    Entry stack[kMostDepth];
+    int sp = 0;
+    double t0, t1;
+    uint32_t n = 0;
+    bool go = slabs(nodes_[0].min, nodes_[0].max, o, d, inv, t0, t1) && t1 > 0;
+    while (go) {
+      const Node& node = nodes_[n];
+      if (node.count) {
+        for (uint32_t i = node.first; i < node.first + node.count; ++i) {
+          const Box& b = boxes_[i];
+          if (!slabs(b.min, b.max, o, d, inv, t0, t1)) continue;
+          const double t = t0 > 0 ? t0 : t1;
+          if (t > 0 && (t < best || (t == best && b.index < bi))) best = t, bi = b.index;
+        }
+      } else {
+        uint32_t a = n + 1, b = node.first;
+        double a0, a1, b0, b1;
+        const bool ha = slabs(nodes_[a].min, nodes_[a].max, o, d, inv, a0, a1) && a1 > 0 && !(a0 > best);
+        const bool hb = slabs(nodes_[b].min, nodes_[b].max, o, d, inv, b0, b1) && b1 > 0 && !(b0 > best);
+        if (ha && hb) {  // the nearer first, the other on the stack
+          if (b0 < a0) std::swap(a, b), std::swap(a0, b0);
+          stack[sp++] = Entry{b, b0};
+          n = a;
+          continue;
+        }
+        if (ha || hb) {
+          n = ha ? a : b;
+          continue;
+        }
+      }
+      go = false;
+      while (sp > 0) {
+        const Entry e = stack[--sp];
+        if (!(e.t0 > best)) {
+          n = e.node, go = true;
+          break;
+        }
+      }
+    }
   }
   if (hit) *hit = bi;
   return best;
@@ -138,6 +317,7 @@ PointCloud scan_scene(const Scene& scene, const ScanOptions& o, std::vector<uint
   if (labels) labels->assign(o.points, 0);
   const size_t ns = stations.size();
   const double el_lo = -80.0, el_range = 165.0;
+  const SceneIndex index(scene);
 
 #pragma omp parallel for schedule(dynamic, 4096)
   for (int64_t gi = 0; gi < int64_t(o.points); ++gi) {
@@ -157,14 +337,14 @@ PointCloud scan_scene(const Scene& scene, const ScanOptions& o, std::vector<uint
     const Vec3d dir{std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el)};
     const Vec3d& org = stations[st];
     int box = -1;
-    double t = scene.raycast(org, dir, &box);
+    double t = index.raycast(org, dir, &box);
     if (!std::isfinite(t)) t = 0;  // cannot happen in the closed room
     if (o.stray_probe > 0 && unit(mix(h + 5)) < o.stray_probe) {
       // Mixed pixel: a beam partly on the near surface, partly beyond.
       const double da = 0.3 * kPi / 180 * (unit(mix(h + 6)) < 0.5 ? 1 : -1);
       const double el2 = el + (unit(mix(h + 7)) < 0.5 ? da : 0), az2 = az + (el2 == el ? da : 0);
       const Vec3d d2{std::cos(el2) * std::cos(az2), std::cos(el2) * std::sin(az2), std::sin(el2)};
-      const double t2 = scene.raycast(org, d2);
+      const double t2 = index.raycast(org, d2);
       if (std::isfinite(t2) && std::abs(t2 - t) > 0.05) {
         const double near_t = std::min(t, t2), far_t = std::max(t, t2);
         t = near_t + (0.1 + 0.8 * unit(mix(h + 8))) * (far_t - near_t);
@@ -197,6 +377,7 @@ std::vector<uint8_t> true_occluded(const Scene& scene, const PointCloud& cloud,
                                    const Camera& camera, double eps) {
   std::vector<uint8_t> out(cloud.size(), 0);
   const Vec3d e = camera.eye();
+  const SceneIndex index(scene);
 #pragma omp parallel for schedule(dynamic, 4096)
   for (int64_t gi = 0; gi < int64_t(cloud.size()); ++gi) {
     const Vec3f q = cloud.positions[size_t(gi)];
@@ -204,7 +385,7 @@ std::vector<uint8_t> true_occluded(const Scene& scene, const PointCloud& cloud,
                   cloud.offset[2] + q.z - e[2]};
     const double dist = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
     if (!(dist > 0)) continue;
-    const double t = scene.raycast(e, {d[0] / dist, d[1] / dist, d[2] / dist});
+    const double t = index.raycast(e, {d[0] / dist, d[1] / dist, d[2] / dist});
     out[size_t(gi)] = t < dist - eps ? 1 : 0;
   }
   return out;

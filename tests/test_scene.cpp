@@ -22,6 +22,82 @@ TEST(Scene, RaycastHitsTheNearestBox) {
   EXPECT_DOUBLE_EQ(s.raycast({2.5, 0, 0}, {1, 0, 0}), 0.5) << "from inside: the far side";
 }
 
+// The index gives Scene::raycast's distance and box to the bit: random rays
+// from inside and outside the room, rays along the axes and the faces'
+// planes (d[a] = 0, origins on a face), from the corners of boxes, ties
+// between boxes that share a face, and rays it hands to the plain loop (not
+// finite, tiny components). Also on scenes of 0, 1 and 300 boxes.
+TEST(Scene, IndexHitsWhatTheSceneHits) {
+  uint64_t state = 12345;
+  auto next = [&] {  // xorshift64*, [0, 1)
+    state ^= state >> 12, state ^= state << 25, state ^= state >> 27;
+    return double((state * 0x2545f4914f6cdd1dull) >> 11) * 0x1p-53;
+  };
+  auto check = [&](const Scene& s, int rays, size_t& hits) {
+    const SceneIndex index(s);
+    EXPECT_LE(index.depth(), 48);
+    const std::vector<double> special = {0.0, -0.0, 1.0, -1.0, 1e-300, 1e-310, INFINITY, NAN};
+    for (int r = 0; r < rays; ++r) {
+      Vec3d o, d;
+      const int kind = r % 6;
+      for (size_t a = 0; a < 3; ++a) o[a] = -1 + 10 * next(), d[a] = next() - 0.5;
+      if (kind == 1 && !s.boxes.empty()) {  // from a box's corner or face, toward another's
+        const SceneBox& b = s.boxes[size_t(next() * double(s.boxes.size()))];
+        const SceneBox& c = s.boxes[size_t(next() * double(s.boxes.size()))];
+        for (size_t a = 0; a < 3; ++a) o[a] = next() < 0.5 ? b.min[a] : b.max[a], d[a] = c.max[a] - o[a];
+      }
+      if (kind == 2) d[size_t(r / 6 % 3)] = 0;  // in a plane
+      if (kind == 3) d = {0, 0, 0}, d[size_t(r / 6 % 3)] = next() < 0.5 ? 1 : -1;  // along an axis
+      if (kind == 4 && !s.boxes.empty()) {  // along a face's plane, from on it
+        const SceneBox& b = s.boxes[size_t(next() * double(s.boxes.size()))];
+        const size_t a = size_t(r / 6 % 3);
+        o[a] = next() < 0.5 ? b.min[a] : b.max[a], d[a] = 0;
+      }
+      if (kind == 5) d[size_t(r / 6 % 3)] = special[size_t(r / 18) % special.size()];
+      if (kind == 5 && r % 7 == 0) o[size_t(r % 3)] = special[size_t(r / 7) % special.size()];
+      int want = -2, got = -3;
+      const double tw = s.raycast(o, d, &want), tg = index.raycast(o, d, &got);
+      ASSERT_EQ(want, got) << r;
+      if (std::isnan(tw)) {
+        ASSERT_TRUE(std::isnan(tg)) << r;
+      } else {
+        ASSERT_EQ(tw, tg) << r;
+      }
+      hits += want >= 0;
+    }
+  };
+  size_t hits = 0;
+  check(Scene{}, 100, hits);
+  EXPECT_EQ(hits, 0u);
+  Scene one;
+  one.boxes.push_back({{2, 2, 2}, {3, 3, 3}, 0, "one"});
+  check(one, 3000, hits);
+  EXPECT_GT(hits, 0u);
+  hits = 0;
+  const Scene room = make_indoor_scene();
+  check(room, 60000, hits);
+  EXPECT_GT(hits, 20000u);
+  // Many small boxes on a lattice, touching faces (ties), some repeated.
+  Scene grid;
+  for (int i = 0; i < 300; ++i) {
+    const double x = i % 10, y = i / 10 % 10, z = i / 100;
+    grid.boxes.push_back({{x, y, z}, {x + 1, y + 1, z + (i % 4 ? 1 : 0.5)}, 0, "cell"});
+  }
+  grid.boxes.push_back(grid.boxes[17]);
+  hits = 0;
+  check(grid, 60000, hits);
+  EXPECT_GT(hits, 20000u);
+  // Rays from inside the lattice along its planes: ties at shared faces.
+  const SceneIndex index(grid);
+  for (int r = 0; r < 3000; ++r) {
+    const Vec3d o{double(r % 10), double(r / 10 % 10) + 0.5, 1.5};
+    const Vec3d d{1, 0, 0};
+    int want = -2, got = -3;
+    ASSERT_EQ(grid.raycast(o, d, &want), index.raycast(o, d, &got));
+    ASSERT_EQ(want, got);
+  }
+}
+
 TEST(Scene, ScanIsExactInCountDeterministicAndOnTheSurfaces) {
   const Scene s = make_indoor_scene();
   ScanOptions o;

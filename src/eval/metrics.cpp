@@ -10,6 +10,7 @@ Image<float> mesh_depth(const Scene& scene, const Camera& cam) {
   Image<float> out(cam.width, cam.height, 0.0f);
   const Vec3d eye = cam.eye();
   const Mat4d& m = cam.world_to_camera;
+  const SceneIndex index(scene);
 #pragma omp parallel for schedule(dynamic, 4)
   for (int y = 0; y < cam.height; ++y)
     for (int x = 0; x < cam.width; ++x) {
@@ -17,7 +18,7 @@ Image<float> mesh_depth(const Scene& scene, const Camera& cam) {
       const double len = std::sqrt(dc[0] * dc[0] + dc[1] * dc[1] + 1.0);
       Vec3d d;  // R^T dc / |dc|
       for (int k = 0; k < 3; ++k) d[size_t(k)] = (m[k] * dc[0] + m[4 + k] * dc[1] + m[8 + k] * dc[2]) / len;
-      const double t = scene.raycast(eye, d);
+      const double t = index.raycast(eye, d);
       if (std::isfinite(t)) out.at(x, y) = float(t / len);
     }
   return out;
@@ -28,6 +29,7 @@ std::vector<float> mesh_depth_at_points(const Scene& scene, const PointCloud& cl
   std::vector<float> out(cloud.size(), std::numeric_limits<float>::infinity());
   const Vec3d eye = cam.eye();
   const Mat4d& m = cam.world_to_camera;
+  const SceneIndex index(scene);
 #pragma omp parallel for schedule(dynamic, 4096)
   for (int64_t i = 0; i < int64_t(cloud.size()); ++i) {
     const Vec3f p = cloud.positions[size_t(i)];
@@ -36,7 +38,7 @@ std::vector<float> mesh_depth_at_points(const Scene& scene, const PointCloud& cl
     const Vec3d d{w[0] - eye[0], w[1] - eye[1], w[2] - eye[2]};
     const double dist = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
     if (!(dist > 0) || !(z > 0)) continue;
-    const double t = scene.raycast(eye, {d[0] / dist, d[1] / dist, d[2] / dist});
+    const double t = index.raycast(eye, {d[0] / dist, d[1] / dist, d[2] / dist});
     if (std::isfinite(t)) out[size_t(i)] = float(z * t / dist);
   }
   return out;
