@@ -155,7 +155,7 @@ int main(int argc, char** argv) {
   auto* eval = app.add_subcommand(
       "eval", "reproduce the paper's experiment on the built-in room; writes REPORT.md");
   eval->add_option("--out", ev.out, "output folder")->capture_default_str();
-  eval->add_flag("--quick", ev.quick, "small: 1M/100k points at 384x384, coarser sweeps (minutes)");
+  eval->add_flag("--quick", ev.quick, "small: 1M/100k points at 384x384, coarser sweeps (seconds)");
   eval->add_option("--points", ev.points, "dense cloud size (the sparse one is a tenth) [10M; quick 1M]")
       ->check(CLI::Range(size_t(1000), size_t(100'000'000)));
   eval->add_option("--size", ev.size, "image size WxH [1024x1024; quick 384x384]");

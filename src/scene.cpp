@@ -117,13 +117,32 @@ SceneIndex::SceneIndex(const Scene& scene) {
   for (size_t i = 0; i < scene.boxes.size(); ++i)
     by_index_.push_back(Box{scene.boxes[i].min, scene.boxes[i].max, int(i)});
   boxes_ = by_index_;
-  if (boxes_.empty()) return;
+  // The slab test takes a box with min > max on an axis as the box between
+  // them (unless the ray is parallel to that axis: then it misses), so the
+  // nodes bound each box's lesser and greater bound. A NaN bound makes the
+  // test ignore the axis, which no node can bound: such a scene takes the
+  // boxes in order.
+  for (const Box& b : boxes_)
+    for (size_t a = 0; a < 3; ++a) linear_ = linear_ || std::isnan(b.min[a]) || std::isnan(b.max[a]);
+  if (boxes_.empty() || linear_) return;
   nodes_.reserve(2 * boxes_.size());
   std::vector<double> right_area(boxes_.size() + 1);
+  // Box i's extent: on each axis from its lesser bound to its greater.
+  auto extent = [&](size_t i, Vec3d& lo, Vec3d& hi) {
+    for (size_t a = 0; a < 3; ++a)
+      lo[a] = std::min(boxes_[i].min[a], boxes_[i].max[a]), hi[a] = std::max(boxes_[i].min[a], boxes_[i].max[a]);
+  };
+  // The extents of boxes [first, first + count) into [lo, hi].
+  auto grow = [&](size_t first, size_t count, Vec3d& lo, Vec3d& hi) {
+    for (size_t i = first; i < first + count; ++i) {
+      Vec3d blo, bhi;
+      extent(i, blo, bhi);
+      for (size_t a = 0; a < 3; ++a) lo[a] = std::min(lo[a], blo[a]), hi[a] = std::max(hi[a], bhi[a]);
+    }
+  };
   auto bounds = [&](size_t first, size_t count, Vec3d& lo, Vec3d& hi) {
-    lo = boxes_[first].min, hi = boxes_[first].max;
-    for (size_t i = first + 1; i < first + count; ++i)
-      for (size_t a = 0; a < 3; ++a) lo[a] = std::min(lo[a], boxes_[i].min[a]), hi[a] = std::max(hi[a], boxes_[i].max[a]);
+    extent(first, lo, hi);
+    grow(first + 1, count - 1, lo, hi);
   };
   auto sort_on = [&](size_t first, size_t count, size_t a) {
     std::sort(boxes_.begin() + std::ptrdiff_t(first), boxes_.begin() + std::ptrdiff_t(first + count),
@@ -144,17 +163,15 @@ SceneIndex::SceneIndex(const Scene& scene) {
     if (count > 1 && depth < kMostDepth) {
       for (size_t a = 0; a < 3; ++a) {
         sort_on(first, count, a);
-        Vec3d lo = boxes_[first + count - 1].min, hi = boxes_[first + count - 1].max;
+        Vec3d lo, hi;
+        extent(first + count - 1, lo, hi);
         for (size_t k = count - 1; k >= 1; --k) {  // right_area[k]: boxes k .. count - 1
-          for (size_t c = 0; c < 3; ++c)
-            lo[c] = std::min(lo[c], boxes_[first + k].min[c]), hi[c] = std::max(hi[c], boxes_[first + k].max[c]);
+          grow(first + k, 1, lo, hi);
           right_area[k] = area(lo, hi);
         }
-        lo = boxes_[first].min, hi = boxes_[first].max;
+        extent(first, lo, hi);
         for (size_t k = 1; k < count; ++k) {  // boxes 0 .. k - 1 left
-          for (size_t c = 0; c < 3; ++c)
-            lo[c] = std::min(lo[c], boxes_[first + k - 1].min[c]),
-            hi[c] = std::max(hi[c], boxes_[first + k - 1].max[c]);
+          grow(first + k - 1, 1, lo, hi);
           const double cost = area(lo, hi) * double(k) + right_area[k] * double(count - k);
           if (cost < best_cost) best_cost = cost, best_axis = a, left = k;
         }
@@ -195,7 +212,7 @@ double SceneIndex::raycast(const Vec3d& o, const Vec3d& d, int* hit) const {
   }
   int bi = -1;
   double best = std::numeric_limits<double>::infinity();
-  if (!plain) {
+  if (!plain || linear_) {
     best = first_hit_in_order(by_index_, o, d, bi);
   } else if (!nodes_.empty()) {
     struct Entry {

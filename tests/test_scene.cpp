@@ -26,7 +26,8 @@ TEST(Scene, RaycastHitsTheNearestBox) {
 // from inside and outside the room, rays along the axes and the faces'
 // planes (d[a] = 0, origins on a face), from the corners of boxes, ties
 // between boxes that share a face, and rays it hands to the plain loop (not
-// finite, tiny components). Also on scenes of 0, 1 and 300 boxes.
+// finite, tiny components). On scenes of 0, 1, 170 (the room) and 301
+// boxes, and on boxes that are inverted, infinite or NaN.
 TEST(Scene, IndexHitsWhatTheSceneHits) {
   uint64_t state = 12345;
   auto next = [&] {  // xorshift64*, [0, 1)
@@ -87,6 +88,46 @@ TEST(Scene, IndexHitsWhatTheSceneHits) {
   hits = 0;
   check(grid, 60000, hits);
   EXPECT_GT(hits, 20000u);
+  // Boxes with min > max on an axis (the slab test takes them as the box
+  // between, and misses them along that axis), with infinite bounds, and
+  // with a NaN bound (the index then takes the boxes in order).
+  // Apart, so that a node bounds little else.
+  Scene odd;
+  for (int i = 0; i < 8; ++i) {
+    const double x = 1 + 2 * (i % 4), y = 1 + 4 * (i / 4);
+    odd.boxes.push_back({{x, y, 1}, {x + 0.5, y + 0.5, 1.5}, 0, "cube"});
+  }
+  odd.boxes.push_back({{4, 3, 2}, {3, 4, 1}, 0, "inverted"});
+  odd.boxes.push_back({{8.5, 3, -INFINITY}, {9, 3.5, INFINITY}, 0, "pillar"});
+  hits = 0;
+  check(odd, 30000, hits);
+  EXPECT_GT(hits, 3000u);
+  odd.boxes.push_back({{6, 3, NAN}, {6.5, 3.5, 1}, 0, "nan"});
+  check(odd, 30000, hits);
+  // Rays that reach an inverted box or a NaN one only where no other box
+  // lies: a hierarchy that bounded them by min and max, or skipped the NaN
+  // axis, would miss them.
+  for (const SceneBox& other : {SceneBox{{11, 3, 0}, {10, 4, 1}, 0, "inverted"},
+                                SceneBox{{5, 5, NAN}, {6, 6, 1}, 0, "nan"}}) {
+    Scene two;
+    two.boxes.push_back({{0, 0, 0}, {1, 1, 1}, 0, "cube"});
+    two.boxes.push_back(other);
+    const SceneIndex index2(two);
+    const double n = std::sqrt(1 + 1e-4);
+    for (const auto& [o, d] : {std::pair<Vec3d, Vec3d>{{10.5, 0, 0.5}, {0.01 / n, 1 / n, 0}},
+                               std::pair<Vec3d, Vec3d>{{5.5, 5.5, 10}, {0, 0, -1}},
+                               std::pair<Vec3d, Vec3d>{{5.5, 5.5, -30}, {0, 0, 1}},
+                               std::pair<Vec3d, Vec3d>{{0, 5.5, -5}, {1, 0, 0}}}) {
+      int want = -2, got = -3;
+      const double tw = two.raycast(o, d, &want);
+      EXPECT_EQ(tw, index2.raycast(o, d, &got)) << other.label;
+      EXPECT_EQ(want, got) << other.label;
+    }
+    int hit = -1;
+    EXPECT_TRUE(std::isfinite(two.raycast(other.label == "nan" ? Vec3d{5.5, 5.5, 10} : Vec3d{10.5, 0, 0.5},
+                                          other.label == "nan" ? Vec3d{0, 0, -1} : Vec3d{0.01 / n, 1 / n, 0}, &hit)));
+    EXPECT_EQ(hit, 1) << other.label << ": the ray reaches it";
+  }
   // Rays from inside the lattice along its planes: ties at shared faces.
   const SceneIndex index(grid);
   for (int r = 0; r < 3000; ++r) {

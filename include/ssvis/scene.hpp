@@ -55,6 +55,7 @@ class SceneIndex {
   std::vector<Node> nodes_;
   std::vector<Box> boxes_;     // in the leaves' order
   std::vector<Box> by_index_;  // in the scene's order, for rays the hierarchy does not take (see raycast)
+  bool linear_ = false;        // a bound is NaN: every ray takes the boxes in order
   int depth_ = 0;
 };
 
