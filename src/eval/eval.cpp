@@ -189,6 +189,7 @@ EvalResult run_eval(const EvalOptions& opt) {
     const std::vector<float> zm = mesh_depth_at_points(room, high, v.cam);
     v.occluded.assign(high.size(), 0);
     const Mat4d& m = v.cam.world_to_camera;
+#pragma omp parallel for schedule(static)
     for (size_t i = 0; i < high.size(); ++i) {
       const Vec3f p = high.positions[i];
       const double z = m[8] * (high.offset[0] + p.x) + m[9] * (high.offset[1] + p.y) +
@@ -227,20 +228,43 @@ EvalResult run_eval(const EvalOptions& opt) {
       }
       return true;
     };
+    // The scene's points, in the dense cloud's order: each block of points
+    // counted in parallel, then written from its offset.
     PointCloud sc;
     sc.offset = high.offset;
     std::vector<uint32_t> from;  // scene point -> dense point
-    size_t n_high = 0, kept_high = 0, n_low = 0, kept_low = 0;
-    for (size_t i = 0; i < high.size(); ++i) {
-      const bool hr = high_here(i);
-      const bool keep = hr || in_low[i];
-      (hr ? n_high : n_low)++;
-      if (keep) {
-        (hr ? kept_high : kept_low)++;
-        sc.positions.push_back(high.positions[i]);
-        sc.colors.push_back(high.colors[i]);
-        from.push_back(uint32_t(i));
+    size_t n_high = 0, kept_high = 0, kept_low = 0;
+    constexpr int64_t kBlock = 1 << 16;
+    const int64_t blocks = (int64_t(high.size()) + kBlock - 1) / kBlock;
+    std::vector<size_t> block_start(size_t(blocks) + 1, 0);
+    std::vector<uint8_t> in_high(high.size());
+#pragma omp parallel for schedule(static) reduction(+ : n_high, kept_high, kept_low)
+    for (int64_t b = 0; b < blocks; ++b) {
+      size_t kept = 0;
+      for (size_t i = size_t(b * kBlock); i < std::min(high.size(), size_t((b + 1) * kBlock)); ++i) {
+        const bool hr = high_here(i);
+        in_high[i] = hr;
+        n_high += hr;
+        kept_high += hr;
+        kept_low += !hr && in_low[i];
+        kept += hr || in_low[i];
       }
+      block_start[size_t(b) + 1] = kept;
+    }
+    for (size_t b = 0; b < size_t(blocks); ++b) block_start[b + 1] += block_start[b];
+    const size_t n_low = high.size() - n_high;
+    sc.positions.resize(block_start.back());
+    sc.colors.resize(block_start.back());
+    from.resize(block_start.back());
+#pragma omp parallel for schedule(static)
+    for (int64_t b = 0; b < blocks; ++b) {
+      size_t at = block_start[size_t(b)];
+      for (size_t i = size_t(b * kBlock); i < std::min(high.size(), size_t((b + 1) * kBlock)); ++i)
+        if (in_high[i] || in_low[i]) {
+          sc.positions[at] = high.positions[i];
+          sc.colors[at] = high.colors[i];
+          from[at++] = uint32_t(i);
+        }
     }
     es.points = sc.size();
     es.high_region_share = n_high ? double(kept_high) / double(n_high) : 0;
@@ -263,9 +287,9 @@ EvalResult run_eval(const EvalOptions& opt) {
     std::vector<uint8_t> occ_pixel;
     auto truth_of_pixels = [&]() -> const std::vector<uint8_t>& {
       const auto& idx = r.points().index.data;
-      occ_pixel.assign(idx.size(), 0);
-      for (size_t i = 0; i < idx.size(); ++i)
-        if (idx[i] != kNoPoint) occ_pixel[i] = v.occluded[from[idx[i]]];
+      occ_pixel.resize(idx.size());
+#pragma omp parallel for schedule(static)
+      for (size_t i = 0; i < idx.size(); ++i) occ_pixel[i] = idx[i] != kNoPoint ? v.occluded[from[idx[i]]] : 0;
       return occ_pixel;
     };
     say(std::string("scene ") + spec.name + " (" + spec.density + "): " + std::to_string(sc.size()) +
