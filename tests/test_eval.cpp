@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <omp.h>
 
 #include "helpers.hpp"
 #include "ssvis/eval.hpp"
@@ -103,5 +104,45 @@ TEST(Eval, QuickRunIsHonest) {
   EXPECT_EQ(std::filesystem::exists(out + "/fig4_psnr_curves.png"), r.plots_written);
   if (r.plots_written) {
     EXPECT_NE(md.find("fig4_psnr_curves.png"), std::string::npos);
+  }
+}
+
+// The evaluation's numbers do not depend on the thread count: its scenes'
+// points are chosen in parallel blocks, and its truth and renders run on
+// every thread (one thread, then two).
+TEST(Eval, SameNumbersOnOneAndTwoThreads) {
+  auto run = [](int threads) {
+    const int before = omp_get_max_threads();
+    omp_set_num_threads(threads);
+    EvalOptions o;
+    o.out = ssvis::test::temp_dir("eval_threads" + std::to_string(threads));
+    o.quick = true;
+    o.high_points = 200000;
+    o.width = o.height = 128;
+    o.timing_frames = 1;
+    o.plots = false;
+    EvalResult r = run_eval(o);
+    omp_set_num_threads(before);
+    return r;
+  };
+  const EvalResult a = run(1), b = run(2);
+  ASSERT_EQ(a.scenes.size(), b.scenes.size());
+  auto same = [](const Classification& x, const Classification& y) {
+    return x.pixels == y.pixels && x.occluded == y.occluded && x.tp == y.tp && x.fp == y.fp && x.fn == y.fn;
+  };
+  for (size_t k = 0; k < a.scenes.size(); ++k) {
+    const EvalScene &x = a.scenes[k], &y = b.scenes[k];
+    EXPECT_EQ(x.points, y.points) << x.name;
+    EXPECT_EQ(x.high_region_share, y.high_region_share) << x.name;
+    EXPECT_EQ(x.low_region_share, y.low_region_share) << x.name;
+    EXPECT_EQ(x.fixed_psnr, y.fixed_psnr) << x.name;
+    EXPECT_EQ(x.depth_psnr, y.depth_psnr) << x.name;
+    EXPECT_EQ(x.density_psnr, y.density_psnr) << x.name;
+    EXPECT_EQ(x.none_psnr, y.none_psnr) << x.name;
+    EXPECT_EQ(x.mesh_psnr_depth_best, y.mesh_psnr_depth_best) << x.name;
+    EXPECT_EQ(x.mesh_psnr_density_fixed, y.mesh_psnr_density_fixed) << x.name;
+    EXPECT_TRUE(same(x.cls_none, y.cls_none)) << x.name;
+    EXPECT_TRUE(same(x.cls_depth_best, y.cls_depth_best)) << x.name;
+    EXPECT_TRUE(same(x.cls_density_fixed, y.cls_density_fixed)) << x.name;
   }
 }
