@@ -335,22 +335,28 @@ PointCloud scan_scene(const Scene& scene, const ScanOptions& o, std::vector<uint
   const size_t ns = stations.size();
   const double el_lo = -80.0, el_range = 165.0;
   const SceneIndex index(scene);
+  // Station s gets points [first[s], first[s + 1]), first[s] = s * n / ns,
+  // on a grid of naz[s] azimuths by nel[s] elevations.
+  std::vector<size_t> first(ns + 1), naz(ns), nel(ns);
+  for (size_t s = 0; s <= ns; ++s) first[s] = s * o.points / ns;
+  for (size_t s = 0; s < ns; ++s) {
+    const size_t count = std::max<size_t>(first[s + 1] - first[s], 1);
+    naz[s] = std::max<size_t>(1, size_t(std::llround(std::sqrt(double(count) * 360.0 / el_range))));
+    nel[s] = (count + naz[s] - 1) / naz[s];
+  }
 
 #pragma omp parallel for schedule(dynamic, 4096)
   for (int64_t gi = 0; gi < int64_t(o.points); ++gi) {
     const size_t i = size_t(gi);
-    // Station s gets points [first(s), first(s + 1)), first(s) = s * n / ns.
-    auto first = [&](size_t s) { return s * o.points / ns; };
     size_t st = std::min(ns - 1, i * ns / o.points);
-    while (st > 0 && first(st) > i) --st;
-    while (st + 1 < ns && first(st + 1) <= i) ++st;
-    const size_t count = first(st + 1) - first(st), r = i - first(st);
-    const size_t naz = std::max<size_t>(1, size_t(std::llround(std::sqrt(double(std::max<size_t>(count, 1)) * 360.0 / el_range))));
-    const size_t nel = (std::max<size_t>(count, 1) + naz - 1) / naz;
+    while (st > 0 && first[st] > i) --st;
+    while (st + 1 < ns && first[st + 1] <= i) ++st;
+    const size_t r = i - first[st];
+    const size_t naz_s = naz[st], nel_s = nel[st];
     const uint64_t h = mix(o.seed * 0x1000193ull ^ mix(uint64_t(i)));
     const double ja = unit(h) - 0.5, je = unit(mix(h + 1)) - 0.5;
-    const double el = (el_lo + (double(r / naz) + 0.5 + je) / double(nel) * el_range) * kPi / 180;
-    const double az = (double(r % naz) + 0.5 + ja) / double(naz) * 2 * kPi;
+    const double el = (el_lo + (double(r / naz_s) + 0.5 + je) / double(nel_s) * el_range) * kPi / 180;
+    const double az = (double(r % naz_s) + 0.5 + ja) / double(naz_s) * 2 * kPi;
     const Vec3d dir{std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el)};
     const Vec3d& org = stations[st];
     int box = -1;

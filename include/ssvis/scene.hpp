@@ -32,9 +32,9 @@ struct Scene {
 // A bounding-volume hierarchy over a scene's boxes, for casting many rays:
 // the same distance and box as Scene::raycast, to the bit (of boxes hit at
 // the same distance, the lowest index), in a fraction of its box tests (the
-// room: 16 tests of a node or a box a ray, against 170 boxes). It copies
-// the boxes' bounds: build it after the scene's last change. Safe to cast
-// from on many threads; no allocation per ray.
+// room: about 16 tests of a node or a box a ray, against 170 boxes). It
+// copies the boxes' bounds: build it after the scene's last change. Safe to
+// cast from on many threads; no allocation per ray.
 class SceneIndex {
  public:
   explicit SceneIndex(const Scene& scene);
