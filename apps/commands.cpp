@@ -215,9 +215,11 @@ int run_render(const RenderArgs& a) {
   check_backend(a.backend);  // before the load, too
   Timer load_timer;
   PointCloud cloud = read_clouds(a.inputs);
-  // A coherent point order speeds the projection up by a few ms a frame at
-  // 10M points, but the sort costs about 1.4 s there: worth it only for
-  // long runs.
+  // A coherent point order speeds the projection up, but the sort costs
+  // about 0.4 s at 10M points: worth it only for long runs. (The 10M-point
+  // room along the bench's path: 8.6 ms a frame in its scan order, 6.3
+  // sorted, 28.5 shuffled; the sort pays for itself after about 170 frames
+  // of a scan's order, 17 of a shuffled one.)
   const size_t frames = std::max<size_t>(1, cams.size()) * params.size() * size_t(std::max(1, a.repeat));
   if (frames >= 64) sort_morton(cloud);
   if (!a.quiet)
