@@ -108,6 +108,7 @@ if(SSVIS_FUZZ)
   target_compile_options(fuzz_readers PRIVATE -fsanitize=fuzzer,address,undefined)
   target_link_options(fuzz_readers PRIVATE -fsanitize=fuzzer,address,undefined)
   target_compile_options(ssvis PRIVATE -fsanitize=fuzzer-no-link,address,undefined)
+  target_include_directories(fuzz_readers PRIVATE src)  # io/io_common.hpp: the readers' parts
   target_link_libraries(fuzz_readers PRIVATE ssvis)
 endif()
 

@@ -577,6 +577,14 @@ TEST(Text, ColumnsByCountAndHeader) {
   EXPECT_EQ(c.colors[0], pack_rgb(255, 128, 0)) << "0..1 colors are scaled";
   c = read_text_file("e.xyz", "1 2 3 4\n5 6 7 8\n");
   EXPECT_EQ(c.intensity[1], 8.0f);
+  // A header after "//", with or without a space: the marker names no column.
+  for (const char* head : {"//X Y Z R G B", "// X Y Z R G B", "// Z Y X B G R"}) {
+    c = read_text_file("f.xyz", std::string(head) + "\n1 2 3 40 50 60\n");
+    ASSERT_EQ(c.size(), 1u) << head;
+    const bool swapped = head[3] == 'Z';
+    EXPECT_EQ(world(c, 0), swapped ? (Vec3d{3, 2, 1}) : (Vec3d{1, 2, 3})) << head;
+    EXPECT_EQ(c.colors[0], swapped ? pack_rgb(60, 50, 40) : pack_rgb(40, 50, 60)) << head;
+  }
 }
 
 TEST(Text, LargeFilesReadInPartsAsLineByLine) {
@@ -640,6 +648,117 @@ TEST(Text, BadInput) {
   expect_bad("hdr.csv", "x,y,z,red,green,blue\n1,2,3\n", "line 2");
   expect_bad("neg.xyz", "1 2 3 -1 0 0\n", "line 1");
   expect_bad("x.foo", "1 2 3\n", "unknown extension");
+}
+
+// The readers' parts (io::Parts) shrunk to a few bytes or points, so that
+// small files cross their boundaries as large ones do: every cloud and every
+// error is the one the default parts give, on one thread and on two. Text
+// with a header, comments, blank lines, CRLF endings and colors whose scale
+// the last line decides; binary and compressed PCD with NaN points (the
+// first ones too) and infinite ones; LAS with a 16-bit color in its last
+// record; and each of them cut short at every tenth byte.
+TEST(Io, SmallPartsGiveTheSameCloudsAndErrors) {
+  std::vector<std::pair<std::string, std::string>> files;
+  {
+    std::string t = "// X Y Z R G B\r\n# comment\n\n";
+    for (int i = 0; i < 40; ++i) {
+      t += std::to_string(100 + i) + ".5 " + std::to_string(-i) + " 2." + std::to_string(i % 10) + " 0.5 " +
+           (i == 39 ? "2" : "1") + " 0";
+      t += i % 3 ? "\r\n" : "\n";
+      if (i % 11 == 5) t += "# more\n\n";
+    }
+    files.emplace_back("a.xyz", t);
+    std::string bad = t;
+    bad.replace(bad.rfind("105.5"), 5, "1e999");
+    files.emplace_back("bad.xyz", bad);
+    files.emplace_back("short.xyz", "1 2 3\n4 5\n6 7 8\n");
+    files.emplace_back("gray.pts", "7\n1 2 3 10\n4 5 6 20\n7 8 9 30\n");
+  }
+  {
+    const size_t n = 23;
+    const std::string head = "VERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 1\nWIDTH " +
+                             std::to_string(n) + "\nHEIGHT 1\nPOINTS " + std::to_string(n) + "\n";
+    for (size_t inf_at : {n, size_t(17)}) {
+      std::string records, soa[4];
+      for (size_t i = 0; i < n; ++i) {
+        for (int k = 0; k < 3; ++k) {
+          float v = i < 2 || i % 5 == 0 ? float(NAN) : float(i) + 0.5f * float(k);
+          if (i == inf_at && k == 2) v = INFINITY;
+          put(records, v), put(soa[k], v);
+        }
+        const float f = rgb_float(uint32_t(i), 7, 9);
+        put(records, f), put(soa[3], f);
+      }
+      const std::string raw = soa[0] + soa[1] + soa[2] + soa[3], z = lzf_literals(raw);
+      std::string c = head + "DATA binary_compressed\n";
+      put(c, uint32_t(z.size()));
+      put(c, uint32_t(raw.size()));
+      const std::string tag = inf_at < n ? "inf" : "ok";
+      files.emplace_back(tag + ".pcd", head + "DATA binary\n" + records);
+      files.emplace_back(tag + "_lzf.pcd", c + z);
+    }
+  }
+  {
+    std::vector<std::array<double, 3>> pts;
+    std::vector<std::array<uint16_t, 3>> rgb;
+    for (int i = 0; i < 9; ++i)
+      pts.push_back({589500.0 + i, 4200100.0 - i, double(i)}), rgb.push_back({uint16_t(i), 2, uint16_t(i == 8 ? 300 : 3)});
+    files.emplace_back("wide.las", make_las(2, 2, pts, rgb));
+    rgb.back()[2] = 3;
+    files.emplace_back("narrow.las", make_las(2, 2, pts, rgb));
+  }
+  for (size_t f = 0, n = files.size(); f < n; ++f) {
+    const std::string whole = files[f].second;  // (a copy: emplace_back may move the element)
+    for (size_t cut = 1; cut < whole.size(); cut += 10) files.emplace_back(files[f].first, whole.substr(0, cut));
+    for (size_t nl = whole.find('\n'); nl != std::string::npos && files[f].first.find(".pcd") == std::string::npos;
+         nl = whole.find('\n', nl + 1))
+      files.emplace_back(files[f].first, whole.substr(0, nl + 1));  // text cut after each line
+  }
+
+  struct Outcome {
+    bool ok = false;
+    PointCloud cloud;
+    std::string error;
+  };
+  auto read = [](const std::string& name, const std::string& bytes, const io::Parts& parts) {
+    Outcome o;
+    try {
+      o.cloud = io::read_cloud_bytes(name, reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size(), parts);
+      o.ok = true;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::Input) << name << ": " << e.what();
+      o.error = e.what();
+    }
+    return o;
+  };
+  auto bits = [](const std::vector<Vec3f>& v) {
+    std::vector<uint32_t> b(3 * v.size());
+    std::memcpy(b.data(), v.data(), b.size() * 4);
+    return b;
+  };
+  size_t clouds = 0, errors = 0;
+  for (const auto& [name, bytes] : files) {
+    const Outcome want = read(name, bytes, io::Parts{});
+    (want.ok ? clouds : errors)++;
+    for (int threads : {1, 2}) {
+      set_thread_count(threads);
+      for (const io::Parts parts : {io::Parts{1, 1}, io::Parts{2, 2}, io::Parts{7, 3}, io::Parts{64, 5}}) {
+        const Outcome got = read(name, bytes, parts);
+        const std::string where = name + " (" + std::to_string(bytes.size()) + " bytes), parts " +
+                                  std::to_string(parts.text_bytes) + "/" + std::to_string(parts.points) + ", " +
+                                  std::to_string(threads) + " threads";
+        ASSERT_EQ(got.ok, want.ok) << where << ": " << got.error << want.error;
+        EXPECT_EQ(got.error, want.error) << where;
+        EXPECT_EQ(bits(got.cloud.positions), bits(want.cloud.positions)) << where;
+        EXPECT_EQ(got.cloud.offset, want.cloud.offset) << where;
+        EXPECT_EQ(got.cloud.colors, want.cloud.colors) << where;
+        EXPECT_EQ(got.cloud.intensity, want.cloud.intensity) << where;
+      }
+    }
+  }
+  set_thread_count(0);
+  EXPECT_GT(clouds, 40u);
+  EXPECT_GT(errors, 40u);
 }
 
 TEST(Io, MissingFile) {

@@ -114,18 +114,22 @@ std::string lower_extension(const std::string& path) {
 
 }  // namespace
 
-PointCloud read_cloud_bytes(const std::string& name, const uint8_t* data, size_t size) {
+PointCloud io::read_cloud_bytes(const std::string& name, const uint8_t* data, size_t size, const Parts& parts) {
   const std::string ext = lower_extension(name);
   const io::Bytes b{data, size};
   PointCloud c;
   if (ext == "ply") c = io::read_ply(name, b);
-  else if (ext == "pcd") c = io::read_pcd(name, b);
-  else if (ext == "las") c = io::read_las(name, b);
+  else if (ext == "pcd") c = io::read_pcd(name, b, parts);
+  else if (ext == "las") c = io::read_las(name, b, parts);
   else if (ext == "laz") fail_input(name + ": LAZ (compressed LAS) is not supported; decompress it to .las first");
-  else if (ext == "xyz" || ext == "txt" || ext == "pts" || ext == "csv") c = io::read_text(name, b);
+  else if (ext == "xyz" || ext == "txt" || ext == "pts" || ext == "csv") c = io::read_text(name, b, parts);
   else fail_input(name + ": unknown extension '." + ext + "' (expected .ply .pcd .las .xyz .txt .pts .csv)");
   if (c.size() == 0) fail_input(name + ": the cloud has no points");
   return c;
+}
+
+PointCloud read_cloud_bytes(const std::string& name, const uint8_t* data, size_t size) {
+  return io::read_cloud_bytes(name, data, size, io::Parts{});
 }
 
 PointCloud read_cloud(const std::string& path) {

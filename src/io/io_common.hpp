@@ -204,12 +204,24 @@ struct Bytes {
   std::string_view view() const { return {reinterpret_cast<const char*>(ptr), len}; }
 };
 
+// How the readers split their work (fixed sizes, so that a cloud does not
+// depend on the thread count). The tests and the fuzzer shrink them, so
+// that small files cross the parts' boundaries: the cloud and the errors
+// must not change.
+struct Parts {
+  size_t text_bytes = size_t(4) << 20;  // a text file's parts end at the first newline past this many bytes
+  size_t points = 65536;                // a PCD's points counted per part; a LAS's records checked one by one
+                                        // for 16-bit colors before the rest in parallel
+};
+
 // The readers: `path` names the file in error messages; `bytes` is its
 // content. They never read outside `bytes`.
 PointCloud read_ply(const std::string& path, const Bytes& bytes);
-PointCloud read_pcd(const std::string& path, const Bytes& bytes);
-PointCloud read_las(const std::string& path, const Bytes& bytes);
-PointCloud read_text(const std::string& path, const Bytes& bytes);
+PointCloud read_pcd(const std::string& path, const Bytes& bytes, const Parts& parts = {});
+PointCloud read_las(const std::string& path, const Bytes& bytes, const Parts& parts = {});
+PointCloud read_text(const std::string& path, const Bytes& bytes, const Parts& parts = {});
+// ssvis::read_cloud_bytes with the given parts.
+PointCloud read_cloud_bytes(const std::string& name, const uint8_t* data, size_t size, const Parts& parts);
 
 // LZF decompression (the format of PCD's binary_compressed). False when the
 // stream is malformed or does not produce exactly `out_size` bytes.

@@ -17,7 +17,7 @@ constexpr int kRgbOffset[11] = {-1, -1, 20, 28, -1, 28, -1, 30, 30, -1, 30};
 
 }  // namespace
 
-PointCloud read_las(const std::string& path, const Bytes& f) {
+PointCloud read_las(const std::string& path, const Bytes& f, const Parts& parts) {
   const uint8_t* d = f.data();
   const size_t size = f.size();
   if (size < 227) fail_at(path, size, "file too short for a LAS header (227 bytes)");
@@ -66,7 +66,7 @@ PointCloud read_las(const std::string& path, const Bytes& f) {
       const uint8_t* r = records + i * rec_len + rgb;
       return load_le<uint16_t>(r) > 255 || load_le<uint16_t>(r + 2) > 255 || load_le<uint16_t>(r + 4) > 255;
     };
-    const size_t head = size_t(std::min<uint64_t>(count, 65536));
+    const size_t head = size_t(std::min<uint64_t>(count, parts.points));
     for (size_t i = 0; i < head && !wide; ++i) wide = wide_at(i);
     if (!wide) {
 #pragma omp parallel for schedule(static) reduction(|| : wide)

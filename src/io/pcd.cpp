@@ -42,14 +42,15 @@ uint32_t unpack_rgb(uint32_t bits) {
 // The points of binary PCD data in parallel, in order, points with a NaN
 // coordinate skipped (organized clouds): `xyz(i, x, y, z)` loads point i's
 // coordinates, `rgb(i)` its packed color bits, `inten(i)` its intensity.
-// Counted in fixed parts first (the parts follow from n alone, so the cloud
-// does not depend on the thread count), then written at their offsets.
+// Counted in fixed parts of `part` points first (they follow from n alone,
+// so the cloud does not depend on the thread count), then written at their
+// offsets.
 // Returns the first point with an infinite coordinate (n if none), as the
 // one-by-one loop stopped at.
 template <class Xyz, class Rgb, class Inten>
-size_t fill_kept(PointCloud& cloud, size_t n, bool color, bool intensity, Xyz&& xyz, Rgb&& rgb, Inten&& inten) {
-  constexpr size_t kPart = 65536;
-  const size_t parts = (n + kPart - 1) / kPart;
+size_t fill_kept(PointCloud& cloud, size_t n, size_t part, bool color, bool intensity, Xyz&& xyz, Rgb&& rgb,
+                 Inten&& inten) {
+  const size_t parts = (n + part - 1) / part;
   std::vector<size_t> kept(parts + 1, 0);
   auto state = [&](size_t i, double& x, double& y, double& z) {  // 0 skip, 1 keep, 2 bad
     xyz(i, x, y, z);
@@ -60,7 +61,7 @@ size_t fill_kept(PointCloud& cloud, size_t n, bool color, bool intensity, Xyz&& 
 #pragma omp parallel for schedule(static) reduction(min : bad)
   for (int64_t q = 0; q < int64_t(parts); ++q) {
     size_t count = 0;
-    for (size_t i = size_t(q) * kPart, e = std::min(n, i + kPart); i < e; ++i) {
+    for (size_t i = size_t(q) * part, e = std::min(n, i + part); i < e; ++i) {
       double x, y, z;
       const int st = state(i, x, y, z);
       count += st == 1;
@@ -89,7 +90,7 @@ size_t fill_kept(PointCloud& cloud, size_t n, bool color, bool intensity, Xyz&& 
 #pragma omp parallel for schedule(static)
   for (int64_t q = 0; q < int64_t(parts); ++q) {
     size_t at = kept[size_t(q)];
-    for (size_t i = size_t(q) * kPart, e = std::min(n, i + kPart); i < e; ++i) {
+    for (size_t i = size_t(q) * part, e = std::min(n, i + part); i < e; ++i) {
       double x, y, z;
       if (state(i, x, y, z) != 1) continue;
       cloud.positions[at] = Vec3f{float(x - o[0]), float(y - o[1]), float(z - o[2])};
@@ -103,7 +104,7 @@ size_t fill_kept(PointCloud& cloud, size_t n, bool color, bool intensity, Xyz&& 
 
 }  // namespace
 
-PointCloud read_pcd(const std::string& path, const Bytes& f) {
+PointCloud read_pcd(const std::string& path, const Bytes& f, const Parts& parts) {
   const std::string_view all = f.view();
   LineReader lines(all);
   std::string_view line;
@@ -238,7 +239,7 @@ PointCloud read_pcd(const std::string& path, const Bytes& f) {
     auto get = [&](size_t n, int k) { return load_scalar(r0 + n * rec + off[size_t(k)], fields[size_t(k)].scalar, false); };
     const size_t n = size_t(points);
     const size_t bad = fill_kept(
-        cloud, n, frgb >= 0, fint >= 0,
+        cloud, n, std::max<size_t>(1, parts.points), frgb >= 0, fint >= 0,
         [&](size_t i, double& x, double& y, double& z) { x = get(i, fx), y = get(i, fy), z = get(i, fz); },
         [&](size_t i) { return load_le<uint32_t>(r0 + i * rec + off[size_t(frgb)]); },
         [&](size_t i) { return get(i, fint); });
@@ -262,7 +263,7 @@ PointCloud read_pcd(const std::string& path, const Bytes& f) {
     auto at = [&](size_t i, int k) { return buf.data() + n * off[size_t(k)] + i * size_t(fields[size_t(k)].size * fields[size_t(k)].count); };
     auto get = [&](size_t i, int k) { return load_scalar(at(i, k), fields[size_t(k)].scalar, false); };
     const size_t bad = fill_kept(
-        cloud, n, frgb >= 0, fint >= 0,
+        cloud, n, std::max<size_t>(1, parts.points), frgb >= 0, fint >= 0,
         [&](size_t i, double& x, double& y, double& z) { x = get(i, fx), y = get(i, fy), z = get(i, fz); },
         [&](size_t i) { return load_le<uint32_t>(at(i, frgb)); },
         [&](size_t i) { return get(i, fint); });

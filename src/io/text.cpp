@@ -49,15 +49,19 @@ struct Columns {
 
 bool columns_from_header(const std::vector<std::string_view>& tok, Columns& c) {
   Columns h{-1, -1, -1, -1, -1, -1, -1};
-  for (int k = 0; k < int(tok.size()); ++k) {
+  // A bare "//" before the names ("// X Y Z") marks the line, as "//X" does:
+  // it names no column.
+  const int skip = !tok.empty() && tok[0] == "//" ? 1 : 0;
+  for (int k = skip; k < int(tok.size()); ++k) {
     const std::string n = lower(tok[size_t(k)]);
-    if (n == "x" || n == "//x") h.x = k;
-    else if (n == "y") h.y = k;
-    else if (n == "z") h.z = k;
-    else if (n == "r" || n == "red") h.r = k;
-    else if (n == "g" || n == "green") h.g = k;
-    else if (n == "b" || n == "blue") h.b = k;
-    else if (n == "i" || n == "intensity" || n == "scalar_intensity") h.i = k;
+    const int col = k - skip;
+    if (n == "x" || n == "//x") h.x = col;
+    else if (n == "y") h.y = col;
+    else if (n == "z") h.z = col;
+    else if (n == "r" || n == "red") h.r = col;
+    else if (n == "g" || n == "green") h.g = col;
+    else if (n == "b" || n == "blue") h.b = col;
+    else if (n == "i" || n == "intensity" || n == "scalar_intensity") h.i = col;
   }
   if (h.x < 0 || h.y < 0 || h.z < 0) return false;
   if (h.r < 0 || h.g < 0 || h.b < 0) h.r = h.g = h.b = -1;
@@ -140,12 +144,12 @@ void parse_part(std::string_view text, size_t ncols, const Columns& col, const s
 }  // namespace
 
 // The lines up to and with the first data line one by one (headers and the
-// columns); the rest in parts of about 4 MiB of whole lines, parsed in
+// columns); the rest in parts of whole lines (about 4 MiB: Parts), parsed in
 // parallel and joined in order (the parts follow from the file alone, so
 // the cloud is the same for any thread count; an error names the first bad
 // line, as reading line by line did). 2M points of x y z r g b (69 MB):
 // 0.50-0.54 -> 0.29-0.33 s (docs/performance.md, twentieth round).
-PointCloud read_text(const std::string& path, const Bytes& f) {
+PointCloud read_text(const std::string& path, const Bytes& f, const Parts& parts_of) {
   const std::string_view all = f.view();
   std::vector<std::string_view> tok;
   Columns col;
@@ -193,10 +197,10 @@ PointCloud read_text(const std::string& path, const Bytes& f) {
   }
   --line_no;  // the lines before the parts
   // Parts that end after a newline.
-  constexpr size_t kPart = size_t(4) << 20;
+  const size_t part_bytes = std::max<size_t>(1, parts_of.text_bytes);
   std::vector<std::string_view> texts;
   for (size_t a = first; a < all.size();) {
-    size_t b = std::min(all.size(), a + kPart);
+    size_t b = std::min(all.size(), a + part_bytes);
     if (b < all.size()) {
       const size_t nl = all.find('\n', b);
       b = nl == std::string_view::npos ? all.size() : nl + 1;
