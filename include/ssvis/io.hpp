@@ -22,8 +22,10 @@ namespace ssvis {
 //    RGB (16 bit, or 8 bit stored in 16 bit fields), intensity.
 //  - Text (.xyz .txt .pts .csv): x y z [intensity] [r g b] separated by
 //    spaces, tabs, commas or semicolons; leading non-numeric lines (headers,
-//    the PTS point count) are skipped; with a header naming the columns,
-//    the names choose them.
+//    the PTS point count) are skipped, and so are lines starting with '#';
+//    with a header naming the columns (x y z, r g b or red green blue,
+//    intensity; any case; after "//" or not, as in "//X Y Z" and "// X Y
+//    Z"), the names choose them.
 // The offset of the returned cloud is the first point's coordinates rounded
 // to whole units, so positions stay small and keep full precision.
 // Throws Error(Input) naming the file and the byte offset or line on bad
