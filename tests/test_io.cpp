@@ -733,7 +733,7 @@ TEST(Io, SmallPartsGiveTheSameCloudsAndErrors) {
   };
   auto bits = [](const std::vector<Vec3f>& v) {
     std::vector<uint32_t> b(3 * v.size());
-    std::memcpy(b.data(), v.data(), b.size() * 4);
+    if (!v.empty()) std::memcpy(b.data(), v.data(), b.size() * 4);  // (no null pointers to memcpy)
     return b;
   };
   size_t clouds = 0, errors = 0;
