@@ -578,13 +578,22 @@ TEST(Text, ColumnsByCountAndHeader) {
   c = read_text_file("e.xyz", "1 2 3 4\n5 6 7 8\n");
   EXPECT_EQ(c.intensity[1], 8.0f);
   // A header after "//", with or without a space: the marker names no column.
-  for (const char* head : {"//X Y Z R G B", "// X Y Z R G B", "// Z Y X B G R"}) {
+  for (const char* head : {"//X Y Z R G B", "// X Y Z R G B", "// Z Y X B G R", "//X,Y,Z,R,G,B", "// X, Y, Z, R, G, B"}) {
     c = read_text_file("f.xyz", std::string(head) + "\n1 2 3 40 50 60\n");
     ASSERT_EQ(c.size(), 1u) << head;
     const bool swapped = head[3] == 'Z';
     EXPECT_EQ(world(c, 0), swapped ? (Vec3d{3, 2, 1}) : (Vec3d{1, 2, 3})) << head;
     EXPECT_EQ(c.colors[0], swapped ? pack_rgb(60, 50, 40) : pack_rgb(40, 50, 60)) << head;
   }
+  // Comma-separated headers keep their empty fields: pandas writes an
+  // unnamed index column first (",x,y,z"), so x is the second column.
+  c = read_text_file("g.csv", ",x,y,z,red,green,blue\n0,1,2,3,10,20,30\n1,4,5,6,0,0,0\n");
+  ASSERT_EQ(c.size(), 2u);
+  EXPECT_EQ(world(c, 0), (Vec3d{1, 2, 3}));
+  EXPECT_EQ(world(c, 1), (Vec3d{4, 5, 6}));
+  EXPECT_EQ(c.colors[0], pack_rgb(10, 20, 30));
+  c = read_text_file("h.csv", "\"x\" ; \"y\" ; \"z\"\n1;2;3\n");
+  EXPECT_EQ(world(c, 0), (Vec3d{1, 2, 3}));
 }
 
 TEST(Text, LargeFilesReadInPartsAsLineByLine) {

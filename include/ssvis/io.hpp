@@ -25,7 +25,8 @@ namespace ssvis {
 //    the PTS point count) are skipped, and so are lines starting with '#';
 //    with a header naming the columns (x y z, r g b or red green blue,
 //    intensity; any case; after "//" or not, as in "//X Y Z" and "// X Y
-//    Z"), the names choose them.
+//    Z"; an empty comma-separated field names a column too, as the index
+//    pandas writes first: ",x,y,z"), the names choose them.
 // The offset of the returned cloud is the first point's coordinates rounded
 // to whole units, so positions stay small and keep full precision.
 // Throws Error(Input) naming the file and the byte offset or line on bad

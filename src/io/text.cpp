@@ -3,7 +3,9 @@
 // Columns without a header: 3 = x y z; 4 = x y z intensity; 6 = x y z r g b;
 // 7 = x y z intensity r g b (Leica PTS); any other count >= 3 = x y z and the
 // rest ignored. A header line naming the columns (x, y, z, r/red, g/green,
-// b/blue, i/intensity, any case) chooses them instead. Lines before the first
+// b/blue, i/intensity, any case; after "//" or not; comma-separated names
+// keep their empty fields, as pandas' unnamed index column) chooses them
+// instead. Lines before the first
 // data line that are not data (headers, the PTS count) are skipped; blank and
 // '#' or '//' lines are skipped anywhere. Colors are 0..255, or 0..1 when no
 // color value in the file exceeds 1.
@@ -47,21 +49,45 @@ struct Columns {
   int x = 0, y = 1, z = 2, r = -1, g = -1, b = -1, i = -1;
 };
 
-bool columns_from_header(const std::vector<std::string_view>& tok, Columns& c) {
+// A header line's names: where it has commas or semicolons, the fields
+// between single ones, spaces trimmed, empty ones kept (",x,y,z" is the
+// header of an unnamed first column, as pandas writes an index: x is column
+// 1); else the words between spaces and tabs.
+void header_fields(std::string_view line, std::vector<std::string_view>& out) {
+  if (line.find_first_of(",;") == std::string_view::npos) {
+    split(line, out);
+    return;
+  }
+  out.clear();
+  for (size_t i = 0;;) {
+    const size_t j = line.find_first_of(",;", i);
+    std::string_view f = line.substr(i, j == std::string_view::npos ? std::string_view::npos : j - i);
+    while (!f.empty() && (f.front() == ' ' || f.front() == '\t')) f.remove_prefix(1);
+    while (!f.empty() && (f.back() == ' ' || f.back() == '\t' || f.back() == '\r')) f.remove_suffix(1);
+    out.push_back(f);
+    if (j == std::string_view::npos) break;
+    i = j + 1;
+  }
+}
+
+// The columns a header line names, into c; false (c unchanged) where it
+// names no x, y and z.
+bool columns_from_header(std::string_view line, Columns& c) {
+  // A leading "//" marks the line ("//X,Y,Z", "// X Y Z"): it names no column.
+  const size_t start = line.find_first_not_of(" \t");
+  if (start != std::string_view::npos && line.substr(start, 2) == "//") line.remove_prefix(start + 2);
+  std::vector<std::string_view> tok;
+  header_fields(line, tok);
   Columns h{-1, -1, -1, -1, -1, -1, -1};
-  // A bare "//" before the names ("// X Y Z") marks the line, as "//X" does:
-  // it names no column.
-  const int skip = !tok.empty() && tok[0] == "//" ? 1 : 0;
-  for (int k = skip; k < int(tok.size()); ++k) {
+  for (int k = 0; k < int(tok.size()); ++k) {
     const std::string n = lower(tok[size_t(k)]);
-    const int col = k - skip;
-    if (n == "x" || n == "//x") h.x = col;
-    else if (n == "y") h.y = col;
-    else if (n == "z") h.z = col;
-    else if (n == "r" || n == "red") h.r = col;
-    else if (n == "g" || n == "green") h.g = col;
-    else if (n == "b" || n == "blue") h.b = col;
-    else if (n == "i" || n == "intensity" || n == "scalar_intensity") h.i = col;
+    if (n == "x") h.x = k;
+    else if (n == "y") h.y = k;
+    else if (n == "z") h.z = k;
+    else if (n == "r" || n == "red") h.r = k;
+    else if (n == "g" || n == "green") h.g = k;
+    else if (n == "b" || n == "blue") h.b = k;
+    else if (n == "i" || n == "intensity" || n == "scalar_intensity") h.i = k;
   }
   if (h.x < 0 || h.y < 0 || h.z < 0) return false;
   if (h.r < 0 || h.g < 0 || h.b < 0) h.r = h.g = h.b = -1;
@@ -167,13 +193,13 @@ PointCloud read_text(const std::string& path, const Bytes& f, const Parts& parts
     pos = e + 1;
     ++line_no;
     split(line, tok);
-    if (tok.empty() || tok[0].substr(0, 1) == "#" || (tok[0].substr(0, 2) == "//" && !columns_from_header(tok, col)))
+    if (tok.empty() || tok[0].substr(0, 1) == "#" || (tok[0].substr(0, 2) == "//" && !columns_from_header(line, col)))
       continue;
     const size_t n = std::min<size_t>(tok.size(), 64);
     bool numeric = tok.size() >= 3 && tok.size() <= 64;
     for (size_t k = 0; k < n && numeric; ++k) numeric = parse_double(tok[k], v[k]);
     if (!numeric) {
-      have_header = columns_from_header(tok, col);
+      have_header = columns_from_header(line, col);
       if (!have_header) col = Columns{};
       continue;
     }
