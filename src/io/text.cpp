@@ -5,10 +5,9 @@
 // rest ignored. A header line naming the columns (x, y, z, r/red, g/green,
 // b/blue, i/intensity, any case; after "//" or not; comma-separated names
 // keep their empty fields, as pandas' unnamed index column) chooses them
-// instead. Lines before the first
-// data line that are not data (headers, the PTS count) are skipped; blank and
-// '#' or '//' lines are skipped anywhere. Colors are 0..255, or 0..1 when no
-// color value in the file exceeds 1.
+// instead. Lines before the first data line that are not data (headers, the
+// PTS count) are skipped; blank and '#' or '//' lines are skipped anywhere.
+// Colors are 0..255, or 0..1 when no color value in the file exceeds 1.
 #include <algorithm>
 #include <array>
 #include <cmath>
