@@ -594,6 +594,16 @@ TEST(Text, ColumnsByCountAndHeader) {
   EXPECT_EQ(c.colors[0], pack_rgb(10, 20, 30));
   c = read_text_file("h.csv", "\"x\" ; \"y\" ; \"z\"\n1;2;3\n");
   EXPECT_EQ(world(c, 0), (Vec3d{1, 2, 3}));
+  // A UTF-8 byte order mark before the first line (spreadsheets write one)
+  // hides neither the first point nor the header's first name.
+  c = read_text_file("bom.csv", "\xef\xbb\xbf" "1,2,3\n4,5,6\n");
+  ASSERT_EQ(c.size(), 2u);
+  EXPECT_EQ(world(c, 0), (Vec3d{1, 2, 3}));
+  c = read_text_file("bom_head.csv", "\xef\xbb\xbf" "Red,Green,Blue,X,Y,Z\n1,2,3,7,8,9\n");
+  ASSERT_EQ(c.size(), 1u);
+  ASSERT_TRUE(c.has_color());
+  EXPECT_EQ(c.colors[0], pack_rgb(1, 2, 3));
+  EXPECT_EQ(world(c, 0), (Vec3d{7, 8, 9}));
 }
 
 TEST(Text, LargeFilesReadInPartsAsLineByLine) {

@@ -175,7 +175,11 @@ void parse_part(std::string_view text, size_t ncols, const Columns& col, const s
 // line, as reading line by line did). 2M points of x y z r g b (69 MB):
 // 0.50-0.54 -> 0.29-0.33 s (docs/performance.md, twentieth round).
 PointCloud read_text(const std::string& path, const Bytes& f, const Parts& parts_of) {
-  const std::string_view all = f.view();
+  std::string_view all = f.view();
+  // A UTF-8 byte order mark (as spreadsheets write) is not part of the first
+  // line: left on, it hid the first point ("\xef\xbb\xbf1,2,3" is no number)
+  // or the header's first name.
+  if (all.substr(0, 3) == "\xef\xbb\xbf") all.remove_prefix(3);
   std::vector<std::string_view> tok;
   Columns col;
   bool have_header = false;
