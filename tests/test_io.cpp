@@ -594,6 +594,19 @@ TEST(Text, ColumnsByCountAndHeader) {
   EXPECT_EQ(c.colors[0], pack_rgb(10, 20, 30));
   c = read_text_file("h.csv", "\"x\" ; \"y\" ; \"z\"\n1;2;3\n");
   EXPECT_EQ(world(c, 0), (Vec3d{1, 2, 3}));
+  // Semicolons in the first data line make commas decimal marks, as
+  // spreadsheets write in many locales; a value with two commas is then no
+  // number. Without a semicolon, commas separate values, and semicolons do
+  // anywhere.
+  c = read_text_file("eu.csv", "X;Y;Z;Intensity\n1,5;-2,25;3;7,5\n4;5,5 ; 6,125;0\n");
+  ASSERT_EQ(c.size(), 2u);
+  EXPECT_EQ(world(c, 0), (Vec3d{1.5, -2.25, 3}));
+  EXPECT_EQ(world(c, 1), (Vec3d{4, 5.5, 6.125}));
+  EXPECT_EQ(c.intensity[0], 7.5f);
+  expect_bad("eu_bad.csv", "1,5;2,5;3,5\n1,5,0;2;3\n", "line 2: '1,5,0' is not a number");
+  c = read_text_file("mixed.csv", "1,2,3\n4;5;6\n");
+  ASSERT_EQ(c.size(), 2u);
+  EXPECT_EQ(world(c, 1), (Vec3d{4, 5, 6}));
   // A UTF-8 byte order mark before the first line (spreadsheets write one)
   // hides neither the first point nor the header's first name.
   c = read_text_file("bom.csv", "\xef\xbb\xbf" "1,2,3\n4,5,6\n");

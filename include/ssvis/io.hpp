@@ -21,7 +21,9 @@ namespace ssvis {
 //  - LAS 1.0-1.4, uncompressed, point formats 0-10; scale and offset applied;
 //    RGB (16 bit, or 8 bit stored in 16 bit fields), intensity.
 //  - Text (.xyz .txt .pts .csv): x y z [intensity] [r g b] separated by
-//    spaces, tabs, commas or semicolons; leading non-numeric lines (headers,
+//    spaces, tabs, commas or semicolons (where the first data line has a
+//    semicolon, commas are decimal marks: "1,5;2,5;3,5"); a UTF-8 byte order
+//    mark is skipped; leading non-numeric lines (headers,
 //    the PTS point count) are skipped, and so are lines starting with '#';
 //    with a header naming the columns (x y z, r g b or red green blue,
 //    intensity; any case; after "//" or not, as in "//X Y Z" and "// X Y

@@ -7,7 +7,10 @@
 // keep their empty fields, as pandas' unnamed index column) chooses them
 // instead. Lines before the first data line that are not data (headers, the
 // PTS count) are skipped; blank and '#' or '//' lines are skipped anywhere.
-// Colors are 0..255, or 0..1 when no color value in the file exceeds 1.
+// Values are separated by spaces, tabs, commas and semicolons, except that
+// commas are decimal marks where the first data line has a semicolon (see
+// is_sep). Colors are 0..255, or 0..1 when no color value in the file
+// exceeds 1.
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -22,18 +25,33 @@
 namespace ssvis::io {
 namespace {
 
-bool is_sep(char c) { return c == ' ' || c == '\t' || c == ',' || c == ';' || c == '\r'; }
+// Values are separated by spaces, tabs, commas and semicolons; in a file
+// whose first data line has a semicolon, a comma is the decimal mark
+// instead ("1,5;2,5;3,5", as spreadsheets write in many locales), so
+// `decimal_comma` leaves commas in the values.
+bool is_sep(char c, bool decimal_comma) {
+  return c == ' ' || c == '\t' || c == ';' || c == '\r' || (c == ',' && !decimal_comma);
+}
 
-void split(std::string_view line, std::vector<std::string_view>& out) {
+void split(std::string_view line, std::vector<std::string_view>& out, bool decimal_comma = false) {
   out.clear();
   size_t i = 0;
   while (i < line.size()) {
-    while (i < line.size() && is_sep(line[i])) ++i;
+    while (i < line.size() && is_sep(line[i], decimal_comma)) ++i;
     size_t j = i;
-    while (j < line.size() && !is_sep(line[j])) ++j;
+    while (j < line.size() && !is_sep(line[j], decimal_comma)) ++j;
     if (j > i) out.push_back(line.substr(i, j - i));
     i = j;
   }
+}
+
+// A value, its decimal mark a comma where `decimal_comma` (then "1,5" is 1.5
+// and "1,5,0" no number).
+bool parse_value(std::string_view s, bool decimal_comma, double& out) {
+  if (!decimal_comma || s.find(',') == std::string_view::npos) return parse_double(s, out);
+  std::string dot(s);
+  std::replace(dot.begin(), dot.end(), ',', '.');
+  return parse_double(dot, out);
 }
 
 std::string lower(std::string_view s) {
@@ -100,16 +118,16 @@ namespace {
 
 // One data line's values (after the first: ncols and the columns known).
 enum class Line { Skip, Point, Bad };
-Line data_line(std::string_view line, size_t ncols, std::vector<std::string_view>& tok, double v[64],
-               std::string& why) {
-  split(line, tok);
+Line data_line(std::string_view line, size_t ncols, bool decimal_comma, std::vector<std::string_view>& tok,
+               double v[64], std::string& why) {
+  split(line, tok, decimal_comma);
   if (tok.empty() || tok[0].substr(0, 1) == "#") return Line::Skip;
   if (tok.size() != ncols) {
     why = std::string("expected ") + std::to_string(ncols) + " values, found " + std::to_string(tok.size());
     return Line::Bad;
   }
   for (size_t k = 0; k < tok.size(); ++k)
-    if (!parse_double(tok[k], v[k])) {
+    if (!parse_value(tok[k], decimal_comma, v[k])) {
       why = std::string("'").append(tok[k]) + "' is not a number";
       return Line::Bad;
     }
@@ -126,8 +144,8 @@ struct Part {
   std::string why;
 };
 
-void parse_part(std::string_view text, size_t ncols, const Columns& col, const std::array<double, 3>& offset,
-                Part& out) {
+void parse_part(std::string_view text, size_t ncols, bool decimal_comma, const Columns& col,
+                const std::array<double, 3>& offset, Part& out) {
   std::vector<std::string_view> tok;
   double v[64];
   // A rough count from the text's length, to reserve once.
@@ -141,7 +159,7 @@ void parse_part(std::string_view text, size_t ncols, const Columns& col, const s
     const std::string_view line = text.substr(pos, e - pos);
     pos = e + 1;
     ++out.lines;
-    const Line kind = data_line(line, ncols, tok, v, out.why);
+    const Line kind = data_line(line, ncols, decimal_comma, tok, v, out.why);
     if (kind == Line::Skip) continue;
     if (kind == Line::Bad) {
       out.bad = true;
@@ -184,6 +202,7 @@ PointCloud read_text(const std::string& path, const Bytes& f, const Parts& parts
   Columns col;
   bool have_header = false;
   size_t ncols = 0;
+  bool decimal_comma = false;  // (see is_sep)
   PointCloud cloud;
   size_t pos = 0, line_no = 0, first = 0;  // first: where the first data line starts
   double v[64];
@@ -195,18 +214,21 @@ PointCloud read_text(const std::string& path, const Bytes& f, const Parts& parts
     first = pos;
     pos = e + 1;
     ++line_no;
-    split(line, tok);
+    // (A data line with a semicolon makes commas decimal marks: see is_sep.)
+    const bool semicolons = line.find(';') != std::string_view::npos;
+    split(line, tok, semicolons);
     if (tok.empty() || tok[0].substr(0, 1) == "#" || (tok[0].substr(0, 2) == "//" && !columns_from_header(line, col)))
       continue;
     const size_t n = std::min<size_t>(tok.size(), 64);
     bool numeric = tok.size() >= 3 && tok.size() <= 64;
-    for (size_t k = 0; k < n && numeric; ++k) numeric = parse_double(tok[k], v[k]);
+    for (size_t k = 0; k < n && numeric; ++k) numeric = parse_value(tok[k], semicolons, v[k]);
     if (!numeric) {
       have_header = columns_from_header(line, col);
       if (!have_header) col = Columns{};
       continue;
     }
     started = true;
+    decimal_comma = semicolons;
     ncols = tok.size();
     if (!have_header) {
       if (ncols == 4 || ncols == 7) col.i = 3;
@@ -241,7 +263,7 @@ PointCloud read_text(const std::string& path, const Bytes& f, const Parts& parts
 #pragma omp parallel for schedule(dynamic)
   for (int64_t k = 0; k < int64_t(texts.size()); ++k) {
     try {  // (no exception may leave the parallel region)
-      parse_part(texts[size_t(k)], ncols, col, cloud.offset, parts[size_t(k)]);
+      parse_part(texts[size_t(k)], ncols, decimal_comma, col, cloud.offset, parts[size_t(k)]);
     } catch (const std::bad_alloc&) {
       parts[size_t(k)].bad = true, parts[size_t(k)].why = "out of memory";
     }
