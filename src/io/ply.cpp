@@ -148,14 +148,18 @@ PointCloud read_ply(const std::string& path, const Bytes& f) {
 
   PointCloud cloud;
   CloudBuilder out(cloud, has_rgb, has_int);
+  // A vertex's color (where has_rgb), `value(k)` giving its property k.
+  const Scalar tr = has_rgb ? vert.props[size_t(L.r)].type : Scalar::U8,
+               tg = has_rgb ? vert.props[size_t(L.g)].type : Scalar::U8,
+               tb = has_rgb ? vert.props[size_t(L.b)].type : Scalar::U8;
+  auto color_of = [&](auto&& value) {
+    return pack_rgb(color_value(value(L.r), tr), color_value(value(L.g), tg), color_value(value(L.b), tb));
+  };
   // Adds one vertex, `value(k)` giving its property k; false when a
   // coordinate is not finite.
   auto emit = [&](auto&& value) {
     if (!out.add(value(L.x), value(L.y), value(L.z))) return false;
-    if (has_rgb)
-      out.color(pack_rgb(color_value(value(L.r), vert.props[size_t(L.r)].type),
-                         color_value(value(L.g), vert.props[size_t(L.g)].type),
-                         color_value(value(L.b), vert.props[size_t(L.b)].type)));
+    if (has_rgb) out.color(color_of(value));
     if (has_int) out.intensity(float(value(L.i)));
     return true;
   };
@@ -239,8 +243,6 @@ PointCloud read_ply(const std::string& path, const Bytes& f) {
     const size_t count = size_t(vert.count);
     if (count == 0) return cloud;
     const uint8_t* const v0 = d + p;
-    const Scalar tr = has_rgb ? vert.props[size_t(L.r)].type : Scalar::U8, tg = has_rgb ? vert.props[size_t(L.g)].type : Scalar::U8,
-                 tb = has_rgb ? vert.props[size_t(L.b)].type : Scalar::U8;
     const size_t bad = fill_points(
         cloud, count, has_rgb, has_int,
         [&](size_t n, double& x, double& y, double& z) {
@@ -249,8 +251,7 @@ PointCloud read_ply(const std::string& path, const Bytes& f) {
         },
         [&](size_t n) {
           const uint8_t* rec = v0 + n * stride;
-          if (has_rgb)
-            cloud.colors[n] = pack_rgb(color_value(get(rec, L.r), tr), color_value(get(rec, L.g), tg), color_value(get(rec, L.b), tb));
+          if (has_rgb) cloud.colors[n] = color_of([&](int k) { return get(rec, k); });
           if (has_int) cloud.intensity[n] = float(get(rec, L.i));
         });
     if (bad < count)
