@@ -42,14 +42,15 @@ uint32_t unpack_rgb(uint32_t bits) {
 // The points of binary PCD data in parallel, in order, points with a NaN
 // coordinate skipped (organized clouds): `xyz(i, x, y, z)` loads point i's
 // coordinates, `rgb(i)` its packed color bits, `inten(i)` its intensity.
-// Counted in fixed parts of `part` points first (they follow from n alone,
-// so the cloud does not depend on the thread count), then written at their
-// offsets.
+// Counted in fixed parts of `part` points (at least 1) first (they follow
+// from n alone, so the cloud does not depend on the thread count), then
+// written at their offsets.
 // Returns the first point with an infinite coordinate (n if none), as the
 // one-by-one loop stopped at.
 template <class Xyz, class Rgb, class Inten>
 size_t fill_kept(PointCloud& cloud, size_t n, size_t part, bool color, bool intensity, Xyz&& xyz, Rgb&& rgb,
                  Inten&& inten) {
+  part = std::max<size_t>(1, part);
   const size_t parts = (n + part - 1) / part;
   std::vector<size_t> kept(parts + 1, 0);
   auto state = [&](size_t i, double& x, double& y, double& z) {  // 0 skip, 1 keep, 2 bad
@@ -239,7 +240,7 @@ PointCloud read_pcd(const std::string& path, const Bytes& f, const Parts& parts)
     auto get = [&](size_t n, int k) { return load_scalar(r0 + n * rec + off[size_t(k)], fields[size_t(k)].scalar, false); };
     const size_t n = size_t(points);
     const size_t bad = fill_kept(
-        cloud, n, std::max<size_t>(1, parts.points), frgb >= 0, fint >= 0,
+        cloud, n, parts.points, frgb >= 0, fint >= 0,
         [&](size_t i, double& x, double& y, double& z) { x = get(i, fx), y = get(i, fy), z = get(i, fz); },
         [&](size_t i) { return load_le<uint32_t>(r0 + i * rec + off[size_t(frgb)]); },
         [&](size_t i) { return get(i, fint); });
@@ -263,7 +264,7 @@ PointCloud read_pcd(const std::string& path, const Bytes& f, const Parts& parts)
     auto at = [&](size_t i, int k) { return buf.data() + n * off[size_t(k)] + i * size_t(fields[size_t(k)].size * fields[size_t(k)].count); };
     auto get = [&](size_t i, int k) { return load_scalar(at(i, k), fields[size_t(k)].scalar, false); };
     const size_t bad = fill_kept(
-        cloud, n, std::max<size_t>(1, parts.points), frgb >= 0, fint >= 0,
+        cloud, n, parts.points, frgb >= 0, fint >= 0,
         [&](size_t i, double& x, double& y, double& z) { x = get(i, fx), y = get(i, fy), z = get(i, fz); },
         [&](size_t i) { return load_le<uint32_t>(at(i, frgb)); },
         [&](size_t i) { return get(i, fint); });
