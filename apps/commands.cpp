@@ -297,14 +297,14 @@ int run_info(const std::vector<std::string>& paths) {
   return 0;
 }
 
-int run_convert(const std::vector<std::string>& in, const std::string& out) {
+int run_convert(const std::vector<std::string>& in, const std::string& out, bool quiet) {
   std::string ext = std::filesystem::path(out).extension().string();
   for (char& ch : ext) ch = char(std::tolower(static_cast<unsigned char>(ch)));
   if (ext != ".ply") fail_usage("convert writes PLY only: '" + out + "' does not end in .ply");
   check_output(out);  // before the read (its folder made)
   PointCloud c = read_clouds(in);
   write_ply(out, c);
-  std::fprintf(stderr, "wrote %s: %zu points\n", out.c_str(), c.size());
+  if (!quiet) std::fprintf(stderr, "wrote %s: %zu points\n", out.c_str(), c.size());
   return 0;
 }
 
@@ -399,7 +399,8 @@ int run_eval(const EvalArgs& a) {
   o.e_cells = a.e_cells;
   if (!a.size.empty()) parse_size(a.size, o.width, o.height);
   Timer t;
-  o.progress = [&t](const std::string& s) { std::fprintf(stderr, "[%6.1f s] %s\n", t.ms() / 1000, s.c_str()); };
+  if (!a.quiet)
+    o.progress = [&t](const std::string& s) { std::fprintf(stderr, "[%6.1f s] %s\n", t.ms() / 1000, s.c_str()); };
   const EvalResult r = run_eval(o);
   std::printf("%s\n", r.report_path.c_str());
   return 0;
@@ -519,8 +520,19 @@ int run_bench(const BenchArgs& a) {
     o.room_path = false;
   }
   sort_morton(cloud);
-  std::fprintf(stderr, "%s: ready in %.0f ms; %d frames per method at %dx%d\n", source.c_str(), t.ms(),
-               o.frames, o.width, o.height);
+  if (!a.quiet)
+    std::fprintf(stderr, "%s: ready in %.0f ms; %d frames per method at %dx%d\n", source.c_str(), t.ms(),
+                 o.frames, o.width, o.height);
+  // A line after a view (every method drawn) once progress_s have passed
+  // since the last (the GL backend in software takes seconds a frame).
+  const Timer run;
+  double said = 0;
+  if (!a.quiet)
+    o.on_frame = [&](int view, Method m) {
+      if (m != o.methods.back() || run.ms() / 1000 - said < a.progress_s) return;
+      said = run.ms() / 1000;
+      std::fprintf(stderr, "[%6.1f s] view %d of %d drawn with every method\n", said, view + 1, o.frames);
+    };
   const BenchResult r = ssvis::run_bench(cloud, o);
   const BenchFloors& f = r.floors;
   std::printf("backend: %s\n", r.device.c_str());

@@ -42,7 +42,7 @@ struct DemoArgs {
 
 int run_render(const RenderArgs& a);
 int run_info(const std::vector<std::string>& paths);
-int run_convert(const std::vector<std::string>& in, const std::string& out);
+int run_convert(const std::vector<std::string>& in, const std::string& out, bool quiet = false);
 int run_demo(const DemoArgs& a);
 
 struct EvalArgs {
@@ -54,6 +54,7 @@ struct EvalArgs {
   bool no_plots = false;
   uint64_t seed = 1;
   double e_cells = kDefaultFrontECells;
+  bool quiet = false;      // no progress lines
 };
 int run_eval(const EvalArgs& a);
 
@@ -66,6 +67,8 @@ struct BenchArgs {
   std::string json;
   Backend backend = Backend::Cpu;
   bool huge_pages = true;  // BenchOptions::huge_pages
+  bool quiet = false;      // no progress lines (warnings still go to stderr)
+  double progress_s = 2;   // a progress line at most this often while the frames run; 0: every view
   // The best stream floor read on this machine, kept between runs (JSON):
   // the floor targets are judged against it. Empty: not read or written.
   std::string floor_record = default_floor_record();

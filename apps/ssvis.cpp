@@ -135,6 +135,8 @@ int main(int argc, char** argv) {
   convert->add_option("files", conv_args, "INPUT... OUTPUT.ply: inputs are merged in order")
       ->required()
       ->expected(2, CLI::detail::expected_max_vector_size);
+  bool convert_quiet = false;
+  convert->add_flag("-q,--quiet", convert_quiet, "no progress output");
 
   cli::DemoArgs d;
   std::string demo_size;
@@ -164,6 +166,7 @@ int main(int argc, char** argv) {
   eval->add_flag("--no-plots", ev.no_plots, "skip tools/plot_eval.py (python3-matplotlib)");
   eval->add_option("--e-cells", ev.e_cells, "density rule: cell-relative front threshold (see render --help); 0: the paper's e = 0.04")
       ->capture_default_str()->check(CLI::Range(0.0, 1000.0));
+  eval->add_flag("-q,--quiet", ev.quiet, "no progress output");
 
   cli::BenchArgs bn;
   int bench_threads = 0;
@@ -191,6 +194,10 @@ int main(int argc, char** argv) {
   bench->add_option("--backend", bench_backend, kBackendHelp)->capture_default_str();
   bench->add_option("--threads", bench_threads, "worker threads of the cpu backend, 0 = all cores")
       ->capture_default_str();
+  bench->add_option("--progress", bn.progress_s,
+                    "while the frames run, a progress line on stderr at most every SECONDS (0: after every view)")
+      ->capture_default_str()->check(CLI::Range(0.0, 1e6));
+  bench->add_flag("-q,--quiet", bn.quiet, "no progress output (warnings still go to stderr)");
 
   try {
     app.parse(argc, argv);
@@ -232,7 +239,7 @@ int main(int argc, char** argv) {
     if (*convert) {
       const std::string out = conv_args.back();
       conv_args.pop_back();
-      return cli::run_convert(conv_args, out);
+      return cli::run_convert(conv_args, out, convert_quiet);
     }
     if (*eval) return cli::run_eval(ev);
     if (*bench) {

@@ -261,6 +261,11 @@ TEST(Cli, InfoAndConvert) {
   ASSERT_EQ(c.size(), 2u);
   EXPECT_NEAR(c.offset[1] + c.positions[1].y, 4200001.25, 1e-6);
   EXPECT_EQ(c.colors[1], pack_rgb(0, 255, 0));
+  EXPECT_NE(r.out.find("wrote " + f.dir + "/small.ply: 2 points"), std::string::npos) << r.out;
+  r = run("convert -q " + f.dir + "/small.xyz " + f.dir + "/quiet.ply");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(r.out, "");
+  EXPECT_EQ(read_file(f.dir + "/quiet.ply"), read_file(f.dir + "/small.ply"));
   EXPECT_EQ(run("convert " + f.dir + "/small.xyz " + f.dir + "/small.las").code, 2);
 }
 
@@ -272,6 +277,12 @@ TEST(Cli, EvalQuickWritesTheReport) {
   EXPECT_NE(r.out.find("scene B4"), std::string::npos) << "progress names each scene";
   EXPECT_NE(read_file(o + "/REPORT.md").find("## Findings"), std::string::npos);
   EXPECT_EQ(run("eval --points 5 --out " + o).code, 2);
+  // -q: the report's path alone.
+  std::filesystem::remove(o + "/REPORT.md");
+  const CliRun q = run("eval --quick --points 100000 --size 96x96 --frames 1 --no-plots -q --out " + o);
+  ASSERT_EQ(q.code, 0) << q.out;
+  EXPECT_EQ(q.out, o + "/REPORT.md\n");
+  EXPECT_TRUE(std::filesystem::exists(o + "/REPORT.md"));
 }
 
 TEST(Cli, BenchRunsAndWritesJson) {
@@ -330,6 +341,20 @@ TEST(Cli, BenchRunsAndWritesJson) {
   r = run("bench " + f.cloud + " --frames 2 --size 32x32 --methods depth");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_EQ(run("bench --frames 2 --methods magic").code, 2);
+  // Progress while the frames run: a line after a view once --progress
+  // seconds have passed (0: after every view); none with -q, which keeps
+  // the results.
+  r = run("bench --frames 3 --points 20000 --size 32x32 --methods none,depth --progress 0");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("ready in"), std::string::npos) << r.out;
+  for (int v = 1; v <= 3; ++v)
+    EXPECT_NE(r.out.find("] view " + std::to_string(v) + " of 3 drawn with every method"), std::string::npos) << r.out;
+  r = run("bench --frames 3 --points 20000 --size 32x32 --methods none,depth --progress 0 -q");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(r.out.find(" of 3 drawn"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("ready in"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("depth    frame"), std::string::npos) << r.out;
+  EXPECT_EQ(run("bench --frames 2 --progress -1").code, 2);
 }
 
 #ifdef SSVIS_HAVE_GL
