@@ -524,7 +524,7 @@ int run_bench(const BenchArgs& a) {
     std::fprintf(stderr, "%s: ready in %.0f ms; %d frames per method at %dx%d\n", source.c_str(), t.ms(),
                  o.frames, o.width, o.height);
   // A line after a view (every method drawn) once progress_s have passed
-  // since the last (the GL backend in software takes seconds a frame).
+  // since the last (the GL backend in software takes about half a second a frame).
   const Timer run;
   double said = 0;
   if (!a.quiet)
