@@ -504,6 +504,17 @@ int run_bench(const BenchArgs& a) {
   for (std::string m; std::getline(ms, m, ',');) o.methods.push_back(parse_method(m));
   if (o.methods.empty()) fail_usage("--methods is empty");
   check_backend(a.backend);
+  if (!a.camera.empty()) {
+    if (a.size_given) fail_usage("--size does not apply to --camera (the file gives the size)");
+    o.cameras = read_cameras(a.camera);
+    if (o.cameras.empty()) fail_input(a.camera + ": no cameras");
+    o.width = o.cameras[0].width, o.height = o.cameras[0].height;
+    for (size_t i = 1; i < o.cameras.size(); ++i)
+      if (o.cameras[i].width != o.width || o.cameras[i].height != o.height)
+        fail_usage(a.camera + ": camera " + std::to_string(i) + " is " + std::to_string(o.cameras[i].width) + "x" +
+                   std::to_string(o.cameras[i].height) + ", camera 0 " + std::to_string(o.width) + "x" +
+                   std::to_string(o.height) + "; the bench's floors are for one size");
+  }
   if (!a.json.empty()) check_output(a.json);  // before the scene and the frames
   PointCloud cloud;
   std::string source;
@@ -520,15 +531,24 @@ int run_bench(const BenchArgs& a) {
     o.room_path = false;
   }
   sort_morton(cloud);
-  if (!a.quiet)
-    std::fprintf(stderr, "%s: ready in %.0f ms; %d frames per method at %dx%d\n", source.c_str(), t.ms(),
-                 o.frames, o.width, o.height);
+  if (!a.quiet) {
+    // The path, when it comes from --camera.
+    const size_t n = o.cameras.size();
+    const std::string path = a.camera.empty() ? ""
+                             : n == 1          ? "; the view of " + a.camera
+                             : n <= size_t(o.frames)
+                                 ? "; the " + std::to_string(n) + " views of " + a.camera + " in turn"
+                                 : "; the first " + std::to_string(o.frames) + " of the " + std::to_string(n) +
+                                       " views of " + a.camera;
+    std::fprintf(stderr, "%s: ready in %.0f ms; %d frames per method at %dx%d%s\n", source.c_str(), t.ms(),
+                 o.frames, o.width, o.height, path.c_str());
+  }
   // A line after a view (every method drawn) once progress_s have passed
   // since the last (the GL backend in software takes about half a second a frame).
   const Timer run;
   double said = 0;
   if (!a.quiet)
-    o.on_frame = [&](int view, Method m) {
+    o.on_frame = [&](int view, Method m, const RenderStats&) {
       if (m != o.methods.back() || run.ms() / 1000 - said < a.progress_s) return;
       said = run.ms() / 1000;
       std::fprintf(stderr, "[%6.1f s] view %d of %d drawn with every method\n", said, view + 1, o.frames);
@@ -641,6 +661,7 @@ int run_bench(const BenchArgs& a) {
   if (!a.json.empty()) {
     nlohmann::json j;
     j["source"] = source;
+    j["path"] = a.camera.empty() ? (o.room_path ? "built-in room" : "orbit") : a.camera;
     j["points"] = r.points;
     j["width"] = r.width;
     j["height"] = r.height;

@@ -62,6 +62,8 @@ struct BenchArgs {
   std::vector<std::string> inputs;  // empty: the built-in room
   size_t points = 10'000'000;       // for the built-in room
   std::string size = "1024x1024";
+  bool size_given = false;
+  std::string camera;  // Open3D JSON: the path's views (else the built-in path)
   int frames = 30;
   std::string methods = "none,fixed,depth,density";
   std::string json;

@@ -175,7 +175,10 @@ int main(int argc, char** argv) {
   bench->add_option("input", bn.inputs, "point cloud(s); default: the built-in room");
   bench->add_option("--points", bn.points, "points of the built-in room")->capture_default_str()
       ->check(CLI::Range(size_t(1), size_t(200'000'000)));
-  bench->add_option("--size", bn.size, "image size WxH")->capture_default_str();
+  auto* bench_size = bench->add_option("--size", bn.size, "image size WxH")->capture_default_str();
+  bench->add_option("--camera", bn.camera,
+                    "Open3D camera or trajectory JSON: its views in turn, repeated to --frames, instead of the "
+                    "built-in path (the file gives the size)");
   bench->add_option("--frames", bn.frames, "frames per method (median and 10/90% spread); the methods take turns view by view")
       ->capture_default_str()->check(CLI::Range(1, 100000));
   bench->add_option("--methods", bn.methods, "comma list of methods")->capture_default_str();
@@ -247,6 +250,7 @@ int main(int argc, char** argv) {
       if (no_floor_record) bn.floor_record.clear();
       bn.huge_pages = !bench_small_pages;
       bn.backend = parse_backend(bench_backend);
+      bn.size_given = bench_size->count() > 0;
       return cli::run_bench(bn);
     }
     if (*demo) {

@@ -185,7 +185,7 @@ TEST(Bench, MethodsTakeTurnsViewByView) {
   o.room_path = false;
   o.methods = {Method::None, Method::Density};
   std::vector<std::pair<int, Method>> order;
-  o.on_frame = [&](int view, Method m) { order.emplace_back(view, m); };
+  o.on_frame = [&](int view, Method m, const RenderStats&) { order.emplace_back(view, m); };
   const BenchResult r = run_bench(c, o);
   const std::vector<std::pair<int, Method>> want{{0, Method::None}, {0, Method::Density}, {1, Method::None},
                                                  {1, Method::Density}, {2, Method::None}, {2, Method::Density}};
@@ -194,4 +194,34 @@ TEST(Bench, MethodsTakeTurnsViewByView) {
   EXPECT_EQ(r.methods[0].method, Method::None);
   EXPECT_EQ(r.methods[0].pyramid.median, 0.0);  // none builds no pyramid
   EXPECT_GT(r.methods[1].pyramid.median, 0.0);
+}
+
+// Cameras given (ssvis bench --camera): the path is theirs, in turn,
+// repeated to the frames asked; each must be the bench's size.
+TEST(Bench, FollowsTheCamerasGivenInTurn) {
+  const PointCloud c = random_cube(3000, -1, 1, 4, true);
+  BenchOptions o;
+  o.width = 48, o.height = 32, o.frames = 5;
+  o.methods = {Method::Density};
+  const Camera toward = look_at({0, 0, 6}, {0, 0, 0}, {0, 1, 0}, 60, 48, 32);
+  const Camera away = look_at({0, 0, 6}, {0, 0, 12}, {0, 1, 0}, 60, 48, 32);
+  o.cameras = {toward, away};
+  std::vector<size_t> pixels;
+  o.on_frame = [&](int, Method, const RenderStats& s) { pixels.push_back(s.project.pixels); };
+  run_bench(c, o);
+  ASSERT_EQ(pixels.size(), 5u);
+  for (size_t i = 0; i < 5; ++i) {
+    if (i % 2 == 0)
+      EXPECT_GT(pixels[i], 100u) << "view " << i << " looks at the cube";
+    else
+      EXPECT_EQ(pixels[i], 0u) << "view " << i << " looks away";
+  }
+  o.cameras = {toward, look_at({0, 0, 6}, {0, 0, 0}, {0, 1, 0}, 60, 48, 30)};
+  try {
+    run_bench(c, o);
+    ADD_FAILURE() << "a camera of another size";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Usage);
+    EXPECT_NE(std::string(e.what()).find("camera 1 is 48x30"), std::string::npos) << e.what();
+  }
 }

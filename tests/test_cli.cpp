@@ -293,6 +293,7 @@ TEST(Cli, BenchRunsAndWritesJson) {
   const auto j = nlohmann::json::parse(read_file(o));
   EXPECT_EQ(j["points"], 20000);
   EXPECT_EQ(j["frames"], 2);
+  EXPECT_EQ(j["path"], "built-in room");
   ASSERT_EQ(j["methods"].size(), 2u);
   EXPECT_EQ(j["methods"][1]["method"], "density");
   EXPECT_GT(j["methods"][1]["ms"]["total"]["median"].get<double>(), 0.0);
@@ -355,6 +356,33 @@ TEST(Cli, BenchRunsAndWritesJson) {
   EXPECT_EQ(r.out.find("ready in"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("depth    frame"), std::string::npos) << r.out;
   EXPECT_EQ(run("bench --frames 2 --progress -1").code, 2);
+  // Along the views of a camera file, which gives the size.
+  const std::string traj = f.dir + "/bench_path.json";
+  write_cameras(traj, {demo_view('A', 40, 30), demo_view('B', 40, 30)});
+  r = run("bench " + f.cloud + " --camera " + traj + " --frames 3 --methods density --json " + o);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("3 frames per method at 40x30; the 2 views of " + traj + " in turn"), std::string::npos) << r.out;
+  const auto jc = nlohmann::json::parse(read_file(o));
+  EXPECT_EQ(jc["width"], 40);
+  EXPECT_EQ(jc["height"], 30);
+  EXPECT_EQ(jc["frames"], 3);
+  EXPECT_EQ(jc["path"], traj);
+  r = run("bench " + f.cloud + " --camera " + traj + " --frames 1 --methods density");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("the first 1 of the 2 views of"), std::string::npos) << r.out;
+  EXPECT_EQ(nlohmann::json::parse(read_file(o))["path"], traj) << "no --json: the file is left as it was";
+  r = run("bench " + f.cloud + " --camera " + traj + " --size 40x30 --frames 1");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("--size does not apply to --camera"), std::string::npos) << r.out;
+  write_cameras(traj, {demo_view('A', 40, 30), demo_view('B', 40, 32)});
+  r = run("bench " + f.cloud + " --camera " + traj + " --frames 1");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("camera 1 is 40x32, camera 0 40x30"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("frames per method"), std::string::npos) << "refused before the load: " << r.out;
+  write_file(traj, "{\"class_name\": \"PinholeCameraTrajectory\", \"parameters\": []}");
+  r = run("bench " + f.cloud + " --camera " + traj + " --frames 1");
+  EXPECT_EQ(r.code, 3) << r.out;
+  EXPECT_EQ(run("bench --camera " + f.dir + "/no_such.json --frames 1").code, 3);
 }
 
 #ifdef SSVIS_HAVE_GL

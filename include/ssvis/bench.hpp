@@ -17,12 +17,16 @@ struct BenchOptions {
   int frames = 30;  // per method; the methods take turns view by view
   std::vector<Method> methods{Method::None, Method::Fixed, Method::Depth, Method::Density};
   bool room_path = true;  // camera path through the built-in room (else an orbit of the cloud)
+  // The path's views, in order and repeated to `frames`, instead of the
+  // built-in path (empty: that path). Each must be width x height.
+  std::vector<Camera> cameras;
   Backend backend = Backend::Cpu;
   // CPU: the points moved into 2 MiB pages before the floors and the frames
   // (Renderer::use_huge_pages), as a renderer that draws many frames would.
   bool huge_pages = true;
-  // Called after each timed frame with its view (0 .. frames - 1) and method.
-  std::function<void(int view, Method method)> on_frame;
+  // Called after each timed frame with its view (0 .. frames - 1), method
+  // and the renderer's statistics of it.
+  std::function<void(int view, Method method, const RenderStats& stats)> on_frame;
 };
 
 struct Spread {

@@ -11,12 +11,12 @@
 #include <cstring>
 #include <vector>
 
+#include "ssvis/error.hpp"
 #include "ssvis/scene.hpp"
 #include "ssvis/timer.hpp"
 #ifdef SSVIS_HAVE_GL
 #include "ssvis/gl.hpp"
 #endif
-#include "ssvis/timer.hpp"
 
 namespace ssvis {
 namespace {
@@ -163,7 +163,17 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   r.backend = o.backend;
   r.points_mib = double(cloud.positions.size() * sizeof(Vec3f) + cloud.colors.size() * 4 +
                         cloud.intensity.size() * 4) / (1 << 20);
-  const std::vector<Camera> path = bench_path(cloud, o.room_path, o.frames, o.width, o.height);
+  std::vector<Camera> path;
+  if (o.cameras.empty()) {
+    path = bench_path(cloud, o.room_path, o.frames, o.width, o.height);
+  } else {
+    for (size_t i = 0; i < o.cameras.size(); ++i)
+      if (o.cameras[i].width != o.width || o.cameras[i].height != o.height)
+        fail_usage("bench: camera " + std::to_string(i) + " is " + std::to_string(o.cameras[i].width) + "x" +
+                   std::to_string(o.cameras[i].height) + ", the others " + std::to_string(o.width) + "x" +
+                   std::to_string(o.height) + " (the floors are for one size)");
+    for (int i = 0; i < o.frames; ++i) path.push_back(o.cameras[size_t(i) % o.cameras.size()]);
+  }
   const double rss0 = resident_mib();
   std::unique_ptr<FrameRenderer> renderer = make_renderer(cloud, o.backend);
   r.device = renderer->describe();
@@ -205,7 +215,7 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
       t.total.push_back(s.ms_total), t.project.push_back(s.ms_project), t.pyramid.push_back(s.ms_pyramid);
       t.levels.push_back(s.ms_levels), t.occlusion.push_back(s.ms_occlusion), t.fill.push_back(s.ms_fill);
       t.shade.push_back(s.ms_shade);
-      if (o.on_frame) o.on_frame(i, o.methods[k]);
+      if (o.on_frame) o.on_frame(i, o.methods[k], s);
     }
   for (size_t k = 0; k < o.methods.size(); ++k) {
     const Times& t = times[k];
