@@ -687,6 +687,7 @@ int run_bench(const BenchArgs& a) {
                                 {"levels", sp(m.levels)}, {"occlusion", sp(m.occlusion)}, {"fill", sp(m.fill)},
                                 {"shade", sp(m.shade)}}},
                               {"shaded_in_fill", m.shaded_in_fill},
+                              {"frame_ms", m.frame_ms},
                               {"project_over_floor", m.project.median / f.stream_ms},
                               {"frame_over_projection_floor", m.total.median / f.stream_ms},
                               {"project_over_best_floor", m.project.median / best},

@@ -208,7 +208,9 @@ TEST(Bench, FollowsTheCamerasGivenInTurn) {
   o.cameras = {toward, away};
   std::vector<size_t> pixels;
   o.on_frame = [&](int, Method, const RenderStats& s) { pixels.push_back(s.project.pixels); };
-  run_bench(c, o);
+  const BenchResult r = run_bench(c, o);
+  ASSERT_EQ(r.methods.size(), 1u);
+  EXPECT_EQ(r.methods[0].frame_ms.size(), 5u);
   ASSERT_EQ(pixels.size(), 5u);
   for (size_t i = 0; i < 5; ++i) {
     if (i % 2 == 0)

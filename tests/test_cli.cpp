@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <sstream>
@@ -297,6 +298,11 @@ TEST(Cli, BenchRunsAndWritesJson) {
   ASSERT_EQ(j["methods"].size(), 2u);
   EXPECT_EQ(j["methods"][1]["method"], "density");
   EXPECT_GT(j["methods"][1]["ms"]["total"]["median"].get<double>(), 0.0);
+  // Each frame's time, in the path's order; the median is one of them.
+  const auto frame_ms = j["methods"][1]["frame_ms"].get<std::vector<double>>();
+  ASSERT_EQ(frame_ms.size(), 2u);
+  EXPECT_NE(std::find(frame_ms.begin(), frame_ms.end(), j["methods"][1]["ms"]["total"]["median"].get<double>()),
+            frame_ms.end());
   EXPECT_GT(j["floors"]["stream_ms"].get<double>(), 0.0);
   // The floor reads what the projection reads: the positions and, the room
   // having colors, the colors its keys carry.

@@ -36,6 +36,7 @@ struct Spread {
 struct BenchMethod {
   Method method = Method::Density;
   Spread total, project, pyramid, levels, occlusion, fill, shade;
+  std::vector<double> frame_ms;  // each frame's total, in the path's order (ms)
   bool shaded_in_fill = false;  // fill is fill and shade (RenderStats::shaded_in_fill), shade 0
   double fps = 0;             // 1000 / median total
   double points_per_s = 0;    // points in the cloud / median total

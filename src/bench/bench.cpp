@@ -222,6 +222,7 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
     BenchMethod b;
     b.method = o.methods[k];
     b.total = spread(t.total), b.project = spread(t.project), b.pyramid = spread(t.pyramid);
+    b.frame_ms = t.total;
     b.levels = spread(t.levels), b.occlusion = spread(t.occlusion), b.fill = spread(t.fill);
     b.shade = spread(t.shade);
     b.shaded_in_fill = t.shaded_in_fill && o.frames > 0;
