@@ -192,6 +192,14 @@ void push_row(const float* pwt, const float* pvt, int pww, int pwh, float* cwt, 
   const I lane0 = S::slli(lane, 2);  // lane j from lane 4 j
   const F zero = S::set1(0.0f), one = S::set1(1.0f);
   for (int x0 = 0; x0 < w; x0 += T) {
+    // S::n texels (S::n / T groups) of weight 1 or more: every group below
+    // and texel() leave them as they are. One load and test for them, not
+    // one a group (on the room's level 1, most texels: in the groups' test,
+    // a masked load of T weights, 13% of the push's samples).
+    if (x0 % S::n == 0 && x0 + S::n <= w && !S::bits(S::nge(S::load(cwt + size_t(y) * size_t(w) + size_t(x0)), one))) {
+      x0 += S::n - T;
+      continue;
+    }
     const int n = std::min(T, w - x0), base = (x0 >> 1) - 1, last = (x0 + n) >> 1;  // parent columns
     // The group's texels' `read` (0 past the last): none read, nothing to do.
     static_assert(T <= 4);

@@ -270,6 +270,7 @@ struct Lanes8 {
 
   static M lt(F a, F b) { return _mm256_cmp_ps(a, b, _CMP_LT_OQ); }
   static M gt(F a, F b) { return _mm256_cmp_ps(a, b, _CMP_GT_OQ); }
+  static M nge(F a, F b) { return _mm256_cmp_ps(a, b, _CMP_NGE_UQ); }  // not a >= b: a < b or a NaN
   static M ge(I a, I b) { return _mm256_castsi256_ps(_mm256_xor_si256(_mm256_cmpgt_epi32(b, a), _mm256_set1_epi32(-1))); }
   // m and (a < b), m and (a > b), m and (a != b)
   static M lt(M m, F a, F b) { return _mm256_and_ps(m, lt(a, b)); }
@@ -468,6 +469,7 @@ struct Lanes16 {
 
   static M lt(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_LT_OQ); }
   static M gt(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_GT_OQ); }
+  static M nge(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_NGE_UQ); }  // not a >= b: a < b or a NaN
   static M ge(I a, I b) { return _mm512_cmpge_epi32_mask(a, b); }
   static M lt(M m, F a, F b) { return _mm512_mask_cmp_ps_mask(m, a, b, _CMP_LT_OQ); }
   static M gt(M m, F a, F b) { return _mm512_mask_cmp_ps_mask(m, a, b, _CMP_GT_OQ); }
