@@ -170,7 +170,7 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
     for (size_t i = 0; i < o.cameras.size(); ++i)
       if (o.cameras[i].width != o.width || o.cameras[i].height != o.height)
         fail_usage("bench: camera " + std::to_string(i) + " is " + std::to_string(o.cameras[i].width) + "x" +
-                   std::to_string(o.cameras[i].height) + ", the others " + std::to_string(o.width) + "x" +
+                   std::to_string(o.cameras[i].height) + ", not the bench's " + std::to_string(o.width) + "x" +
                    std::to_string(o.height) + " (the floors are for one size)");
     for (int i = 0; i < o.frames; ++i) path.push_back(o.cameras[size_t(i) % o.cameras.size()]);
   }
@@ -222,9 +222,9 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
     BenchMethod b;
     b.method = o.methods[k];
     b.total = spread(t.total), b.project = spread(t.project), b.pyramid = spread(t.pyramid);
-    b.frame_ms = t.total;
     b.levels = spread(t.levels), b.occlusion = spread(t.occlusion), b.fill = spread(t.fill);
     b.shade = spread(t.shade);
+    b.frame_ms = t.total;
     b.shaded_in_fill = t.shaded_in_fill && o.frames > 0;
     b.fps = 1000.0 / b.total.median;
     b.points_per_s = double(cloud.size()) / (b.total.median / 1000.0);
