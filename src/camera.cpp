@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 
 #include "ssvis/error.hpp"
@@ -145,6 +146,11 @@ Camera camera_from_json(const nlohmann::json& j, const std::string& where) {
   cam.cy = km[7] + 0.5;
   if (!(cam.fx > 0 && cam.fy > 0))
     throw std::runtime_error(where + ": focal lengths must be positive");
+  // The renderer projects in floats: a larger value would make every point
+  // land at infinity (an empty image, with no error).
+  constexpr double kFloatMax = std::numeric_limits<float>::max();
+  if (!(cam.fx <= kFloatMax && cam.fy <= kFloatMax && std::abs(cam.cx) <= kFloatMax && std::abs(cam.cy) <= kFloatMax))
+    throw std::runtime_error(where + ": focal lengths and principal point must be within a float's range (3.4e38)");
   const auto& e = j["extrinsic"];
   if (!e.is_array() || e.size() != 16)
     throw std::runtime_error(where + ".extrinsic must hold 16 numbers");

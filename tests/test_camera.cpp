@@ -135,6 +135,8 @@ TEST(Camera, BadJson) {
   expect_bad("rot.json", R"({"extrinsic":[2,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1],"intrinsic":{"width":4,"height":4,"intrinsic_matrix":[1,0,0,0,1,0,2,2,1]}})", "orthonormal");
   expect_bad("size.json", R"({"extrinsic":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1],"intrinsic":{"width":-4,"height":4,"intrinsic_matrix":[1,0,0,0,1,0,2,2,1]}})", "size");
   expect_bad("traj.json", R"({"class_name":"PinholeCameraTrajectory","parameters":[]})", "no camera");
+  expect_bad("fx.json", R"({"extrinsic":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1],"intrinsic":{"width":4,"height":4,"intrinsic_matrix":[1e39,0,0,0,1,0,2,2,1]}})", "float's range");
+  expect_bad("cy.json", R"({"extrinsic":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1],"intrinsic":{"width":4,"height":4,"intrinsic_matrix":[1,0,0,0,1,0,2,-1e39,1]}})", "float's range");
   expect_bad("traj2.json", R"({"parameters":[{"extrinsic":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1],"intrinsic":{"width":4,"height":4,"intrinsic_matrix":[1,0,0,0,1,0,2,2,1]}}, 5]})", "parameters[1]");
   try {
     read_cameras(d + "/missing.json");
