@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <limits>
@@ -491,6 +492,44 @@ bool update_floor_record(FloorRecord& r, double ms) {
   return true;
 }
 
+// An earlier run's JSON (--compare): each method's stage medians and its
+// frame and projection over that run's floor. Throws Error(Input) for a
+// file that is not one.
+struct EarlierRun {
+  std::string source, device;
+  int width = 0, height = 0;
+  struct Method {
+    std::string name;
+    std::map<std::string, double> ms;  // stage -> median
+    double project_over_floor = 0, frame_over_floor = 0;
+  };
+  std::vector<Method> methods;
+};
+
+EarlierRun read_earlier_run(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) fail_input(path + ": cannot open (--compare)");
+  EarlierRun e;
+  try {
+    const nlohmann::json j = nlohmann::json::parse(f);
+    e.source = j.at("source").get<std::string>();
+    e.device = j.at("device").get<std::string>();
+    e.width = j.at("width").get<int>();
+    e.height = j.at("height").get<int>();
+    for (const auto& m : j.at("methods")) {
+      EarlierRun::Method em;
+      em.name = m.at("method").get<std::string>();
+      for (const auto& [stage, s] : m.at("ms").items()) em.ms[stage] = s.at("median").get<double>();
+      em.project_over_floor = m.at("project_over_floor").get<double>();
+      em.frame_over_floor = m.at("frame_over_projection_floor").get<double>();
+      e.methods.push_back(em);
+    }
+  } catch (const nlohmann::json::exception& x) {
+    fail_input(path + ": not the JSON of `ssvis bench --json` (" + x.what() + ")");
+  }
+  return e;
+}
+
 }  // namespace
 
 int run_bench(const BenchArgs& a) {
@@ -516,6 +555,7 @@ int run_bench(const BenchArgs& a) {
                    std::to_string(o.height) + "; the bench's floors are for one size");
   }
   if (!a.json.empty()) check_output(a.json);  // before the scene and the frames
+  const EarlierRun earlier = a.compare.empty() ? EarlierRun{} : read_earlier_run(a.compare);
   PointCloud cloud;
   std::string source;
   Timer t;
@@ -657,6 +697,42 @@ int run_bench(const BenchArgs& a) {
     if (r.buffers_mib > 0)
       std::printf("  frame state <= 64 MiB:               %.1f MiB  %s\n", r.buffers_mib,
                   verdict(r.buffers_mib <= 64));
+  }
+  if (!a.compare.empty()) {
+    // Each stage's median against the earlier run's, and the frame and
+    // projection over each run's own floor (the ratios compare across
+    // machines; the times only on one).
+    std::printf("\ncompared with %s (%s; %s; %dx%d):\n", a.compare.c_str(), earlier.source.c_str(),
+                earlier.device.c_str(), earlier.width, earlier.height);
+    if (earlier.width != r.width || earlier.height != r.height)
+      std::printf("warning: that run's frames were %dx%d, these %dx%d\n", earlier.width, earlier.height, r.width,
+                  r.height);
+    std::printf("%-8s %-10s %9s %9s %8s\n", "method", "stage", "before", "now", "change");
+    for (const BenchMethod& m : r.methods) {
+      const auto it = std::find_if(earlier.methods.begin(), earlier.methods.end(),
+                                   [&](const EarlierRun::Method& e) { return e.name == method_name(m.method); });
+      if (it == earlier.methods.end()) {
+        std::printf("%-8s (not in that run)\n", method_name(m.method));
+        continue;
+      }
+      const std::pair<const char*, const Spread*> stages[] = {{"project", &m.project}, {"pyramid", &m.pyramid},
+                                                               {"levels", &m.levels},   {"occlusion", &m.occlusion},
+                                                               {"fill", &m.fill},       {"shade", &m.shade},
+                                                               {"total", &m.total}};
+      for (const auto& [stage, s] : stages) {
+        const auto old = it->ms.find(stage);
+        if (old == it->ms.end() || (old->second == 0 && s->median == 0)) continue;  // a stage neither ran
+        const double change = old->second > 0 ? 100 * (s->median / old->second - 1) : 0;
+        const std::string name = std::string(stage) == "total"                      ? "frame"
+                                 : std::string(stage) == "fill" && m.shaded_in_fill ? "fill+shade"
+                                                                                     : stage;
+        std::printf("%-8s %-10s %9.2f %9.2f %+7.1f%%\n", method_name(m.method), name.c_str(), old->second, s->median,
+                    change);
+      }
+      std::printf("%-8s x floor: projection %.2f -> %.2f, frame %.2f -> %.2f\n", method_name(m.method),
+                  it->project_over_floor, m.project.median / f.stream_ms, it->frame_over_floor,
+                  m.total.median / f.stream_ms);
+    }
   }
   if (!a.json.empty()) {
     nlohmann::json j;

@@ -67,6 +67,7 @@ struct BenchArgs {
   int frames = 30;
   std::string methods = "none,fixed,depth,density";
   std::string json;
+  std::string compare;  // an earlier run's --json: each stage's median against it
   Backend backend = Backend::Cpu;
   bool huge_pages = true;  // BenchOptions::huge_pages
   bool quiet = false;      // no progress lines (warnings still go to stderr)

@@ -183,6 +183,9 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::Range(1, 100000));
   bench->add_option("--methods", bn.methods, "comma list of methods")->capture_default_str();
   bench->add_option("--json", bn.json, "also write the results as JSON");
+  bench->add_option("--compare", bn.compare,
+                    "an earlier run's --json: print each stage's median against it, and the frame and projection "
+                    "over each run's own floor");
   bench->add_option("--floor-record", bn.floor_record,
                     "file that keeps the best stream floor this machine has read; the floor targets are judged "
                     "against the better of it and this run's floor")

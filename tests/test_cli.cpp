@@ -339,6 +339,26 @@ TEST(Cli, BenchRunsAndWritesJson) {
   const bool moved = std::max(before, after) > 1.10 * std::min(before, after);
   EXPECT_EQ(r.out.find("the stream floor moved") != std::string::npos, moved) << r.out;
   EXPECT_EQ(r.out.find("(floor unsteady: see above)") != std::string::npos, moved) << r.out;
+  // --compare: each stage's median against that run's, read before the run.
+  const std::string earlier = f.dir + "/bench_earlier.json";
+  std::filesystem::copy_file(o, earlier, std::filesystem::copy_options::overwrite_existing);
+  r = run("bench --frames 2 --points 20000 --size 64x48 --methods density,depth --compare " + earlier);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("compared with " + earlier + " (built-in room, 20000 points;"), std::string::npos) << r.out;
+  char row[64];
+  std::snprintf(row, sizeof row, "density  frame      %9.2f", j["methods"][1]["ms"]["total"]["median"].get<double>());
+  EXPECT_NE(r.out.find(row), std::string::npos) << row << "\n" << r.out;
+  std::snprintf(row, sizeof row, "density  x floor: projection %.2f -> ",
+                j["methods"][1]["project_over_floor"].get<double>());
+  EXPECT_NE(r.out.find(row), std::string::npos) << row << "\n" << r.out;
+  EXPECT_NE(r.out.find("density  fill+shade"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("depth    (not in that run)"), std::string::npos) << r.out;
+  write_file(f.dir + "/not_bench.json", "{\"earlier\": 1}\n");
+  r = run("bench --frames 2 --points 20000 --size 64x48 --compare " + f.dir + "/not_bench.json");
+  EXPECT_EQ(r.code, 3) << r.out;
+  EXPECT_NE(r.out.find("not the JSON of `ssvis bench --json`"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("frames per method"), std::string::npos) << "refused before the scene: " << r.out;
+  EXPECT_EQ(run("bench --frames 2 --compare " + f.dir + "/no_such.json").code, 3);
   r = run("bench --frames 2 --points 20000 --size 64x48 --methods none --threads 1 --no-huge-pages --json " + o);
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_EQ(nlohmann::json::parse(read_file(o))["floors"]["thread_stream_ms"].size(), 1u);
