@@ -233,20 +233,21 @@ EvalResult run_eval(const EvalOptions& opt) {
     PointCloud sc;
     sc.offset = high.offset;
     std::vector<uint32_t> from;  // scene point -> dense point
+    // The region shares count the points written, so that the report's
+    // "1 and 0.1 by construction" is checked against what the scene holds.
     size_t n_high = 0, kept_high = 0, kept_low = 0;
     constexpr int64_t kBlock = 1 << 16;
     const int64_t blocks = (int64_t(high.size()) + kBlock - 1) / kBlock;
+    auto block_end = [&](int64_t b) { return std::min(high.size(), size_t((b + 1) * kBlock)); };
     std::vector<size_t> block_start(size_t(blocks) + 1, 0);
     std::vector<uint8_t> in_high(high.size());
-#pragma omp parallel for schedule(static) reduction(+ : n_high, kept_high, kept_low)
+#pragma omp parallel for schedule(static) reduction(+ : n_high)
     for (int64_t b = 0; b < blocks; ++b) {
       size_t kept = 0;
-      for (size_t i = size_t(b * kBlock); i < std::min(high.size(), size_t((b + 1) * kBlock)); ++i) {
+      for (size_t i = size_t(b * kBlock); i < block_end(b); ++i) {
         const bool hr = high_here(i);
         in_high[i] = hr;
         n_high += hr;
-        kept_high += hr;
-        kept_low += !hr && in_low[i];
         kept += hr || in_low[i];
       }
       block_start[size_t(b) + 1] = kept;
@@ -256,11 +257,13 @@ EvalResult run_eval(const EvalOptions& opt) {
     sc.positions.resize(block_start.back());
     sc.colors.resize(block_start.back());
     from.resize(block_start.back());
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) reduction(+ : kept_high, kept_low)
     for (int64_t b = 0; b < blocks; ++b) {
       size_t at = block_start[size_t(b)];
-      for (size_t i = size_t(b * kBlock); i < std::min(high.size(), size_t((b + 1) * kBlock)); ++i)
+      for (size_t i = size_t(b * kBlock); i < block_end(b); ++i)
         if (in_high[i] || in_low[i]) {
+          kept_high += in_high[i];
+          kept_low += !in_high[i];
           sc.positions[at] = high.positions[i];
           sc.colors[at] = high.colors[i];
           from[at++] = uint32_t(i);
