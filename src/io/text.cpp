@@ -217,8 +217,11 @@ PointCloud read_text(const std::string& path, const Bytes& f, const Parts& parts
     // (A data line with a semicolon makes commas decimal marks: see is_sep.)
     const bool semicolons = line.find(';') != std::string_view::npos;
     split(line, tok, semicolons);
-    if (tok.empty() || tok[0].substr(0, 1) == "#" || (tok[0].substr(0, 2) == "//" && !columns_from_header(line, col)))
+    if (tok.empty() || tok[0].substr(0, 1) == "#") continue;
+    if (tok[0].substr(0, 2) == "//") {  // a comment, or a header that names the columns after "//"
+      if (columns_from_header(line, col)) have_header = true;
       continue;
+    }
     const size_t n = std::min<size_t>(tok.size(), 64);
     bool numeric = tok.size() >= 3 && tok.size() <= 64;
     for (size_t k = 0; k < n && numeric; ++k) numeric = parse_value(tok[k], semicolons, v[k]);
