@@ -545,8 +545,7 @@ int run_bench(const BenchArgs& a) {
   check_backend(a.backend);
   if (!a.camera.empty()) {
     if (a.size_given) fail_usage("--size does not apply to --camera (the file gives the size)");
-    o.cameras = read_cameras(a.camera);
-    if (o.cameras.empty()) fail_input(a.camera + ": no cameras");
+    o.cameras = read_cameras(a.camera);  // (at least one, or an error)
     o.width = o.cameras[0].width, o.height = o.cameras[0].height;
     for (size_t i = 1; i < o.cameras.size(); ++i)
       if (o.cameras[i].width != o.width || o.cameras[i].height != o.height)
