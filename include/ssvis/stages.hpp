@@ -354,6 +354,9 @@ struct OcclusionMask {
   size_t tested_again = 0;
   // Scratch: a row of levels per thread, for a LevelMap in its per-cell form.
   std::vector<uint8_t> row_levels;
+  // Scratch: each column's (c - pcx) / fx, the factor of a level-0 point's
+  // x (DepthPyramid::position_of), for the vector kernels (from c = -1).
+  std::vector<float> columns;
 };
 
 // The pyramidal 8-sector horizon test (Bouchiba et al. 2018, after Pintus et

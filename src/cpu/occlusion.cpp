@@ -34,6 +34,10 @@ struct Test {
   // Whether the row kernels may trust their estimates (occlusion_row.inl);
   // false: every tested pixel is tested one by one.
   bool estimates = true;
+  // (float(c) - pcx) * ifx for columns c from -1 to W + 16 (colx[c]), as
+  // position_of computes it: the row kernels' level-0 points take their x
+  // from it (OcclusionMask::columns).
+  const float* colx = nullptr;
 };
 
 // Whether every neighbour's |d|^2 lies in [2^-124, 2^124] (occlusion_row.inl)
@@ -173,8 +177,13 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
   const Image<float>& z0 = pyr.z[0];
   const int W = z0.width, H = z0.height;
   out.code.reshape(W, H);  // every pixel written below (a serial fill of it cost the other thread's time)
-  const Test first{pyr, z0, pyr.levels() - 1, float(threshold * 8.0),
-                   pyr.cx - 0.5f, pyr.cy - 0.5f, pyr.inv_fx, pyr.inv_fy};
+  Test first{pyr, z0, pyr.levels() - 1, float(threshold * 8.0),
+             pyr.cx - 0.5f, pyr.cy - 0.5f, pyr.inv_fx, pyr.inv_fy};
+  // The columns' factors, past the last by a group of 16 (lanes beyond the
+  // image read them; their cells read as empty).
+  out.columns.resize(size_t(W) + 18);
+  for (int c = -1; c < W + 17; ++c) out.columns[size_t(c + 1)] = (float(c) - first.pcx) * first.ifx;
+  first.colx = out.columns.data() + 1;
   const int cell = levels.cell;
   if (cell > 0 && (levels.cells.width < (W + cell - 1) / cell || levels.cells.height < (H + cell - 1) / cell))
     fail_usage("estimate_occlusion: the level map's cells do not cover the image");

@@ -88,8 +88,6 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
   const DepthPyramid& pyr = t.pyr;
   const int W = t.z0.width;
   const I lane = S::iota();
-  const F pcx = S::set1(t.pcx), pcy = S::set1(t.pcy);
-  const F ifx = S::set1(t.ifx), ify = S::set1(t.ify);
   const F one = S::set1(1.0f), inf = S::set1(INFINITY), zero = S::set1(0.0f);
   // (See the top: E = kRsqrtError.)
   constexpr float u = 0x1p-24f, E = S::kRsqrtError, r = (1.0f + 0x1p-20f) * (2 * E + E * E + 27 * u);
@@ -116,6 +114,13 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
     level[i] = {pyr.z[i].data.data(), k ? pyr.point_x[i].data.data() : nullptr,
                 k ? pyr.point_y[i].data.data() : nullptr, pyr.z[i].width, pyr.z[i].height};
   }
+  // The y factors of this row's points and of the rows above and below, as
+  // position_of computes them (scalar operations, the same bits), and the
+  // columns' x factors (Test::colx): a level-0 point is then one
+  // multiplication per coordinate.
+  const float* const colx = t.colx;
+  const F rowf[3] = {S::set1((float(y - 1) - t.pcy) * t.ify), S::set1((float(y) - t.pcy) * t.ify),
+                     S::set1((float(y + 1) - t.pcy) * t.ify)};
   size_t nremoved = 0, nkept = 0, nagain = 0;
   for (int x0 = 0; x0 < W; x0 += L) {
     const int n = std::min(L, W - x0);
@@ -134,9 +139,8 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
     const I l = S::mini(whole ? S::set1i(cells[x0 / whole]) : S::load_u8(pixels + x0, n), S::set1i(top));
     const int lmax = S::max_where(tested, l);
     // Each lane's point and direction toward the eye.
-    const F xf = S::to_float(S::addi(S::set1i(x0), lane));
-    const F px = S::mul(S::mul(S::sub(xf, pcx), ifx), z);
-    const F py = S::mul(S::mul(S::sub(S::set1(float(y)), pcy), ify), z);
+    const F px = S::mul(S::load(colx + x0), z);
+    const F py = S::mul(rowf[1], z);
     const F pz = z;
     const F il = S::rsqrt_approx(S::add(S::add(S::mul(px, px), S::mul(py, py)), S::mul(pz, pz)));
     const F ex = S::mul(S::neg(px), il), ey = S::mul(S::neg(py), il), ez = S::mul(S::neg(pz), il);
@@ -176,8 +180,7 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
         for (int s = 0; s < 8; ++s) {
           const F zq = inside ? S::load(at.z + size_t(y + kDy[s]) * w + size_t(x0 + kDx[s]))
                               : clipped_row(zk, y + kDy[s], x0 + kDx[s], L, INFINITY);
-          const F sx = S::add(xf, S::set1(float(kDx[s]))), sy = S::set1(float(y + kDy[s]));
-          close(s, S::mul(S::mul(S::sub(sx, pcx), ifx), zq), S::mul(S::mul(S::sub(sy, pcy), ify), zq), zq, active);
+          close(s, S::mul(S::load(colx + x0 + kDx[s]), zq), S::mul(rowf[kDy[s] + 1], zq), zq, active);
         }
         continue;
       }
