@@ -550,6 +550,62 @@ TEST(Project, WidePathGivesTheSameKeys) {
   set_thread_count(0);
 }
 
+// The scatter's two orders (PointImage::ScatterOrder) give the same keys:
+// a cloud of many points a pixel (31 where it lands) and one of a
+// point a pixel at most (where a minimum skipped or taken twice shows),
+// on 1 and 2 threads, 8 or 16 lanes, with batches and without (chunks of
+// every length, so quarters of every size). Auto goes round the quarters
+// after a frame of kDenseScatter or more points a pixel, and only then.
+TEST(Project, ScatterOrdersGiveTheSameKeys) {
+  using Order = PointImage::ScatterOrder;
+  const Camera cam = axis_camera(61, 47, 40);
+  PointCloud dense = random_cube(60000, -0.9f, 0.9f, 21, true);
+  for (Vec3f& p : dense.positions) p.z += 2.5f;
+  PointCloud sparse;
+  add_plane(sparse, cam, 3.0, 1);
+  add_plane(sparse, cam, 5.0, 2);  // behind: loses every pixel it lands on
+  sort_morton(sparse);
+  for (const PointCloud* c : {&dense, &sparse}) {
+    const PointBatches batches = make_batches(*c, 700);
+    const bool is_dense = c == &dense;
+    for (int threads : {1, 2})
+      for (bool wide : {false, true}) {
+        if (wide && !wide_simd_supported()) continue;
+        for (const PointBatches* b : {static_cast<const PointBatches*>(nullptr), &batches}) {
+          SCOPED_TRACE(std::string(is_dense ? "dense" : "sparse") + ", " + std::to_string(threads) + " threads, " +
+                       (wide ? "16 lanes" : "8 lanes or per point") + (b ? ", batches" : ""));
+          set_thread_count(threads);
+          const WideSimd lanes(wide);
+          PointImage in_order, quarters, automatic;
+          in_order.scatter_order = Order::InOrder;
+          quarters.scatter_order = Order::Quarters;
+          ProjectStats si, sq;
+          project(*c, cam, in_order, &si, b);
+          project(*c, cam, quarters, &sq, b);
+          EXPECT_FALSE(in_order.scattered_by_quarters);
+          EXPECT_TRUE(quarters.scattered_by_quarters);
+          EXPECT_EQ(keys_of(quarters), keys_of(in_order));
+          EXPECT_EQ(sq.pixels, si.pixels);
+          EXPECT_EQ(sq.projected, si.projected);
+          EXPECT_DOUBLE_EQ(in_order.points_per_pixel, double(si.projected) / double(si.pixels));
+          if (is_dense) {
+            EXPECT_GT(in_order.points_per_pixel, 2 * kDenseScatter);
+          } else {
+            EXPECT_EQ(si.pixels, size_t(cam.width) * size_t(cam.height));
+            EXPECT_LT(in_order.points_per_pixel, 2.0);
+          }
+          for (int frame = 0; frame < 2; ++frame) {
+            project(*c, cam, automatic, nullptr, b);
+            // The first frame knows no density yet: in order.
+            EXPECT_EQ(automatic.scattered_by_quarters, frame == 1 && is_dense) << "frame " << frame;
+            EXPECT_EQ(keys_of(automatic), keys_of(in_order));
+          }
+        }
+      }
+  }
+  set_thread_count(0);
+}
+
 // With Payload::Color the keys carry each point's color (its low 24 bits):
 // a pixel holds its nearest point's color and, among points at exactly the
 // same depth, the lowest color word, where Payload::Index holds the lowest

@@ -115,12 +115,30 @@ struct PointImage {
   std::vector<int> row_units;
   std::vector<int> band_rows;
   std::vector<double> band_rate;
+  // The order in which the scatter takes each chunk's minima (the same
+  // keys in any order): in the points' order, or round the chunk's four
+  // quarters, so that points on one pixel, which follow one another where
+  // a view holds many points a pixel, do not wait on each other's stores.
+  // Auto: round the quarters after a frame that landed kDenseScatter or
+  // more points a pixel that holds one (points_per_pixel), else in order.
+  enum class ScatterOrder { Auto, InOrder, Quarters };
+  ScatterOrder scatter_order = ScatterOrder::Auto;
+  // The last frame's points landed per pixel that holds one (0 before a
+  // first frame), and whether it took the minima round the quarters.
+  double points_per_pixel = 0;
+  bool scattered_by_quarters = false;
   // Whether row y is known to hold no point (row_units 0); false where
   // row_units is not project()'s for this image.
   bool row_empty(int y) const {
     return row_units.size() == size_t(index.height) + 1 && row_units[size_t(y)] == 0;
   }
 };
+
+// Points landed a pixel from which the scatter goes round the quarters
+// (PointImage::ScatterOrder::Auto): the 10M-point room seen whole (about
+// 25 a pixel) projects 4-18% faster that way; its inside (about 3, as the
+// scans of table_scene_lms400.pcd and the lion seen whole), 4-9% slower.
+constexpr double kDenseScatter = 8;
 
 struct ProjectStats {
   size_t points_in = 0;   // points in the cloud

@@ -56,6 +56,7 @@ struct Scatter {
   const uint32_t* pix = nullptr;  // the chunk before's pixels and keys
   const uint64_t* kk = nullptr;
   int pending = 0, taken = 0;  // its points, and those already taken
+  int quarter = 0;  // pending / 4 when its minima go round the quarters (see order), else 0
   const char *ahead = nullptr, *ahead_end = nullptr;
   const char *words_ahead = nullptr, *words_end = nullptr;
   // The key line of a pixel of this chunk (or a culled lane's dummy slot:
@@ -74,17 +75,41 @@ struct Scatter {
     static_assert(16 % L == 0);
     for (int i = 0; i < kStreamLines * L / 16 && ahead < ahead_end; ++i, ahead += 64) __builtin_prefetch(ahead, 0, 3);
     if (words && words_ahead < words_end) __builtin_prefetch(words_ahead, 0, 3), words_ahead += 64;
-    if (taken + L <= pending) {
-      take_minima<L>(keys, pix, kk, taken);
+    if (quarter == 0) {
+      if (taken + L <= pending) {
+        take_minima<L>(keys, pix, kk, taken);
+        taken += L;
+        return;
+      }
+    } else if (taken + L <= 4 * quarter) {  // (taken is a multiple of L, so of 4, here)
+      const int base = taken >> 2;
+#pragma GCC unroll 16
+      for (int i = 0; i < L; ++i) {
+        const int j = (i & 3) * quarter + base + (i >> 2);
+        uint64_t& slot = keys[pix[j]];
+        slot = kk[j] < slot ? kk[j] : slot;
+      }
       taken += L;
-    } else {
-      take_rest();
+      return;
     }
+    take_rest();
   }
+  // The point whose minimum is taken t-th: with `quarter` (q), the first
+  // 4 q go round the four quarters (0, q, 2q, 3q, 1, q + 1, ...) and the
+  // rest (fewer than 4) follow in order; without, all in order.
+  int order(int t) const { return t < 4 * quarter ? (t & 3) * quarter + (t >> 2) : t; }
   // The chunk before's minima not yet taken.
   void take_rest() {
-    take_minima(keys, pix, kk, taken, pending);
-    taken = pending;
+    if (quarter == 0) {
+      take_minima(keys, pix, kk, taken, pending);
+      taken = pending;
+      return;
+    }
+    for (; taken < pending; ++taken) {
+      const int j = order(taken);
+      uint64_t& slot = keys[pix[j]];
+      slot = kk[j] < slot ? kk[j] : slot;
+    }
   }
 };
 
@@ -792,6 +817,17 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   out.depth.reshape(W, H);
   out.index.reshape(W, H);
   size_t landed = 0, pixels = 0;
+  // The scatter's order (PointImage::ScatterOrder). Round the quarters
+  // always, against in order (bench/ab/run): the room seen whole, 10M
+  // points at its default framing, projected in 7.45 -> 6.93 and 7.34 ->
+  // 6.84 ms; the bench path inside it 2.35 -> 2.55 and 2.50 -> 2.61 (the
+  // key lines, which come from memory there, are then read in another
+  // order than they were prefetched in). Chosen by the last frame's points
+  // a pixel (Auto): the room seen whole 7.41 -> 6.65, 7.62 -> 6.22 and
+  // 7.14 -> 6.35; the bench path 2.49 -> 2.49 (it stays in order).
+  using Order = PointImage::ScatterOrder;
+  const bool quarters = out.scatter_order == Order::Quarters ||
+                        (out.scatter_order == Order::Auto && out.points_per_pixel >= kDenseScatter);
 #if SSVIS_WIDE
   const bool wide = wide_simd();  // the chunks' first pass 16 points at a time
 #endif
@@ -914,7 +950,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
 #endif
         landed += size_t(valid);
         st.take_rest();  // the chunk before (all of it in a portable build, its rest in the kernels)
-        st.pix = cp, st.kk = ck, st.pending = stored, st.taken = 0;
+        st.pix = cp, st.kk = ck, st.pending = stored, st.taken = 0, st.quarter = quarters ? stored / 4 : 0;
         cur ^= 1;
       }
     }
@@ -949,6 +985,8 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
   }
 
   out.keys_clear = true;
+  out.points_per_pixel = pixels ? double(landed) / double(pixels) : 0.0;
+  out.scattered_by_quarters = quarters;
 
   // Each band's time per point, relative to the frame's: the next frame's
   // row weights. Bounded, so that one preempted thread does not starve its
