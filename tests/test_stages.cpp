@@ -551,8 +551,8 @@ TEST(Project, WidePathGivesTheSameKeys) {
 }
 
 // The scatter's two orders (PointImage::ScatterOrder) give the same keys:
-// a cloud of many points a pixel (31 where it lands) and one of a
-// point a pixel at most (where a minimum skipped or taken twice shows),
+// a cloud of many points a pixel (31 where it lands) and one of about a
+// point a pixel (where a minimum skipped shows: each front point wins),
 // on 1 and 2 threads, 8 or 16 lanes, with batches and without (chunks of
 // every length, so quarters of every size). Auto goes round the quarters
 // after a frame of kDenseScatter or more points a pixel, and only then.

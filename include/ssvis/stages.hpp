@@ -136,8 +136,8 @@ struct PointImage {
 
 // Points landed a pixel from which the scatter goes round the quarters
 // (PointImage::ScatterOrder::Auto): the 10M-point room seen whole (about
-// 25 a pixel) projects 4-18% faster that way; its inside (about 3, as the
-// scans of table_scene_lms400.pcd and the lion seen whole), 4-9% slower.
+// 25 a pixel) projects 4-18% faster that way, its inside (about 3) 4-9%
+// slower. (table_scene_lms400.pcd and the lion seen whole: 3.3 and 2.8.)
 constexpr double kDenseScatter = 8;
 
 struct ProjectStats {
