@@ -27,21 +27,20 @@ constexpr int kDummySlots = 16;
 // points (see project()).
 constexpr int kChunk = 512, kPrefetchStride = 4, kStreamLines = 4;
 
+// The minimum of pixel pp[j]'s key and key pk[j] into the key image.
+[[gnu::always_inline]] inline void take_minimum(uint64_t* keys, const uint32_t* pp, const uint64_t* pk, int j) {
+  uint64_t& slot = keys[pp[j]];
+  slot = pk[j] < slot ? pk[j] : slot;
+}
 // The minima of the pixels pp[j] and keys pk[j] for j in [j0, j1) into the
 // key image; unrolled, N of them from j0.
 [[gnu::always_inline]] inline void take_minima(uint64_t* keys, const uint32_t* pp, const uint64_t* pk, int j0, int j1) {
-  for (int j = j0; j < j1; ++j) {
-    uint64_t& slot = keys[pp[j]];
-    slot = pk[j] < slot ? pk[j] : slot;
-  }
+  for (int j = j0; j < j1; ++j) take_minimum(keys, pp, pk, j);
 }
 template <int N>
 [[gnu::always_inline]] inline void take_minima(uint64_t* keys, const uint32_t* pp, const uint64_t* pk, int j0) {
 #pragma GCC unroll 16
-  for (int j = j0; j < j0 + N; ++j) {
-    uint64_t& slot = keys[pp[j]];
-    slot = pk[j] < slot ? pk[j] : slot;
-  }
+  for (int j = j0; j < j0 + N; ++j) take_minimum(keys, pp, pk, j);
 }
 
 // A thread's scatter across its chunks (see project()): the minima of the
@@ -84,11 +83,7 @@ struct Scatter {
     } else if (taken + L <= 4 * quarter) {  // (taken is a multiple of L, so of 4, here)
       const int base = taken >> 2;
 #pragma GCC unroll 16
-      for (int i = 0; i < L; ++i) {
-        const int j = (i & 3) * quarter + base + (i >> 2);
-        uint64_t& slot = keys[pix[j]];
-        slot = kk[j] < slot ? kk[j] : slot;
-      }
+      for (int i = 0; i < L; ++i) take_minimum(keys, pix, kk, (i & 3) * quarter + base + (i >> 2));  // order(taken + i)
       taken += L;
       return;
     }
@@ -105,11 +100,7 @@ struct Scatter {
       taken = pending;
       return;
     }
-    for (; taken < pending; ++taken) {
-      const int j = order(taken);
-      uint64_t& slot = keys[pix[j]];
-      slot = kk[j] < slot ? kk[j] : slot;
-    }
+    for (; taken < pending; ++taken) take_minimum(keys, pix, kk, order(taken));
   }
 };
 
