@@ -1736,6 +1736,46 @@ TEST(Fill, BackgroundTestMatchesABruteForceOne) {
 // pixels keep their albedo, and each level-1 texel of four kept children of
 // one color is that color. (A product by 1/255 in place of the division
 // differs for 126 of the 256 values.)
+// The fill's vector kernels shade a kept pixel (weight 1) of a color cloud
+// from its color word's bytes, without decoding them (mix_lanes in
+// src/cpu/mix_lanes.inl): that gives the shading's bytes only because
+// to8(bg (1 - 1) + (c / 255) 1) is c for every byte c. Checked here for
+// every byte in each channel and a few backgrounds, through shade() (each
+// width's row kernel, or the per-pixel loop) on the decoded colors.
+TEST(Fill, KeptColorsShadeToTheirBytes) {
+  const int W = 256, H = 3;
+  FilledImage f;
+  f.depth.resize(W, H, 1.0f);
+  f.weight.resize(W, H, 1.0f);
+  f.color.resize(W, H, Vec3f{});
+  std::vector<uint32_t> words;
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const uint8_t v = uint8_t(x), u = uint8_t(255 - x);
+      const uint32_t word = y == 0 ? pack_rgb(v, u, v) : y == 1 ? pack_rgb(u, v, u) : pack_rgb(v, v, u);
+      words.push_back(word);
+      f.color.at(x, y) = decode_color(word);
+    }
+  for (bool wide : {false, true}) {
+    if (wide && !wide_simd_supported()) continue;
+    const WideSimd lanes(wide);
+    for (Rgb8 bg : {Rgb8{0, 0, 0}, Rgb8{255, 255, 255}, Rgb8{20, 200, 90}}) {
+      SCOPED_TRACE(std::string(wide ? "16 lanes" : "8 lanes or pixel by pixel") + ", background " +
+                   std::to_string(bg.r) + " " + std::to_string(bg.g) + " " + std::to_string(bg.b));
+      ShadeOptions so;
+      so.background = bg;
+      Image<Rgb8> out;
+      shade(f, so, out);
+      for (int i = 0; i < W * H; ++i) {
+        const Rgb8 got = out.data[size_t(i)];
+        ASSERT_TRUE(got.r == red(words[size_t(i)]) && got.g == green(words[size_t(i)]) && got.b == blue(words[size_t(i)]))
+            << "pixel " << i << ": color " << std::hex << words[size_t(i)] << " shaded to " << int(got.r) << " "
+            << int(got.g) << " " << int(got.b);
+      }
+    }
+  }
+}
+
 TEST(Fill, ColorsDecodeToTheDivisionsBits) {
   const Camera cam = axis_camera(544, 8, 100);
   PointCloud c;

@@ -335,6 +335,7 @@ template <bool open>
   const I lane = S::iota();
   const I code = S::load_u8(c.code + i0, n);
   const M kept = S::eq(in_row, code, S::set1i(kMaskKept));
+  const bool colors = c.albedo.kind == WideAlbedo::Color;  // (words then non-null)
   // Kept pixels: their point's depth and albedo.
   auto point_albedo = [&](F albedo[3]) {
     decode_albedo(c.albedo.kind, c.albedo.word ? S::load(c.albedo.word + i0, n) : S::set1i(0), albedo);
@@ -344,10 +345,16 @@ template <bool open>
     // background test and the push (a fifth of the groups on the bench
     // path; in a driver alternating the two frame by frame, the fill 2.34
     // -> 2.26 ms and 2.36 -> 2.28).
-    F rgb[3];
-    point_albedo(rgb);
     S::store(c.depth_out + i0, n, S::load(c.depth + i0, n));
     S::store_u8(c.background + i0, n, kept, kept, 0, 0);
+    if (shade && colors) {
+      // Weight 1 and a color's albedo shade to the color's own bytes (see
+      // mix_lanes): no decode, no mix.
+      S::store_rgb_words(&shaded[x0].r, n, S::load(c.albedo.word + i0, n));
+      return;
+    }
+    F rgb[3];
+    point_albedo(rgb);
     if (shade) {
       mix_lanes(one, rgb, shade->c, shade->bytes, n, nullptr, shaded + x0);
     } else {
@@ -436,12 +443,17 @@ template <bool open>
   }
 
   const F z = S::load(c.depth + i0, n);
-  F albedo[3];
-  point_albedo(albedo);
-
   const F w = S::select(kept, one, S::select(pushed, S::min(swb, one), zero));
   S::store(c.depth_out + i0, n, S::select(kept, z, r[3]));
   S::store_u8(c.background + i0, n, background, background, 1, 0);
+  if (shade && colors) {
+    // The kept lanes' bytes from their color words (see mix_lanes), the
+    // others from the push.
+    mix_lanes(w, r, shade->c, shade->bytes, n, nullptr, shaded + x0, &kept, S::load(c.albedo.word + i0, n));
+    return;
+  }
+  F albedo[3];
+  point_albedo(albedo);
   F rgb[3];
   for (int ch = 0; ch < 3; ++ch) rgb[ch] = S::select(kept, albedo[ch], r[ch]);
   if (shade) {

@@ -140,33 +140,26 @@ struct Lanes8 {
       out[ch] = _mm256_blendv_ps(c, _mm256_permutevar8x32_ps(v[2], idx), _mm256_castsi256_ps(row(kPick.from2[ch])));
     }
   }
-  // The low bytes of `count` (0..n) lanes of q[0], q[1], q[2], interleaved
-  // (r g b r g b ...), to p.
+  // `count` (0..n) lanes of q[0], q[1], q[2], each 0..255, interleaved
+  // (r g b r g b ...), to p: as words r | g << 8 | b << 16
+  // (store_rgb_words). (With 3 byte packs and 4 byte shuffles it took
+  // twice the instructions.)
   [[gnu::always_inline]] static void store3_u8(uint8_t* p, int count, const I q[3]) {
-    // Bytes r0..r7 g0..g7 and b0..b7, then byte shuffles: output byte e is
-    // pixel e / 3's channel e % 3 (0x80: zero from the other register).
-    struct Shuffle {
-      uint8_t rg[2][16], b[2][16];  // output bytes 0-15, 16-23
-    };
-    alignas(16) static constexpr Shuffle kShuffle = [] {
-      Shuffle t{};
-      for (int k = 0; k < 2; ++k)
-        for (int j = 0; j < 16; ++j) {
-          const int e = 16 * k + j, px = e / 3, ch = e % 3;
-          const bool in = e < 3 * n;
-          t.rg[k][j] = in && ch < 2 ? uint8_t(8 * ch + px) : uint8_t(0x80);
-          t.b[k][j] = in && ch == 2 ? uint8_t(px) : uint8_t(0x80);
-        }
-      return t;
-    }();
-    auto bytes = [](I v) {  // lanes of 0..255 to 8 bytes
-      const __m128i w = _mm_packus_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
-      return _mm_packus_epi16(w, w);
-    };
-    auto table = [](const uint8_t* t) { return _mm_load_si128(reinterpret_cast<const __m128i*>(t)); };
-    const __m128i rg = _mm_unpacklo_epi64(bytes(q[0]), bytes(q[1])), b = bytes(q[2]);
-    const __m128i o0 = _mm_or_si128(_mm_shuffle_epi8(rg, table(kShuffle.rg[0])), _mm_shuffle_epi8(b, table(kShuffle.b[0])));
-    const __m128i o1 = _mm_or_si128(_mm_shuffle_epi8(rg, table(kShuffle.rg[1])), _mm_shuffle_epi8(b, table(kShuffle.b[1])));
+    store_rgb_words(p, count, rgb_word(q));
+  }
+  // q[0] | q[1] << 8 | q[2] << 16, for lanes of 0..255.
+  static I rgb_word(const I q[3]) {
+    return _mm256_or_si256(q[0], _mm256_or_si256(_mm256_slli_epi32(q[1], 8), _mm256_slli_epi32(q[2], 16)));
+  }
+  // Bytes 0, 1 and 2 (r g b) of `count` (0..n) lanes' words, interleaved
+  // (r g b r g b ...), to p: a byte shuffle within each 128-bit half (its
+  // 4 words' 12 bytes to its first 12) and a permute of the 32-bit words.
+  [[gnu::always_inline]] static void store_rgb_words(uint8_t* p, int count, I word) {
+    const __m256i bytes = _mm256_shuffle_epi8(
+        word, _mm256_setr_epi8(0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, -1, -1, -1, -1, 0, 1, 2, 4, 5, 6, 8, 9, 10, 12,
+                               13, 14, -1, -1, -1, -1));
+    const __m256i packed = _mm256_permutevar8x32_epi32(bytes, _mm256_setr_epi32(0, 1, 2, 4, 5, 6, 3, 7));
+    const __m128i o0 = _mm256_castsi256_si128(packed), o1 = _mm256_extracti128_si256(packed, 1);
     const int c = 3 * std::clamp(count, 0, n);
     if (c == 3 * n) {
       _mm_storeu_si128(reinterpret_cast<__m128i*>(p), o0);
@@ -440,29 +433,31 @@ struct Lanes16 {
     wide::load48(p, 3 * count, v);
     for (int ch = 0; ch < 3; ++ch) out[ch] = wide::channel3(v, ch);
   }
+  // `count` (0..n) lanes of q[0], q[1], q[2], each 0..255, interleaved
+  // (r g b r g b ...), to p: as words r | g << 8 | b << 16
+  // (store_rgb_words). (With 3 byte packs and 9 byte shuffles, as the
+  // 128-bit registers they fit in, it took three times the instructions.)
   [[gnu::always_inline]] static void store3_u8(uint8_t* p, int count, const I q[3]) {
-    // Byte shuffles interleave the 16 pixels' r, g, b bytes into 48: output
-    // byte e (of register e / 16) is pixel e / 3's channel e % 3, taken from
-    // that channel's register (0x80: zero from the others).
-    static constexpr std::array<std::array<std::array<uint8_t, 16>, 3>, 3> kRgbBytes = [] {
-      std::array<std::array<std::array<uint8_t, 16>, 3>, 3> t{};
-      for (int ch = 0; ch < 3; ++ch)
-        for (int k = 0; k < 3; ++k)
-          for (int j = 0; j < 16; ++j) {
-            const int e = 16 * k + j;
-            t[size_t(ch)][size_t(k)][size_t(j)] = e % 3 == ch ? uint8_t(e / 3) : uint8_t(0x80);
-          }
-      return t;
-    }();
-    __m128i bytes[3];
-    for (int ch = 0; ch < 3; ++ch) bytes[ch] = _mm512_cvtepi32_epi8(q[ch]);
-    for (int k = 0; k < 3; ++k) {
-      __m128i o = _mm_setzero_si128();
-      for (int ch = 0; ch < 3; ++ch)
-        o = _mm_or_si128(o, _mm_shuffle_epi8(bytes[ch], _mm_loadu_si128(reinterpret_cast<const __m128i*>(
-                                                            kRgbBytes[size_t(ch)][size_t(k)].data()))));
-      wide::store_epi8(p + 16 * k, 3 * count - 16 * k, o);
+    store_rgb_words(p, count, rgb_word(q));
+  }
+  // q[0] | q[1] << 8 | q[2] << 16, for lanes of 0..255.
+  static I rgb_word(const I q[3]) {
+    return _mm512_ternarylogic_epi32(q[0], _mm512_slli_epi32(q[1], 8), _mm512_slli_epi32(q[2], 16), 0xfe);
+  }
+  // Bytes 0, 1 and 2 (r g b) of `count` (0..n) lanes' words, interleaved
+  // (r g b r g b ...), to p: a byte shuffle within each 128-bit lane (its
+  // 4 words' 12 bytes to its first 12) and a permute of the 32-bit words.
+  [[gnu::always_inline]] static void store_rgb_words(uint8_t* p, int count, I word) {
+    const __m512i within = _mm512_broadcast_i32x4(_mm_setr_epi8(0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, -1, -1, -1, -1));
+    const __m512i packed = _mm512_permutexvar_epi32(
+        _mm512_setr_epi32(0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, 3, 7, 11, 15), _mm512_shuffle_epi8(word, within));
+    if (count >= n) {
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(p), _mm512_castsi512_si256(packed));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(p + 32), _mm512_extracti32x4_epi32(packed, 2));
+      return;
     }
+    const int c = 3 * std::max(count, 0);
+    _mm512_mask_storeu_epi8(p, __mmask64((uint64_t(1) << c) - 1), packed);
   }
   static F permute(F v, I idx) { return _mm512_permutexvar_ps(idx, v); }
   static I permute(I v, I idx) { return _mm512_permutexvar_epi32(idx, v); }
