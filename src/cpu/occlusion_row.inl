@@ -136,8 +136,11 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
     }
     lo = S::min_where(lo, tested, z);
     hi = S::max_where(hi, tested, z);
-    const I l = S::mini(whole ? S::set1i(cells[x0 / whole]) : S::load_u8(pixels + x0, n), S::set1i(top));
-    const int lmax = S::max_where(tested, l);
+    // Where the row's levels are its cells' (each spanning whole groups),
+    // every lane's level is the group's: no reduction, no test per level.
+    const int uniform = whole ? std::min<int>(cells[x0 / whole], top) : -1;
+    const I l = whole ? S::set1i(uniform) : S::mini(S::load_u8(pixels + x0, n), S::set1i(top));
+    const int lmax = whole ? uniform : S::max_where(tested, l);
     // Each lane's point and direction toward the eye.
     const F px = S::mul(S::load(colx + x0), z);
     const F py = S::mul(rowf[1], z);
@@ -167,7 +170,7 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
     // loops, with the 8 sectors in memory and the offsets loaded from
     // tables: BM_Occlusion/2 4.3 -> 3.55 ms at 16 lanes, 7.8 -> 6.2 at 8).
     for (int k = 0; k <= lmax; ++k) {
-      const M active = S::both(tested, S::ge(l, S::set1i(k)));
+      const M active = whole ? tested : S::both(tested, S::ge(l, S::set1i(k)));
       const Level& at = level[size_t(k)];
       const Image<float>& zk = pyr.z[size_t(k)];  // (for the clipped loads along the edges)
       const size_t w = size_t(at.width);
