@@ -76,6 +76,18 @@
 // `lv`: row y's levels (RowLevels). zlo and zhi take in the least and the
 // greatest depth of the pixels tested (see the top); `again` counts the
 // pixels tested again one by one.
+// Level k's picks of the lanes' cells from the row loads (see the level
+// loop), for the levels where 2^k <= S::n: lane j's cell at column offset
+// d (0..2 for dx -1..1) is (j >> k) + d.
+constexpr int kTableLevels = std::countr_zero(unsigned(S::n));
+constexpr auto kPicks = [] {
+  std::array<std::array<std::array<uint32_t, S::n>, 3>, kTableLevels + 1> t{};
+  for (int k = 1; k <= kTableLevels; ++k)
+    for (int d = 0; d < 3; ++d)
+      for (int j = 0; j < S::n; ++j) t[size_t(k)][size_t(d)][size_t(j)] = uint32_t((j >> k) + d);
+  return t;
+}();
+
 void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& code, size_t& removed,
                    size_t& kept, float& zlo, float& zhi, size_t& again) {
   using F = S::F;
@@ -191,7 +203,15 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
       // the first lane's: one load of the columns from (x0 >> k) - 1 per row
       // covers every lane's three, and a permute picks each lane's.
       const int first = x0 >> k;
-      const I col = S::subi(S::srli(S::addi(S::set1i(x0), lane), k), S::set1i(first));
+      // (For 2^k <= L, x0 being a multiple of L, the lanes' columns are
+      // lane >> k, and their picks come from a table.)
+      I pick[3];
+      if (k <= kTableLevels) {
+        for (int d = 0; d < 3; ++d) pick[d] = S::load(kPicks[size_t(k)][size_t(d)].data(), L);
+      } else {
+        const I col = S::subi(S::srli(S::addi(S::set1i(x0), lane), k), S::set1i(first));
+        for (int d = 0; d < 3; ++d) pick[d] = S::addi(col, S::set1i(d));
+      }
       const int span = ((x0 + n - 1) >> k) - first + 3;
       // The cells' points: x and y as the pyramid stores them.
       const float* xk = at.x;
@@ -209,9 +229,9 @@ void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& co
       }
 #pragma GCC unroll 8
       for (int s = 0; s < 8; ++s) {
-        const I pick = S::addi(col, S::set1i(kDx[s] + 1));
-        close(s, S::permute(xr[kDy[s] + 1], pick), S::permute(yr[kDy[s] + 1], pick),
-              S::permute(zr[kDy[s] + 1], pick), active);
+        const I at_dx = pick[kDx[s] + 1];
+        close(s, S::permute(xr[kDy[s] + 1], at_dx), S::permute(yr[kDy[s] + 1], at_dx),
+              S::permute(zr[kDy[s] + 1], at_dx), active);
       }
     }
     F open[8];
