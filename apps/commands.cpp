@@ -113,6 +113,8 @@ nlohmann::json stats_json(const RenderStats& s, const RenderOptions& o, const Ca
              {"occlusion", s.ms_occlusion}, {"fill", s.ms_fill},       {"shade", s.ms_shade},
              {"total", s.ms_total}};
   j["shaded_in_fill"] = s.shaded_in_fill;  // ms.fill is fill and shade then, ms.shade 0
+  // The CPU scatter's order (the GL backend's has none).
+  if (renderer.backend() == Backend::Cpu) j["scatter"] = s.project.scattered_by_quarters ? "quarters" : "in order";
   return j;
 }
 
@@ -762,6 +764,7 @@ int run_bench(const BenchArgs& a) {
                                 {"levels", sp(m.levels)}, {"occlusion", sp(m.occlusion)}, {"fill", sp(m.fill)},
                                 {"shade", sp(m.shade)}}},
                               {"shaded_in_fill", m.shaded_in_fill},
+                              {"scattered_by_quarters", m.scattered_by_quarters},
                               {"frame_ms", m.frame_ms},
                               {"project_over_floor", m.project.median / f.stream_ms},
                               {"frame_over_projection_floor", m.total.median / f.stream_ms},

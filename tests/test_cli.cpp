@@ -101,6 +101,7 @@ TEST(Cli, RenderWritesEveryOutputWithTheRightSizeAndCodes) {
   EXPECT_EQ(s["points"]["in"].get<size_t>(), s["points"]["culled"].get<size_t>() + s["points"]["projected"].get<size_t>());
   for (const char* k : {"project", "pyramid", "levels", "occlusion", "fill", "shade", "total"})
     EXPECT_TRUE(s["ms"][k].is_number()) << k;
+  EXPECT_EQ(s["scatter"], "in order");  // a first frame
 }
 
 TEST(Cli, DensityRemovesMostSeeThroughPointsAndNoneRemovesNone) {
@@ -193,6 +194,15 @@ TEST(Cli, FillBackgroundAndRepeat) {
   EXPECT_NEAR(all.at(1, 1), 3.0f, 1e-3);
   const auto s = nlohmann::json::parse(read_file(o + "/s.json"));
   EXPECT_GT(s["ms"]["total"].get<double>(), 0.0);
+  // About 11 points a pixel on the square: after the first frame the
+  // scatter goes round its chunks' quarters (PointImage::ScatterOrder), as
+  // the stats of the last of the three frames say; and so does each of the
+  // bench's frames of it framed whole at 16x16 (about 14 a pixel).
+  EXPECT_EQ(s["scatter"], "quarters");
+  ASSERT_EQ(run("bench " + f.dir + "/square.xyz --frames 3 --size 16x16 --methods density -q --no-floor-record --json " + o +
+                "/b.json").code, 0);
+  const auto b = nlohmann::json::parse(read_file(o + "/b.json"));
+  EXPECT_EQ(b["methods"][0]["scattered_by_quarters"], 3);  // (the warm-up frame first, in order)
   EXPECT_EQ(run("render " + f.dir + "/square.xyz" + cam + " --fill-background 9").code, 2);
   EXPECT_EQ(run("render " + f.dir + "/square.xyz" + cam + " --repeat 0").code, 2);
 }
@@ -318,6 +328,7 @@ TEST(Cli, BenchRunsAndWritesJson) {
   // The room has colors (no eye-dome lighting): each row is shaded as it is
   // filled, one stage in the table and the JSON.
   EXPECT_TRUE(j["methods"][1]["shaded_in_fill"].get<bool>());
+  EXPECT_EQ(j["methods"][1]["scattered_by_quarters"], 0);  // about 2 points a pixel in view
   EXPECT_EQ(j["methods"][1]["ms"]["shade"]["median"].get<double>(), 0.0);
   EXPECT_NE(r.out.find("density  fill+shade"), std::string::npos) << r.out;
   EXPECT_EQ(r.out.find("density  shade"), std::string::npos) << r.out;

@@ -38,6 +38,7 @@ struct BenchMethod {
   Spread total, project, pyramid, levels, occlusion, fill, shade;
   std::vector<double> frame_ms;  // each frame's total, in the path's order (ms)
   bool shaded_in_fill = false;  // fill is fill and shade (RenderStats::shaded_in_fill), shade 0
+  int scattered_by_quarters = 0;  // CPU: frames whose scatter went round its chunks' quarters
   double fps = 0;             // 1000 / median total
   double points_per_s = 0;    // points in the cloud / median total
 };

@@ -145,6 +145,9 @@ struct ProjectStats {
   size_t culled = 0;      // behind the near plane, outside the image, or not finite
   size_t projected = 0;   // landed on a pixel (points_in - culled)
   size_t pixels = 0;      // pixels that hold a point
+  // The scatter took its minima round its chunks' quarters
+  // (PointImage::ScatterOrder), not in the points' order.
+  bool scattered_by_quarters = false;
 };
 
 // Bounds of consecutive runs of `size` points (positions relative to the

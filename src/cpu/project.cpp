@@ -1002,6 +1002,7 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
     stats->culled = size_t(n) - landed;
     stats->projected = landed;
     stats->pixels = pixels;
+    stats->scattered_by_quarters = quarters;
   }
 }
 
