@@ -142,8 +142,8 @@ struct Lanes8 {
   }
   // `count` (0..n) lanes of q[0], q[1], q[2], each 0..255, interleaved
   // (r g b r g b ...), to p: as words r | g << 8 | b << 16
-  // (store_rgb_words). (With 3 byte packs and 4 byte shuffles it took
-  // twice the instructions.)
+  // (store_rgb_words). (With two byte packs a channel, an unpack, four
+  // byte shuffles and two ORs it took twice the instructions.)
   [[gnu::always_inline]] static void store3_u8(uint8_t* p, int count, const I q[3]) {
     store_rgb_words(p, count, rgb_word(q));
   }
@@ -435,8 +435,9 @@ struct Lanes16 {
   }
   // `count` (0..n) lanes of q[0], q[1], q[2], each 0..255, interleaved
   // (r g b r g b ...), to p: as words r | g << 8 | b << 16
-  // (store_rgb_words). (With 3 byte packs and 9 byte shuffles, as the
-  // 128-bit registers they fit in, it took three times the instructions.)
+  // (store_rgb_words). (With a byte pack a channel and nine byte shuffles
+  // and six ORs of the 128-bit registers they fit in, it took three times
+  // the instructions.)
   [[gnu::always_inline]] static void store3_u8(uint8_t* p, int count, const I q[3]) {
     store_rgb_words(p, count, rgb_word(q));
   }

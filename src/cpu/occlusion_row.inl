@@ -73,9 +73,6 @@
                     S::set1(fill));
 }
 
-// `lv`: row y's levels (RowLevels). zlo and zhi take in the least and the
-// greatest depth of the pixels tested (see the top); `again` counts the
-// pixels tested again one by one.
 // Level k's picks of the lanes' cells from the row loads (see the level
 // loop), for the levels where 2^k <= S::n: lane j's cell at column offset
 // d (0..2 for dx -1..1) is (j >> k) + d.
@@ -88,6 +85,9 @@ constexpr auto kPicks = [] {
   return t;
 }();
 
+// `lv`: row y's levels (RowLevels). zlo and zhi take in the least and the
+// greatest depth of the pixels tested (see the top); `again` counts the
+// pixels tested again one by one.
 void occlusion_row(const Test& t, int y, const RowLevels& lv, Image<uint8_t>& code, size_t& removed,
                    size_t& kept, float& zlo, float& zhi, size_t& again) {
   using F = S::F;
