@@ -80,7 +80,7 @@
 #define F_RELATIVE_E 1    // density: e = U_THRESHOLD x zmin, else U_PARAM
 #define F_MEDIAN 2        // density: 3x3 median over the cell levels
 #define F_EDL 4           // shade: eye-dome lighting
-#define F_FIRST 8         // background: the first level (write, not OR)
+#define F_FIRST 8         // background: the first level (write, not OR); fill_push: level 0
 #define F_COLOR 16        // albedo: packed colors, else intensity; neither: gray
 #define F_CARRIED 32      // project_index: the winners' colors (with F_COLOR) or intensities'
                           // bits (B_ATTRIB), not their indices; albedo: B_INDEX holds those;

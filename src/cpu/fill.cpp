@@ -52,6 +52,38 @@ inline Up gather_parents(const Image<float>& pw, const Image<V4>& pv, int x, int
   return u;
 }
 
+// gather_parents for level 0, which takes each parent column's two rows
+// first (3/4, 1/4) and then the two columns: the order in which the
+// level-0 pass's vector kernels (fill_rows.inl), which combine the rows of
+// each parent texel once for its four children, and the GL fill_push pass
+// at level 0 sum them. The same sb; swb and acc alike in reals.
+inline Up gather_parents_level0(const Image<float>& pw, const Image<V4>& pv, int x, int y) {
+  const int px = x >> 1, py = y >> 1;
+  const int qx = (x & 1) ? px + 1 : px - 1, qy = (y & 1) ? py + 1 : py - 1;
+  const int xs[2] = {px, qx}, ys[2] = {py, qy};
+  const float bw[2] = {0.75f, 0.25f};
+  Up u;
+  for (int i = 0; i < 2; ++i) {
+    if (xs[i] < 0 || xs[i] >= pw.width) continue;
+    float sbc = 0, wc = 0;
+    V4 col{0, 0, 0, 0};
+    for (int j = 0; j < 2; ++j) {
+      if (ys[j] < 0 || ys[j] >= pw.height) continue;
+      sbc += bw[j];
+      const float wp = pw.at(xs[i], ys[j]);
+      if (wp <= 0) continue;
+      const float bwp = bw[j] * wp;
+      const V4& c = pv.at(xs[i], ys[j]);
+      for (int ch = 0; ch < 4; ++ch) col[ch] += bwp * c[ch];
+      wc += bwp;
+    }
+    u.sb += bw[i] * sbc;
+    for (int ch = 0; ch < 4; ++ch) u.acc[ch] += bw[i] * col[ch];
+    u.swb += bw[i] * wc;
+  }
+  return u;
+}
+
 // One pull level: each texel of the level above a cw x ch level is the
 // weighted mean of its 2x2 children (fewer at the right and bottom edges),
 // with weight min(1, sum); child(x, y, acc, sw) adds one child's weight x
@@ -601,32 +633,29 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
     if (qx >= 0 && qy >= 0 && qx < pw.width && qy < pw.height) {
       // All four parents inside: sb = 1 exactly, and a parent of weight 0
       // has value 0, so adding it changes nothing (the same bits as the
-      // general path below, without its branches).
+      // general path below, gather_parents_level0, without its branches):
+      // each column's rows first, then the columns.
       const size_t pww = size_t(pw.width);
       const size_t j00 = size_t(py) * pww + size_t(px), j01 = size_t(py) * pww + size_t(qx);
       const size_t j10 = size_t(qy) * pww + size_t(px), j11 = size_t(qy) * pww + size_t(qx);
-      const float t00 = 0.5625f * pw.data[j00], t01 = 0.1875f * pw.data[j01];
-      const float t10 = 0.1875f * pw.data[j10], t11 = 0.0625f * pw.data[j11];
+      const float b00 = 0.75f * pw.data[j00], b01 = 0.75f * pw.data[j01];
+      const float b10 = 0.25f * pw.data[j10], b11 = 0.25f * pw.data[j11];
       const V4 &c00 = pv.data[j00], &c01 = pv.data[j01], &c10 = pv.data[j10], &c11 = pv.data[j11];
-      const float swb = t00 + t01 + t10 + t11;
+      const float swb = 0.75f * (b00 + b10) + 0.25f * (b01 + b11);
       if (!(swb > 0)) return;
       alignas(16) float r[4];
 #if defined(__SSE2__)
       // The four channels at once: the same operations, so the same bits.
-      __m128 a = _mm_setzero_ps();
-      a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t00), _mm_loadu_ps(c00.data())));
-      a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t01), _mm_loadu_ps(c01.data())));
-      a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t10), _mm_loadu_ps(c10.data())));
-      a = _mm_add_ps(a, _mm_mul_ps(_mm_set1_ps(t11), _mm_loadu_ps(c11.data())));
+      const __m128 up = _mm_add_ps(_mm_mul_ps(_mm_set1_ps(b00), _mm_loadu_ps(c00.data())),
+                                   _mm_mul_ps(_mm_set1_ps(b10), _mm_loadu_ps(c10.data())));
+      const __m128 uq = _mm_add_ps(_mm_mul_ps(_mm_set1_ps(b01), _mm_loadu_ps(c01.data())),
+                                   _mm_mul_ps(_mm_set1_ps(b11), _mm_loadu_ps(c11.data())));
+      const __m128 a = _mm_add_ps(_mm_mul_ps(_mm_set1_ps(0.75f), up), _mm_mul_ps(_mm_set1_ps(0.25f), uq));
       _mm_store_ps(r, _mm_div_ps(a, _mm_set1_ps(swb)));  // (a / sb) / total with sb = 1, total = swb
 #else
       for (int ch = 0; ch < 4; ++ch) {
-        float a = 0;
-        a += t00 * c00[ch];
-        a += t01 * c01[ch];
-        a += t10 * c10[ch];
-        a += t11 * c11[ch];
-        r[ch] = a / swb;  // (a / sb) / total with sb = 1, total = swb
+        const float up = b00 * c00[ch] + b10 * c10[ch], uq = b01 * c01[ch] + b11 * c11[ch];
+        r[ch] = (0.75f * up + 0.25f * uq) / swb;  // (a / sb) / total with sb = 1, total = swb
       }
 #endif
       ow[x] = std::min(1.0f, swb);
@@ -634,7 +663,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
       oc[x] = Vec3f{r[0], r[1], r[2]};
       return;
     }
-    const Up u = gather_parents(pw, pv, x, y);
+    const Up u = gather_parents_level0(pw, pv, x, y);
     const float sb = u.sb, swb = u.swb;
     const V4& acc = u.acc;
     const float total = swb / sb;  // 0 + (1 - 0) x up(w)

@@ -403,8 +403,14 @@ template <bool open>
 
   // The push from level 1's four parents (the interior rule, sb = 1):
   // columns px = x >> 1 and qx = px -+ 1 of rows py and qy, within the
-  // texels from (x0 >> 1) - 1; weights to lanes by one permute, the r g b z
-  // texels (over three registers) by a pick per channel. At x0 = 0 the
+  // texels from (x0 >> 1) - 1. Each texel's two rows first, for all the
+  // lanes at once (b w v of row py plus that of row qy, b 3/4 and 1/4: the
+  // weights to the r g b z elements by a permute of each of the three
+  // registers), then each lane's two columns (3/4 of column px's, 1/4 of
+  // qx's) by a pick per column and channel: 8 picks a group, where the
+  // four parents one by one took 16 (gather_parents_level0 in fill.cpp
+  // sums in this order too; BM_FillShade/0 1.93-1.95 -> 1.80-1.88 ms at
+  // 16 lanes, 3.71 -> 3.42 at 8). At x0 = 0 the
   // texels are read from column 0 and lane 0's column -1 is garbage; at the
   // right edge the load stops at level 1's last column (those lanes are
   // written again by fill_row_rest).
@@ -416,11 +422,9 @@ template <bool open>
   const float* prow = c.pw + size_t(py) * size_t(c.pw_width) + size_t(base);
   const float* qrow = c.pw + size_t(qy) * size_t(c.pw_width) + size_t(base);
   const F wp = S::load(prow, span), wq = S::load(qrow, span);
-  const F t00 = S::mul(S::set1(0.5625f), S::permute(wp, cp));
-  const F t01 = S::mul(S::set1(0.1875f), S::permute(wp, cq));
-  const F t10 = S::mul(S::set1(0.1875f), S::permute(wq, cp));
-  const F t11 = S::mul(S::set1(0.0625f), S::permute(wq, cq));
-  const F swb = S::add(S::add(S::add(t00, t01), t10), t11);
+  const F bp = S::mul(S::set1(0.75f), wp), bq = S::mul(S::set1(0.25f), wq);  // b w per texel
+  const F cw = S::add(bp, bq);  // each texel's rows
+  const F swb = S::add(S::mul(S::set1(0.75f), S::permute(cw, cp)), S::mul(S::set1(0.25f), S::permute(cw, cq)));
   const M pushed = S::gt(S::but(S::but(in_row, kept), background), swb, zero);
   if (!S::bits(kept) && !S::bits(pushed)) {
     // Nothing kept and nothing pushed (background, or no parent with
@@ -432,13 +436,14 @@ template <bool open>
   F vp[3], vq[3];
   S::load3n(c.pv + (size_t(py) * size_t(c.pw_width) + size_t(base)) * 4, 4 * span, vp);
   S::load3n(c.pv + (size_t(qy) * size_t(c.pw_width) + size_t(base)) * 4, 4 * span, vq);
+  F rows[3];  // element e: texel e / 4's channel e % 4, its rows combined
+  for (int k = 0; k < 3; ++k) {
+    const I texel = S::srli(S::addi(lane, S::set1i(S::n * k)), 2);
+    rows[k] = S::add(S::mul(S::permute(bp, texel), vp[k]), S::mul(S::permute(bq, texel), vq[k]));
+  }
   F r[4];
   for (int ch = 0; ch < 4; ++ch) {
-    F a = zero;
-    a = S::add(a, S::mul(t00, channel(vp, cp, ch)));
-    a = S::add(a, S::mul(t01, channel(vp, cq, ch)));
-    a = S::add(a, S::mul(t10, channel(vq, cp, ch)));
-    a = S::add(a, S::mul(t11, channel(vq, cq, ch)));
+    const F a = S::add(S::mul(S::set1(0.75f), channel(rows, cp, ch)), S::mul(S::set1(0.25f), channel(rows, cq, ch)));
     r[ch] = S::select(pushed, S::div(a, swb), zero);  // (a / sb) / total with sb = 1, total = swb
   }
 

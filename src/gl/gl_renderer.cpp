@@ -458,7 +458,10 @@ void GlRenderer::Impl::stage_fill(const RenderOptions& o, AlbedoSource source) {
     }
   }
 
-  for (int k = levels - 2; k >= 0; --k) fill_level_pass(fill_push, k + 1, k);
+  for (int k = levels - 2; k >= 0; --k) {
+    glProgramUniform1i(fill_push.id(), U_FLAGS, k == 0 ? F_FIRST : 0);  // level 0: each column's rows first
+    fill_level_pass(fill_push, k + 1, k);
+  }
 
   const GLuint id = fill_final.id();
   glProgramUniform2i(id, U_SIZE, W, H);
