@@ -30,11 +30,22 @@ struct Up {
   float sb = 0, swb = 0;  // sum of blend weights; of blend weight x parent weight
   V4 acc{0, 0, 0, 0};     // sum of blend weight x parent weight x parent value
 };
+// Child (x, y)'s parents: columns xs[0] = x >> 1 (blend 3/4) and xs[1] =
+// xs[0] -+ 1 (1/4), rows ys likewise.
+struct Parents {
+  int xs[2], ys[2];
+  explicit Parents(int x, int y) {
+    const int px = x >> 1, py = y >> 1;
+    xs[0] = px, xs[1] = (x & 1) ? px + 1 : px - 1;
+    ys[0] = py, ys[1] = (y & 1) ? py + 1 : py - 1;
+  }
+};
+constexpr float kBlend[2] = {0.75f, 0.25f};
+
 inline Up gather_parents(const Image<float>& pw, const Image<V4>& pv, int x, int y) {
-  const int px = x >> 1, py = y >> 1;
-  const int qx = (x & 1) ? px + 1 : px - 1, qy = (y & 1) ? py + 1 : py - 1;
-  const int xs[2] = {px, qx}, ys[2] = {py, qy};
-  const float bw[2] = {0.75f, 0.25f};
+  const Parents par(x, y);
+  const int *xs = par.xs, *ys = par.ys;
+  const float* bw = kBlend;
   Up u;
   for (int j = 0; j < 2; ++j) {
     if (ys[j] < 0 || ys[j] >= pw.height) continue;
@@ -58,10 +69,9 @@ inline Up gather_parents(const Image<float>& pw, const Image<V4>& pv, int x, int
 // each parent texel once for its four children, and the GL fill_push pass
 // at level 0 sum them. The same sb; swb and acc alike in reals.
 inline Up gather_parents_level0(const Image<float>& pw, const Image<V4>& pv, int x, int y) {
-  const int px = x >> 1, py = y >> 1;
-  const int qx = (x & 1) ? px + 1 : px - 1, qy = (y & 1) ? py + 1 : py - 1;
-  const int xs[2] = {px, qx}, ys[2] = {py, qy};
-  const float bw[2] = {0.75f, 0.25f};
+  const Parents par(x, y);
+  const int *xs = par.xs, *ys = par.ys;
+  const float* bw = kBlend;
   Up u;
   for (int i = 0; i < 2; ++i) {
     if (xs[i] < 0 || xs[i] >= pw.width) continue;
