@@ -548,12 +548,8 @@ int run_bench(const BenchArgs& a) {
   if (!a.camera.empty()) {
     if (a.size_given) fail_usage("--size does not apply to --camera (the file gives the size)");
     o.cameras = read_cameras(a.camera);  // (at least one, or an error)
-    o.width = o.cameras[0].width, o.height = o.cameras[0].height;
-    for (size_t i = 1; i < o.cameras.size(); ++i)
-      if (o.cameras[i].width != o.width || o.cameras[i].height != o.height)
-        fail_usage(a.camera + ": camera " + std::to_string(i) + " is " + std::to_string(o.cameras[i].width) + "x" +
-                   std::to_string(o.cameras[i].height) + ", camera 0 " + std::to_string(o.width) + "x" +
-                   std::to_string(o.height) + "; the bench's floors are for one size");
+    o.width = o.cameras[0].width, o.height = o.cameras[0].height;  // (the file gives the size)
+    check_bench_cameras(o, a.camera);  // before the load
   }
   if (!a.json.empty()) check_output(a.json);  // before the scene and the frames
   const EarlierRun earlier = a.compare.empty() ? EarlierRun{} : read_earlier_run(a.compare);

@@ -414,7 +414,7 @@ TEST(Cli, BenchRunsAndWritesJson) {
   write_cameras(traj, {demo_view('A', 40, 30), demo_view('B', 40, 32)});
   r = run("bench " + f.cloud + " --camera " + traj + " --frames 1");
   EXPECT_EQ(r.code, 2) << r.out;
-  EXPECT_NE(r.out.find("camera 1 is 40x32, camera 0 40x30"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("camera 1 is 40x32, not the bench's 40x30"), std::string::npos) << r.out;
   EXPECT_EQ(r.out.find("frames per method"), std::string::npos) << "refused before the load: " << r.out;
   write_file(traj, "{\"class_name\": \"PinholeCameraTrajectory\", \"parameters\": []}");
   r = run("bench " + f.cloud + " --camera " + traj + " --frames 1");

@@ -83,6 +83,12 @@ struct BenchResult {
 // room, or an orbit of +-30 degrees around the cloud's default framing.
 std::vector<Camera> bench_path(const PointCloud& cloud, bool room_path, int n, int width, int height);
 
+// Error(Usage), naming `what` (a file, or "bench"), where a camera of
+// options.cameras is not options.width x options.height: the floors are
+// for one size. run_bench checks so; a caller that reads the cameras can
+// check before loading the cloud.
+void check_bench_cameras(const BenchOptions& options, const std::string& what);
+
 BenchResult run_bench(const PointCloud& cloud, const BenchOptions& options);
 
 // Floors alone (also used by the micro-benchmarks).

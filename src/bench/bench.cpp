@@ -153,6 +153,14 @@ BenchFloors measure_floors(const PointCloud& cloud, int w, int h) {
   return f;
 }
 
+void check_bench_cameras(const BenchOptions& o, const std::string& what) {
+  for (size_t i = 0; i < o.cameras.size(); ++i)
+    if (o.cameras[i].width != o.width || o.cameras[i].height != o.height)
+      fail_usage(what + ": camera " + std::to_string(i) + " is " + std::to_string(o.cameras[i].width) + "x" +
+                 std::to_string(o.cameras[i].height) + ", not the bench's " + std::to_string(o.width) + "x" +
+                 std::to_string(o.height) + " (the floors are for one size)");
+}
+
 BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   BenchResult r;
   r.points = cloud.size();
@@ -167,11 +175,7 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   if (o.cameras.empty()) {
     path = bench_path(cloud, o.room_path, o.frames, o.width, o.height);
   } else {
-    for (size_t i = 0; i < o.cameras.size(); ++i)
-      if (o.cameras[i].width != o.width || o.cameras[i].height != o.height)
-        fail_usage("bench: camera " + std::to_string(i) + " is " + std::to_string(o.cameras[i].width) + "x" +
-                   std::to_string(o.cameras[i].height) + ", not the bench's " + std::to_string(o.width) + "x" +
-                   std::to_string(o.height) + " (the floors are for one size)");
+    check_bench_cameras(o, "bench");
     for (int i = 0; i < o.frames; ++i) path.push_back(o.cameras[size_t(i) % o.cameras.size()]);
   }
   const double rss0 = resident_mib();
