@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <ctime>
+#include <array>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -508,6 +509,27 @@ struct EarlierRun {
   std::vector<Method> methods;
 };
 
+// A bench method's stages in the table's order: the JSON's key (under
+// "ms"), the table's label (the fill's "fill+shade" where the fill shaded,
+// and then none for the shade), the spread, and whether the stage's floor
+// is the stream's (else the frame buffers').
+struct BenchStage {
+  const char* key;
+  const char* label;
+  const Spread* spread;
+  bool stream_floor;
+};
+std::array<BenchStage, 7> bench_stages(const BenchMethod& m) {
+  const bool one = m.shaded_in_fill;  // shaded row by row within the fill: one row for both stages
+  return {{{"project", "project", &m.project, true},
+           {"pyramid", "pyramid", &m.pyramid, false},
+           {"levels", "levels", &m.levels, false},
+           {"occlusion", "occlusion", &m.occlusion, false},
+           {"fill", one ? "fill+shade" : "fill", &m.fill, false},
+           {"shade", one ? nullptr : "shade", &m.shade, false},
+           {"total", "frame", &m.total, true}}};
+}
+
 EarlierRun read_earlier_run(const std::string& path) {
   std::ifstream f(path);
   if (!f) fail_input(path + ": cannot open (--compare)");
@@ -642,24 +664,11 @@ int run_bench(const BenchArgs& a) {
   }
   std::printf("%-8s %-10s %9s %9s %9s %8s\n", "method", "stage", "median", "p10", "p90", "x floor");
   for (const BenchMethod& m : r.methods) {
-    struct Row {
-      const char* name;
-      const Spread* s;
-      double floor;
-    };
-    // Shaded row by row within the fill: one row for both stages.
-    const bool one = m.shaded_in_fill;
-    const Row rows[] = {{"project", &m.project, f.stream_ms},
-                        {"pyramid", &m.pyramid, f.framebuffer_ms},
-                        {"levels", &m.levels, f.framebuffer_ms},
-                        {"occlusion", &m.occlusion, f.framebuffer_ms},
-                        {one ? "fill+shade" : "fill", &m.fill, f.framebuffer_ms},
-                        {one ? nullptr : "shade", &m.shade, f.framebuffer_ms},
-                        {"frame", &m.total, f.stream_ms}};
-    for (const Row& row : rows)
-      if (row.name)
-        std::printf("%-8s %-10s %9.2f %9.2f %9.2f %8.2f\n", method_name(m.method), row.name, row.s->median,
-                    row.s->p10, row.s->p90, row.s->median / row.floor);
+    for (const BenchStage& st : bench_stages(m))
+      if (st.label)
+        std::printf("%-8s %-10s %9.2f %9.2f %9.2f %8.2f\n", method_name(m.method), st.label, st.spread->median,
+                    st.spread->p10, st.spread->p90,
+                    st.spread->median / (st.stream_floor ? f.stream_ms : f.framebuffer_ms));
     std::printf("%-8s %.1f frames/s, %.0f Mpoints/s\n\n", method_name(m.method), m.fps, m.points_per_s / 1e6);
   }
   std::printf("x floor: project and frame against streaming the points once; image stages against\n"
@@ -712,19 +721,13 @@ int run_bench(const BenchArgs& a) {
         std::printf("%-8s (not in that run)\n", method_name(m.method));
         continue;
       }
-      const std::pair<const char*, const Spread*> stages[] = {{"project", &m.project}, {"pyramid", &m.pyramid},
-                                                               {"levels", &m.levels},   {"occlusion", &m.occlusion},
-                                                               {"fill", &m.fill},       {"shade", &m.shade},
-                                                               {"total", &m.total}};
-      for (const auto& [stage, s] : stages) {
-        const auto old = it->ms.find(stage);
-        if (old == it->ms.end() || (old->second == 0 && s->median == 0)) continue;  // a stage neither ran
-        const double change = old->second > 0 ? 100 * (s->median / old->second - 1) : 0;
-        const std::string name = std::string(stage) == "total"                      ? "frame"
-                                 : std::string(stage) == "fill" && m.shaded_in_fill ? "fill+shade"
-                                                                                     : stage;
-        std::printf("%-8s %-10s %9.2f %9.2f %+7.1f%%\n", method_name(m.method), name.c_str(), old->second, s->median,
-                    change);
+      for (const BenchStage& st : bench_stages(m)) {
+        const auto old = it->ms.find(st.key);
+        const double now = st.spread->median;
+        if (old == it->ms.end() || (old->second == 0 && now == 0)) continue;  // a stage neither ran
+        const double change = old->second > 0 ? 100 * (now / old->second - 1) : 0;
+        std::printf("%-8s %-10s %9.2f %9.2f %+7.1f%%\n", method_name(m.method), st.label ? st.label : st.key,
+                    old->second, now, change);
       }
       std::printf("%-8s x floor: projection %.2f -> %.2f, frame %.2f -> %.2f\n", method_name(m.method),
                   it->project_over_floor, m.project.median / f.stream_ms, it->frame_over_floor,
@@ -749,16 +752,15 @@ int run_bench(const BenchArgs& a) {
                    {"thread_stream_ms", f.thread_stream_ms}, {"stream_ms_before", f.stream_ms_before},
                    {"stream_ms_after", f.stream_ms_after}, {"best_stream_ms", best},
                    {"best_stream_recorded", best < f.stream_ms}};
-    auto sp = [](const Spread& s) { return nlohmann::json{{"median", s.median}, {"p10", s.p10}, {"p90", s.p90}}; };
     j["methods"] = nlohmann::json::array();
-    for (const BenchMethod& m : r.methods)
+    for (const BenchMethod& m : r.methods) {
+      nlohmann::json ms = nlohmann::json::object();
+      for (const BenchStage& st : bench_stages(m))
+        ms[st.key] = {{"median", st.spread->median}, {"p10", st.spread->p10}, {"p90", st.spread->p90}};
       j["methods"].push_back({{"method", method_name(m.method)},
                               {"fps", m.fps},
                               {"points_per_s", m.points_per_s},
-                              {"ms",
-                               {{"total", sp(m.total)}, {"project", sp(m.project)}, {"pyramid", sp(m.pyramid)},
-                                {"levels", sp(m.levels)}, {"occlusion", sp(m.occlusion)}, {"fill", sp(m.fill)},
-                                {"shade", sp(m.shade)}}},
+                              {"ms", ms},
                               {"shaded_in_fill", m.shaded_in_fill},
                               {"scattered_by_quarters", m.scattered_by_quarters},
                               {"frame_ms", m.frame_ms},
@@ -766,6 +768,7 @@ int run_bench(const BenchArgs& a) {
                               {"frame_over_projection_floor", m.total.median / f.stream_ms},
                               {"project_over_best_floor", m.project.median / best},
                               {"frame_over_best_floor", m.total.median / best}});
+    }
     write_json(a.json, j);  // (its folder made by check_output, above)
   }
   return 0;

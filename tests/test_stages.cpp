@@ -582,8 +582,8 @@ TEST(Project, ScatterOrdersGiveTheSameKeys) {
           ProjectStats si, sq;
           project(*c, cam, in_order, &si, b);
           project(*c, cam, quarters, &sq, b);
-          EXPECT_FALSE(in_order.scattered_by_quarters);
-          EXPECT_TRUE(quarters.scattered_by_quarters);
+          EXPECT_FALSE(si.scattered_by_quarters);
+          EXPECT_TRUE(sq.scattered_by_quarters);
           EXPECT_EQ(keys_of(quarters), keys_of(in_order));
           EXPECT_EQ(sq.pixels, si.pixels);
           EXPECT_EQ(sq.projected, si.projected);
@@ -595,9 +595,10 @@ TEST(Project, ScatterOrdersGiveTheSameKeys) {
             EXPECT_LT(in_order.points_per_pixel, 2.0);
           }
           for (int frame = 0; frame < 2; ++frame) {
-            project(*c, cam, automatic, nullptr, b);
+            ProjectStats sa;
+            project(*c, cam, automatic, &sa, b);
             // The first frame knows no density yet: in order.
-            EXPECT_EQ(automatic.scattered_by_quarters, frame == 1 && is_dense) << "frame " << frame;
+            EXPECT_EQ(sa.scattered_by_quarters, frame == 1 && is_dense) << "frame " << frame;
             EXPECT_EQ(keys_of(automatic), keys_of(in_order));
           }
         }

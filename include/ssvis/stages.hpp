@@ -124,9 +124,8 @@ struct PointImage {
   enum class ScatterOrder { Auto, InOrder, Quarters };
   ScatterOrder scatter_order = ScatterOrder::Auto;
   // The last frame's points landed per pixel that holds one (0 before a
-  // first frame), and whether it took the minima round the quarters.
+  // first frame). (Its order: ProjectStats::scattered_by_quarters.)
   double points_per_pixel = 0;
-  bool scattered_by_quarters = false;
   // Whether row y is known to hold no point (row_units 0); false where
   // row_units is not project()'s for this image.
   bool row_empty(int y) const {

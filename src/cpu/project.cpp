@@ -977,7 +977,6 @@ void project(const PointCloud& cloud, const Camera& camera, PointImage& out,
 
   out.keys_clear = true;
   out.points_per_pixel = pixels ? double(landed) / double(pixels) : 0.0;
-  out.scattered_by_quarters = quarters;
 
   // Each band's time per point, relative to the frame's: the next frame's
   // row weights. Bounded, so that one preempted thread does not starve its
