@@ -25,12 +25,25 @@ endif()
 # The projection and the image stages vectorize well with AVX2. ssvis is
 # built where it runs (CI too), so use it when this machine has it.
 option(SSVIS_AVX2 "Build for x86-64-v3 (AVX2) when the build machine supports it" ON)
+option(SSVIS_AVX512 "With SSVIS_AVX2: build for x86-64-v4 (AVX-512) when the build machine supports it" ON)
 if(SSVIS_AVX2 AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   include(CheckCXXSourceRuns)
   set(CMAKE_REQUIRED_FLAGS "-march=x86-64-v3")
   check_cxx_source_runs("int main() { return __builtin_cpu_supports(\"avx2\") && __builtin_cpu_supports(\"fma\") ? 0 : 1; }" SSVIS_HOST_HAS_AVX2)
   unset(CMAKE_REQUIRED_FLAGS)
-  if(SSVIS_HOST_HAS_AVX2)
+  # And x86-64-v4 (AVX-512) where the machine has that too: the vector
+  # kernels choose 16 lanes at run time either way (wide.hpp), but the
+  # loops GCC vectorizes itself (the pyramid's, the level maps', the masked
+  # loads and stores at the ends of rows) then use AVX-512 as well: in
+  # bench/ab/run on the 2-core VM, the pyramid -6..-9% and the frame
+  # -1.5..-2.4% in four runs (docs/performance.md, twenty-fifth round).
+  # None of those loops reduces floats, so the same bits.
+  set(CMAKE_REQUIRED_FLAGS "-march=x86-64-v4")
+  check_cxx_source_runs("int main() { return __builtin_cpu_supports(\"x86-64-v4\") ? 0 : 1; }" SSVIS_HOST_HAS_AVX512)
+  unset(CMAKE_REQUIRED_FLAGS)
+  if(SSVIS_AVX512 AND SSVIS_HOST_HAS_AVX512)
+    add_compile_options(-march=x86-64-v4)
+  elseif(SSVIS_HOST_HAS_AVX2)
     add_compile_options(-march=x86-64-v3)
   endif()
 endif()
