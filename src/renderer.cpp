@@ -134,6 +134,8 @@ RenderStats initial_stats(const RenderOptions& o) {
 void validate_camera(const Camera& camera) {
   if (camera.width < 1 || camera.height < 1 || camera.width > 16384 || camera.height > 16384)
     fail_usage("camera size must be in 1x1 .. 16384x16384");
+  if (!(camera.near >= 0) || !std::isfinite(camera.near))
+    fail_usage("camera near plane must be a finite depth of 0 or more, not " + std::to_string(camera.near));
 }
 
 std::array<float, 2> intensity_range(const PointCloud& cloud) {

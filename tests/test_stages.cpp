@@ -779,6 +779,51 @@ TEST(Pyramid, KeepsTheNearestChild) {
   EXPECT_FLOAT_EQ(pyr.position(2, 0, 0).z, 1.0f);
 }
 
+// A pixel holds a point where its depth is above 0 (PointImage::depth),
+// which the pyramid's level 0 reads alone: the projection never writes a
+// depth of 0 or less for a point, even where the camera's near plane lies
+// behind it (taken as 0); the renderer refuses such a camera.
+TEST(Pyramid, APointsDepthIsAboveZero) {
+  PointCloud c;
+  Camera cam = axis_camera(4, 4, 4);
+  add_plane(c, cam, 2.0, 1);
+  c.positions[5] = {0.125f, 0.125f, -1};  // behind the eye, along pixel (1, 1)'s ray
+  c.positions[6] = {0, 0, 0};     // at the eye
+  c.positions[7] = {0, 0, 1e-30f};  // just in front: lands on the centre pixel (2, 2)
+  cam.near = -2;
+  PointImage img;
+  project(c, cam, img);
+  int points = 0;
+  for (int y = 0; y < 4; ++y)
+    for (int x = 0; x < 4; ++x) {
+      const bool has = img.index.at(x, y) != kNoPoint;
+      EXPECT_EQ(img.depth.at(x, y) > 0, has) << x << ", " << y;
+      points += has;
+    }
+  EXPECT_EQ(points, 16 - 3);  // pixels (1, 1), (2, 1) and (3, 1) lost their points
+  EXPECT_EQ(img.depth.at(2, 2), 1e-30f);
+  DepthPyramid pyr;
+  build_depth_pyramid(img, cam, 2, pyr);
+  EXPECT_TRUE(std::isinf(pyr.z[0].at(1, 1)));  // point 5's pixel: none now
+  EXPECT_EQ(pyr.z[0].at(2, 2), 1e-30f);
+  EXPECT_EQ(pyr.z[1].at(1, 1), 1e-30f);
+  Renderer r(c);
+  for (double near : {-2.0, double(NAN)}) {
+    cam.near = near;
+    try {
+      r.render(cam, RenderOptions());
+      ADD_FAILURE() << "no error for near " << near;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::Usage);
+      EXPECT_NE(std::string(e.what()).find("near plane"), std::string::npos) << e.what();
+    }
+  }
+  cam.near = 0;
+  const Frame& f = r.render(cam, RenderOptions());
+  EXPECT_EQ(std::count_if(f.point_depth.data.begin(), f.point_depth.data.end(), [](float z) { return z > 0; }), 13);
+  EXPECT_EQ(f.point_depth.at(2, 2), 1e-30f);
+}
+
 TEST(Pyramid, OddSizesAndEmptyBlocks) {
   PointCloud c;
   Camera cam = axis_camera(5, 3, 4);

@@ -27,7 +27,8 @@ struct Camera {
   double cx = 512, cy = 512;      // principal point, pixels (ssvis convention)
   // World to camera (the extrinsic): p_cam = R p_world + t.
   Mat4d world_to_camera{1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
-  // Points with view-space depth at or below `near` (scene units) are culled.
+  // Points with view-space depth at or below `near` (scene units, 0 or
+  // more: the renderers refuse a camera with a negative one) are culled.
   double near = 1e-3;
 
   Vec3d eye() const;  // camera centre in world coordinates

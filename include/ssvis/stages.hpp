@@ -94,7 +94,10 @@ struct PointImage {
   // to `key` between frames sets keys_clear to false.
   Image<uint64_t> key;
   bool keys_clear = false;
-  Image<float> depth;       // view-space z of the winning point, 0 where none
+  // View-space z of the winning point, 0 where none. A point's is above 0:
+  // the projection culls z <= near, and near is 0 or more (view_transform),
+  // so depth > 0 says where a point is (the pyramid reads that alone).
+  Image<float> depth;
   // Its index in the cloud (payload Index), color word (Color) or
   // intensity's bits (Intensity), which never equal kNoPoint; kNoPoint where
   // none.
@@ -184,6 +187,8 @@ PointBatches make_batches(const PointCloud& cloud, size_t size = kDefaultBatch, 
 // The camera folded with the cloud's offset (in double, then rounded to
 // float): camera-space p = R x + t for a position x relative to the offset;
 // pixel u = fx x / z + cx, v = fy y / z + cy. Both backends project with it.
+// near is the camera's, or 0 where that is below 0 (the renderers refuse
+// such a camera): every point projected has z > 0.
 struct ViewTransform {
   float R[9], t[3];
   float fx, fy, cx, cy, near;

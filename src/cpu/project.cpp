@@ -496,7 +496,7 @@ ViewTransform view_transform(const PointCloud& cloud, const Camera& camera) {
   }
   v.fx = float(camera.fx), v.fy = float(camera.fy);
   v.cx = float(camera.cx), v.cy = float(camera.cy);
-  v.near = float(camera.near);
+  v.near = std::max(float(camera.near), 0.0f);  // z > near >= 0 (PointImage::depth); NaN stays NaN: all culled
   v.width = float(camera.width), v.height = float(camera.height);
   return v;
 }

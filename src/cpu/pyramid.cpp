@@ -26,13 +26,15 @@ void positions_row(DepthPyramid& p, int k, int y) {
   }
 }
 
-// A row of level 0: the point's depth, +inf where none. A function of its
-// own, on pointers: as a lambda called in the parallel region its loop
-// reloaded the captured pointers after each store and stayed scalar.
-void level0_row(const uint32_t* index, const float* depth, float* z, int w) {
+// A row of level 0: the point's depth, +inf where none. A pixel holds a
+// point where its depth is above 0 (PointImage::depth), so the index image
+// is not read: 4 bytes a pixel, not 8. A function of its own, on pointers:
+// as a lambda called in the parallel region its loop reloaded the captured
+// pointers after each store and stayed scalar.
+void level0_row(const float* depth, float* z, int w) {
   const float inf = std::numeric_limits<float>::infinity();
 #pragma omp simd
-  for (int x = 0; x < w; ++x) z[x] = index[x] != kNoPoint ? depth[x] : inf;
+  for (int x = 0; x < w; ++x) z[x] = depth[x] > 0.0f ? depth[x] : inf;
 }
 }  // namespace
 
@@ -68,7 +70,7 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
   // Level 0's row y (level0_row) is written by level 1's rows, each just
   // before it reads its two (one pass over the image, the rows still in the
   // cache), or alone when there is no level 1.
-  auto level0 = [&](int y) { level0_row(&points.index.at(0, y), &points.depth.at(0, y), &out.z[0].at(0, y), W); };
+  auto level0 = [&](int y) { level0_row(&points.depth.at(0, y), &out.z[0].at(0, y), W); };
   // Rows no unit of the projection reaches hold no point (row_empty): the
   // texels of level k's row y lie over level-0 rows y 2^k .. (y + 1) 2^k - 1,
   // and where none of those is reached they are +inf with their block's
