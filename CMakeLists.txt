@@ -33,10 +33,10 @@ if(SSVIS_AVX2 AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   unset(CMAKE_REQUIRED_FLAGS)
   # And x86-64-v4 (AVX-512) where the machine has that too: the vector
   # kernels choose 16 lanes at run time either way (wide.hpp), but the
-  # loops GCC vectorizes itself (the pyramid's, the level maps', the masked
-  # loads and stores at the ends of rows) then use AVX-512 as well: in
-  # bench/ab/run on the 2-core VM, the pyramid -6..-9% and the frame
-  # -1.5..-2.4% in four runs (docs/performance.md, twenty-fifth round).
+  # loops GCC vectorizes itself (the pyramid's, the level maps', the fill's
+  # byte passes) then use AVX-512 as well: in bench/ab/run on the 2-core
+  # VM, the pyramid -6..-9% and the frame -1.5..-2.4% in three runs
+  # (docs/performance.md, twenty-fifth round).
   # None of those loops reduces floats, so the same bits.
   set(CMAKE_REQUIRED_FLAGS "-march=x86-64-v4")
   check_cxx_source_runs("int main() { return __builtin_cpu_supports(\"x86-64-v4\") ? 0 : 1; }" SSVIS_HOST_HAS_AVX512)

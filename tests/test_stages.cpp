@@ -787,9 +787,9 @@ TEST(Pyramid, APointsDepthIsAboveZero) {
   PointCloud c;
   Camera cam = axis_camera(4, 4, 4);
   add_plane(c, cam, 2.0, 1);
-  c.positions[5] = {0.125f, 0.125f, -1};  // behind the eye, along pixel (1, 1)'s ray
-  c.positions[6] = {0, 0, 0};     // at the eye
-  c.positions[7] = {0, 0, 1e-30f};  // just in front: lands on the centre pixel (2, 2)
+  c.positions[5] = {0.125f, 0.125f, -1};  // behind the eye: would land on pixel (1, 1)
+  c.positions[6] = {0, 0, 0};              // at the eye
+  c.positions[7] = {0, 0, 1e-30f};         // just in front: lands on the centre pixel (2, 2)
   cam.near = -2;
   PointImage img;
   project(c, cam, img);
