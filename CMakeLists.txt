@@ -38,9 +38,11 @@ if(SSVIS_AVX2 AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   # VM, the pyramid -6..-9% and the frame -1.5..-2.4% in three runs
   # (docs/performance.md, twenty-fifth round).
   # None of those loops reduces floats, so the same bits.
-  set(CMAKE_REQUIRED_FLAGS "-march=x86-64-v4")
-  check_cxx_source_runs("int main() { return __builtin_cpu_supports(\"x86-64-v4\") ? 0 : 1; }" SSVIS_HOST_HAS_AVX512)
-  unset(CMAKE_REQUIRED_FLAGS)
+  if(SSVIS_AVX512 AND SSVIS_HOST_HAS_AVX2)  # (no test to run otherwise)
+    set(CMAKE_REQUIRED_FLAGS "-march=x86-64-v4")
+    check_cxx_source_runs("int main() { return __builtin_cpu_supports(\"x86-64-v4\") ? 0 : 1; }" SSVIS_HOST_HAS_AVX512)
+    unset(CMAKE_REQUIRED_FLAGS)
+  endif()
   if(SSVIS_AVX512 AND SSVIS_HOST_HAS_AVX512)
     add_compile_options(-march=x86-64-v4)
   elseif(SSVIS_HOST_HAS_AVX2)
