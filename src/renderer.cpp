@@ -304,10 +304,18 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   so.edl = edl;
   // Eye-dome lighting reads the filled depths around each pixel: there the
   // shading is a pass of its own (below), timed as such.
-  if (edl)
-    fill(points_, mask_, albedo_, o.fill, fill_scratch_, filled_);
-  else
-    fill_and_shade(points_, mask_, albedo_, o.fill, so, fill_scratch_, log_depth_, filled_, frame_.color);
+  // The kept pixels' depths from the pyramid's level 0 where there is one
+  // (the occlusion test has just read it), else from the point image.
+  if (o.method == Method::None) {
+    if (edl)
+      fill(points_, mask_, albedo_, o.fill, fill_scratch_, filled_);
+    else
+      fill_and_shade(points_, mask_, albedo_, o.fill, so, fill_scratch_, log_depth_, filled_, frame_.color);
+  } else if (edl) {
+    fill(pyramid_, mask_, albedo_, o.fill, fill_scratch_, filled_);
+  } else {
+    fill_and_shade(pyramid_, mask_, albedo_, o.fill, so, fill_scratch_, log_depth_, filled_, frame_.color);
+  }
   if (lent) std::swap(albedo_.word, points_.index);
   st.ms_fill = t.ms();
   if (edl) {

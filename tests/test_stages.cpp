@@ -1909,6 +1909,7 @@ namespace {
 struct FillInputs {
   PointCloud cloud;
   PointImage img;
+  DepthPyramid pyr;
   OcclusionMask mask;
 };
 // `c` seen by `cam`: its point image and mask (the fixed rule at level 1).
@@ -1916,11 +1917,10 @@ FillInputs fill_inputs_of(PointCloud c, const Camera& cam) {
   FillInputs in;
   in.cloud = std::move(c);
   project(in.cloud, cam, in.img);
-  DepthPyramid pyr;
-  build_depth_pyramid(in.img, cam, 4, pyr);
+  build_depth_pyramid(in.img, cam, 4, in.pyr);
   LevelMap lm;
   level_map_fixed(in.img, 1, lm);
-  estimate_occlusion(pyr, lm, kDefaultThreshold, in.mask);
+  estimate_occlusion(in.pyr, lm, kDefaultThreshold, in.mask);
   return in;
 }
 
@@ -2084,6 +2084,69 @@ TEST(Fill, GroupsOfKeptPixelsGiveThePixelByPixelBits) {
           EXPECT_TRUE(same_bits(f1.depth.data, f2.depth.data));
         }
       }
+  }
+}
+
+// The fill from the pyramid's level 0 (what the Renderer runs after an
+// occlusion test): the same bits as from the point image, filled alone and
+// shaded in the same pass, with and without eye-dome lighting, for every
+// albedo and both widths. Level 0 holds +inf where the point image holds 0
+// (no point), so a read of any pixel not kept would show. A pyramid that
+// is not the mask's size is refused.
+TEST(Fill, FromThePyramidsLevel0GivesTheSameBits) {
+  for (const auto& [w, h, per] : std::vector<std::array<int, 3>>{{64, 48, 2}, {203, 150, 3}, {37, 5, 1}}) {
+    SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h));
+    const FillInputs in = fill_inputs(w, h, per, 13);
+    const auto count = [&](uint8_t code) { return std::count(in.mask.code.data.begin(), in.mask.code.data.end(), code); };
+    EXPECT_GT(count(kMaskKept), 0);
+    EXPECT_GT(count(kMaskRemoved), 0);
+    ASSERT_GT(count(kMaskEmpty), 0);
+    for (AlbedoSource source : {AlbedoSource::Color, AlbedoSource::Intensity, AlbedoSource::Gray}) {
+      PixelAlbedo albedo;
+      pixel_albedo(in.cloud, in.img, source, 0, 1, albedo);
+      for (bool wide : {false, true}) {
+        if (wide && !wide_simd_supported()) continue;
+        const WideSimd mode(wide);
+        SCOPED_TRACE("source " + std::to_string(int(source)) + (wide ? ", 16 lanes" : ", 8 lanes"));
+        FillOptions fo;
+        FillScratch s1, s2;
+        FilledImage a, b;
+        fill(in.img, in.mask, albedo, fo, s1, a);
+        fill(in.pyr, in.mask, albedo, fo, s2, b);
+        EXPECT_TRUE(same_bits(a.depth.data, b.depth.data));
+        EXPECT_TRUE(same_bits(a.weight.data, b.weight.data));
+        ASSERT_EQ(a.color.data.size(), b.color.data.size());
+        for (size_t i = 0; i < a.color.data.size(); ++i)
+          ASSERT_TRUE(std::bit_cast<uint32_t>(a.color.data[i].x) == std::bit_cast<uint32_t>(b.color.data[i].x) &&
+                      std::bit_cast<uint32_t>(a.color.data[i].y) == std::bit_cast<uint32_t>(b.color.data[i].y) &&
+                      std::bit_cast<uint32_t>(a.color.data[i].z) == std::bit_cast<uint32_t>(b.color.data[i].z))
+              << "pixel " << i;
+        for (bool edl : {false, true}) {
+          ShadeOptions so;
+          so.edl = edl;
+          so.background = Rgb8{20, 200, 90};
+          Image<float> l1, l2;
+          Image<Rgb8> want, got;
+          FilledImage f1, f2;
+          fill_and_shade(in.img, in.mask, albedo, fo, so, s1, l1, f1, want);
+          fill_and_shade(in.pyr, in.mask, albedo, fo, so, s2, l2, f2, got);
+          EXPECT_EQ(got.data, want.data) << (edl ? "with" : "without") << " lighting";
+          EXPECT_TRUE(same_bits(f1.depth.data, f2.depth.data));
+        }
+      }
+    }
+    PixelAlbedo albedo;
+    pixel_albedo(in.cloud, in.img, AlbedoSource::Color, 0, 1, albedo);
+    FillScratch s;
+    FilledImage f;
+    DepthPyramid other;
+    EXPECT_THROW(fill(other, in.mask, albedo, FillOptions{}, s, f), Error);  // no levels
+    build_depth_pyramid(in.img, axis_camera(w, h, w), 2, other);
+    other.z[0].reshape(w + 1, h);
+    EXPECT_THROW(fill(other, in.mask, albedo, FillOptions{}, s, f), Error);
+    Image<float> l;
+    Image<Rgb8> out;
+    EXPECT_THROW(fill_and_shade(other, in.mask, albedo, FillOptions{}, ShadeOptions{}, s, l, f, out), Error);
   }
 }
 

@@ -5,7 +5,7 @@
 //   pyramid   PointImage                 -> DepthPyramid
 //   levels    PointImage / DepthPyramid  -> LevelMap     (fixed, depth, density)
 //   occlusion DepthPyramid + LevelMap    -> OcclusionMask
-//   fill      PointImage + OcclusionMask -> FilledImage
+//   fill      PointImage / DepthPyramid + OcclusionMask -> FilledImage
 //   shade     FilledImage                -> Image<Rgb8>
 //
 // Renderer (render.hpp) calls them in that order; without eye-dome
@@ -508,6 +508,14 @@ inline Vec3f decode_gray(uint32_t bits) {
 }
 void fill(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
           const FillOptions& options, FillScratch& scratch, FilledImage& out);
+// From the point image the fill reads only the kept pixels' depths, and
+// those equal the depth pyramid's level 0 there (build_depth_pyramid): these
+// overloads read that instead (the same bits out), which the occlusion test
+// has just read, so that the frame's last stages touch one copy of the
+// depths, not two (the Renderer's fill -4..-6% in bench/ab/run). Level 0
+// must be the mask's size (Error(Usage) otherwise).
+void fill(const DepthPyramid& pyramid, const OcclusionMask& mask, const PixelAlbedo& albedo,
+          const FillOptions& options, FillScratch& scratch, FilledImage& out);
 
 // ---- 6. shade (src/cpu/shade.cpp) -------------------------------------------
 
@@ -550,6 +558,11 @@ void shade(const FilledImage& filled, const ShadeOptions& options, Image<Rgb8>& 
 // out.color are left empty (their storage released). With eye-dome
 // lighting, fill() then shade().
 void fill_and_shade(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
+                    const FillOptions& fill_options, const ShadeOptions& shading, FillScratch& scratch,
+                    Image<float>& log_depth, FilledImage& out, Image<Rgb8>& color);
+// The same, the kept pixels' depths read from the pyramid's level 0 (see
+// fill above).
+void fill_and_shade(const DepthPyramid& pyramid, const OcclusionMask& mask, const PixelAlbedo& albedo,
                     const FillOptions& fill_options, const ShadeOptions& shading, FillScratch& scratch,
                     Image<float>& log_depth, FilledImage& out, Image<Rgb8>& color);
 

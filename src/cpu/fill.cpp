@@ -8,10 +8,12 @@
 #include <bit>
 #include <cstdint>
 #include <cstring>
+#include <string>
 #if defined(__SSE2__)
 #include <immintrin.h>
 #endif
 
+#include "ssvis/error.hpp"
 #include "ssvis/stages.hpp"
 #include "lanes.hpp"
 #include "shade_row.hpp"
@@ -214,10 +216,10 @@ inline void or_blocks_row(const uint8_t* r0, const uint8_t* r1, int cw, uint8_t*
 // fill_row) and the pixel-by-pixel rows from a row of this thread's in
 // s.rows_*; out.weight and out.color are left empty.
 template <class Albedo>
-void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albedo, [[maybe_unused]] const WideAlbedo& wide,
+void fill_impl(const Image<float>& depths, const OcclusionMask& mask, Albedo albedo, [[maybe_unused]] const WideAlbedo& wide,
                const FillOptions& options, FillScratch& s, FilledImage& out, const ShadeOptions* shading = nullptr,
                Image<Rgb8>* shaded = nullptr) {
-  const int W = points.depth.width, H = points.depth.height;
+  const int W = depths.width, H = depths.height;
   // Levels: 0 is the image; stop at 1x1 or at options.levels.
   int levels = 1;
   for (int w = W, h = H; levels <= std::max(0, options.levels) && (w > 1 || h > 1); ++levels)
@@ -225,7 +227,7 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
   s.w.resize(size_t(levels));
   s.v.resize(size_t(levels));
   const uint8_t* code = mask.code.data.data();
-  const float* depth = points.depth.data.data();
+  const float* depth = depths.data.data();
   // Fewer than half the pixels with a point: the row kernels' tests for
   // work that no pixel reads (the pull's groups with nothing to average,
   // the near cells and what they spare) run; otherwise the kernels are
@@ -761,14 +763,14 @@ void fill_impl(const PointImage& points, const OcclusionMask& mask, Albedo albed
 
 void fill(const PointImage& points, const OcclusionMask& mask, const Image<Vec3f>& albedo,
           const FillOptions& options, FillScratch& scratch, FilledImage& out) {
-  fill_impl(points, mask, [&](size_t i) { return albedo.data[i]; }, WideAlbedo{}, options, scratch, out);
+  fill_impl(points.depth, mask, [&](size_t i) { return albedo.data[i]; }, WideAlbedo{}, options, scratch, out);
 }
 
 namespace {
 
 // The fill from albedo words, shading each row as it is filled when
-// `shading` is given.
-void fill_words(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
+// `shading` is given. `depths`: the kept pixels' (any value elsewhere).
+void fill_words(const Image<float>& depths, const OcclusionMask& mask, const PixelAlbedo& albedo,
                 const FillOptions& options, FillScratch& scratch, FilledImage& out, const ShadeOptions* shading,
                 Image<Rgb8>* shaded) {
   const uint32_t* word = albedo.word.data.data();
@@ -781,7 +783,7 @@ void fill_words(const PointImage& points, const OcclusionMask& mask, const Pixel
         return u;
       }();
       fill_impl(
-          points, mask,
+          depths, mask,
           [&](size_t i) {
             const uint32_t c = word[i];
             return Vec3f{unit[red(c)], unit[green(c)], unit[blue(c)]};
@@ -790,32 +792,61 @@ void fill_words(const PointImage& points, const OcclusionMask& mask, const Pixel
       break;
     }
     case AlbedoSource::Intensity:
-      fill_impl(points, mask, [&](size_t i) { return decode_gray(word[i]); },
+      fill_impl(depths, mask, [&](size_t i) { return decode_gray(word[i]); },
                 WideAlbedo{WideAlbedo::Intensity, word}, options, scratch, out, shading, shaded);
       break;
     case AlbedoSource::Gray:
-      fill_impl(points, mask, [](size_t) { return Vec3f{0.8f, 0.8f, 0.8f}; },
+      fill_impl(depths, mask, [](size_t) { return Vec3f{0.8f, 0.8f, 0.8f}; },
                 WideAlbedo{WideAlbedo::Gray, nullptr}, options, scratch, out, shading, shaded);
       break;
   }
+}
+
+void fill_and_shade_words(const Image<float>& depths, const OcclusionMask& mask, const PixelAlbedo& albedo,
+                          const FillOptions& fill_options, const ShadeOptions& shading, FillScratch& scratch,
+                          Image<float>& log_depth, FilledImage& out, Image<Rgb8>& color) {
+  if (shading.edl) {  // the lighting reads the filled depths around each pixel: a pass of its own
+    fill_words(depths, mask, albedo, fill_options, scratch, out, nullptr, nullptr);
+    shade(out, shading, log_depth, color);
+    return;
+  }
+  fill_words(depths, mask, albedo, fill_options, scratch, out, &shading, &color);
+}
+
+// The pyramid's level 0, checked against the mask: the kept pixels' depths.
+const Image<float>& level0_depths(const DepthPyramid& pyramid, const OcclusionMask& mask) {
+  if (pyramid.levels() < 1 || pyramid.z[0].width != mask.code.width || pyramid.z[0].height != mask.code.height)
+    fail_usage("fill: the depth pyramid's level 0 (" +
+               (pyramid.levels() < 1 ? std::string("none")
+                                     : std::to_string(pyramid.z[0].width) + "x" + std::to_string(pyramid.z[0].height)) +
+               ") is not the occlusion mask's size (" + std::to_string(mask.code.width) + "x" +
+               std::to_string(mask.code.height) + ")");
+  return pyramid.z[0];
 }
 
 }  // namespace
 
 void fill(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
           const FillOptions& options, FillScratch& scratch, FilledImage& out) {
-  fill_words(points, mask, albedo, options, scratch, out, nullptr, nullptr);
+  fill_words(points.depth, mask, albedo, options, scratch, out, nullptr, nullptr);
+}
+
+void fill(const DepthPyramid& pyramid, const OcclusionMask& mask, const PixelAlbedo& albedo,
+          const FillOptions& options, FillScratch& scratch, FilledImage& out) {
+  fill_words(level0_depths(pyramid, mask), mask, albedo, options, scratch, out, nullptr, nullptr);
 }
 
 void fill_and_shade(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo& albedo,
                     const FillOptions& fill_options, const ShadeOptions& shading, FillScratch& scratch,
                     Image<float>& log_depth, FilledImage& out, Image<Rgb8>& color) {
-  if (shading.edl) {  // the lighting reads the filled depths around each pixel: a pass of its own
-    fill(points, mask, albedo, fill_options, scratch, out);
-    shade(out, shading, log_depth, color);
-    return;
-  }
-  fill_words(points, mask, albedo, fill_options, scratch, out, &shading, &color);
+  fill_and_shade_words(points.depth, mask, albedo, fill_options, shading, scratch, log_depth, out, color);
+}
+
+void fill_and_shade(const DepthPyramid& pyramid, const OcclusionMask& mask, const PixelAlbedo& albedo,
+                    const FillOptions& fill_options, const ShadeOptions& shading, FillScratch& scratch,
+                    Image<float>& log_depth, FilledImage& out, Image<Rgb8>& color) {
+  fill_and_shade_words(level0_depths(pyramid, mask), mask, albedo, fill_options, shading, scratch, log_depth, out,
+                       color);
 }
 
 }  // namespace ssvis
