@@ -114,6 +114,7 @@ nlohmann::json stats_json(const RenderStats& s, const RenderOptions& o, const Ca
              {"occlusion", s.ms_occlusion}, {"fill", s.ms_fill},       {"shade", s.ms_shade},
              {"total", s.ms_total}};
   j["shaded_in_fill"] = s.shaded_in_fill;  // ms.fill is fill and shade then, ms.shade 0
+  j["filled_depth"] = s.filled_depth;
   // The CPU scatter's order (the GL backend's has none).
   if (renderer.backend() == Backend::Cpu) j["scatter"] = s.project.scattered_by_quarters ? "quarters" : "in order";
   return j;
@@ -242,6 +243,9 @@ int run_render(const RenderArgs& a) {
     for (double p : params) {
       RenderOptions o = a.options;
       o.param = p;
+      // The filled depth only where it is written out: without it the fill
+      // stores no depth (and the GL backend reads none back).
+      o.fill.depth = !a.depth.empty();
       // With --repeat, the frame is rendered again and the stats take the
       // median milliseconds of each stage (the first frame pays for
       // allocating the buffers).
@@ -562,6 +566,7 @@ int run_bench(const BenchArgs& a) {
   o.frames = a.frames;
   o.backend = a.backend;
   o.huge_pages = a.huge_pages;
+  o.filled_depth = a.filled_depth;
   o.methods.clear();
   std::stringstream ms(a.methods);
   for (std::string m; std::getline(ms, m, ',');) o.methods.push_back(parse_method(m));
@@ -615,6 +620,8 @@ int run_bench(const BenchArgs& a) {
   const BenchResult r = ssvis::run_bench(cloud, o);
   const BenchFloors& f = r.floors;
   std::printf("backend: %s\n", r.device.c_str());
+  if (std::any_of(r.methods.begin(), r.methods.end(), [](const BenchMethod& m) { return !m.filled_depth; }))
+    std::printf("frames: without the filled depth (--no-depth), as render draws them without --depth\n");
   if (r.huge_pages_asked)
     std::printf(r.huge_pages ? "points: 2 MiB pages granted (%.2f s)\n"
                              : "points: 2 MiB pages refused for some; they stay in 4 KiB pages (%.2f s; see "
@@ -762,6 +769,7 @@ int run_bench(const BenchArgs& a) {
                               {"points_per_s", m.points_per_s},
                               {"ms", ms},
                               {"shaded_in_fill", m.shaded_in_fill},
+                              {"filled_depth", m.filled_depth},
                               {"scattered_by_quarters", m.scattered_by_quarters},
                               {"frame_ms", m.frame_ms},
                               {"project_over_floor", m.project.median / f.stream_ms},

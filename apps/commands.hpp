@@ -70,6 +70,7 @@ struct BenchArgs {
   std::string compare;  // an earlier run's --json: each stage's median against it
   Backend backend = Backend::Cpu;
   bool huge_pages = true;  // BenchOptions::huge_pages
+  bool filled_depth = true;  // BenchOptions::filled_depth
   bool quiet = false;      // no progress lines (warnings still go to stderr)
   double progress_s = 2;   // a progress line at most this often while the frames run; 0: every view
   // The best stream floor read on this machine, kept between runs (JSON):

@@ -197,6 +197,9 @@ int main(int argc, char** argv) {
                   "cpu backend: leave the points in the pages they were loaded into (by default they are moved into "
                   "2 MiB pages first, as a renderer of many frames would; the frame buffers are allocated in them either way, "
                   "where the kernel allows)");
+  bool bench_no_depth = false;
+  bench->add_flag("--no-depth", bench_no_depth,
+                  "frames without the filled depth, as render draws them without --depth (the fill stores no depth)");
   bench->add_option("--backend", bench_backend, kBackendHelp)->capture_default_str();
   bench->add_option("--threads", bench_threads, "worker threads of the cpu backend, 0 = all cores")
       ->capture_default_str();
@@ -252,6 +255,7 @@ int main(int argc, char** argv) {
       set_thread_count(bench_threads);
       if (no_floor_record) bn.floor_record.clear();
       bn.huge_pages = !bench_small_pages;
+      bn.filled_depth = !bench_no_depth;
       bn.backend = parse_backend(bench_backend);
       bn.size_given = bench_size->count() > 0;
       return cli::run_bench(bn);

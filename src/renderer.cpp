@@ -302,19 +302,22 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   }
   ShadeOptions so = o.shading;
   so.edl = edl;
+  // The lighting reads the filled depths: with it they are written anyway.
+  FillOptions fo = o.fill;
+  fo.depth = o.fill.depth || edl;
   // Eye-dome lighting reads the filled depths around each pixel: there the
   // shading is a pass of its own (below), timed as such.
   // The kept pixels' depths from the pyramid's level 0 where there is one
   // (the occlusion test has just read it), else from the point image.
   if (o.method == Method::None) {
     if (edl)
-      fill(points_, mask_, albedo_, o.fill, fill_scratch_, filled_);
+      fill(points_, mask_, albedo_, fo, fill_scratch_, filled_);
     else
-      fill_and_shade(points_, mask_, albedo_, o.fill, so, fill_scratch_, log_depth_, filled_, frame_.color);
+      fill_and_shade(points_, mask_, albedo_, fo, so, fill_scratch_, log_depth_, filled_, frame_.color);
   } else if (edl) {
-    fill(pyramid_, mask_, albedo_, o.fill, fill_scratch_, filled_);
+    fill(pyramid_, mask_, albedo_, fo, fill_scratch_, filled_);
   } else {
-    fill_and_shade(pyramid_, mask_, albedo_, o.fill, so, fill_scratch_, log_depth_, filled_, frame_.color);
+    fill_and_shade(pyramid_, mask_, albedo_, fo, so, fill_scratch_, log_depth_, filled_, frame_.color);
   }
   if (lent) std::swap(albedo_.word, points_.index);
   st.ms_fill = t.ms();
@@ -324,6 +327,7 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
     st.ms_shade = t.ms();
   }
   st.shaded_in_fill = !edl;
+  st.filled_depth = fo.depth;
 
   // Move the results the frame reports into it.
   std::swap(points_.depth, frame_.point_depth);

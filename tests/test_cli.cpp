@@ -102,6 +102,7 @@ TEST(Cli, RenderWritesEveryOutputWithTheRightSizeAndCodes) {
   for (const char* k : {"project", "pyramid", "levels", "occlusion", "fill", "shade", "total"})
     EXPECT_TRUE(s["ms"][k].is_number()) << k;
   EXPECT_EQ(s["scatter"], "in order");  // a first frame
+  EXPECT_TRUE(s["filled_depth"].get<bool>());  // --depth asked for it
 }
 
 TEST(Cli, DensityRemovesMostSeeThroughPointsAndNoneRemovesNone) {
@@ -159,6 +160,7 @@ TEST(Cli, ManyViewsAndParamsInOneCall) {
       const auto s = nlohmann::json::parse(read_file(base + ".json"));
       EXPECT_EQ(s["param"], std::stod(p));
       EXPECT_EQ(s["width"], std::string(v) == "0" ? 192 : 64);
+      EXPECT_FALSE(s["filled_depth"].get<bool>());  // no --depth: the fill stores none
     }
   // Several views without {view} would overwrite: a usage error before work.
   EXPECT_EQ(run("render " + f.cloud + " --camera " + f.dir + "/traj.json --color " + o + "/x.png").code, 2);
@@ -332,6 +334,8 @@ TEST(Cli, BenchRunsAndWritesJson) {
   EXPECT_EQ(j["methods"][1]["ms"]["shade"]["median"].get<double>(), 0.0);
   EXPECT_NE(r.out.find("density  fill+shade"), std::string::npos) << r.out;
   EXPECT_EQ(r.out.find("density  shade"), std::string::npos) << r.out;
+  EXPECT_TRUE(j["methods"][1]["filled_depth"].get<bool>());
+  EXPECT_EQ(r.out.find("without the filled depth"), std::string::npos) << r.out;
   // Each thread's share of the stream, timed inside the stream's wall time.
   const auto& shares = j["floors"]["thread_stream_ms"];
   ASSERT_EQ(shares.size(), size_t(j["threads"].get<int>()));
@@ -370,8 +374,10 @@ TEST(Cli, BenchRunsAndWritesJson) {
   EXPECT_NE(r.out.find("not the JSON of `ssvis bench --json`"), std::string::npos) << r.out;
   EXPECT_EQ(r.out.find("frames per method"), std::string::npos) << "refused before the scene: " << r.out;
   EXPECT_EQ(run("bench --frames 2 --compare " + f.dir + "/no_such.json").code, 3);
-  r = run("bench --frames 2 --points 20000 --size 64x48 --methods none --threads 1 --no-huge-pages --json " + o);
+  r = run("bench --frames 2 --points 20000 --size 64x48 --methods none --threads 1 --no-huge-pages --no-depth --json " + o);
   ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_FALSE(nlohmann::json::parse(read_file(o))["methods"][0]["filled_depth"].get<bool>());
+  EXPECT_NE(r.out.find("frames: without the filled depth (--no-depth)"), std::string::npos) << r.out;
   EXPECT_EQ(nlohmann::json::parse(read_file(o))["floors"]["thread_stream_ms"].size(), 1u);
   EXPECT_FALSE(nlohmann::json::parse(read_file(o)).contains("huge_pages"));
   EXPECT_EQ(r.out.find("points: 2 MiB pages"), std::string::npos) << r.out;

@@ -390,6 +390,35 @@ TEST(Gl, ShadingSourcesAndEyeDomeLighting) {
   expect_same(bare, *gl2, cam, RenderOptions{}, 1);
 }
 
+// Without RenderOptions::fill.depth the GL frame has no filled depth, as
+// the CPU's (it is not read back), and the same colors and mask; with
+// eye-dome lighting it has them anyway.
+TEST(Gl, LeavesOutTheFilledDepthLikeTheCpu) {
+  auto gl = make_gl(room_cloud());
+  ASSERT_TRUE(gl);
+  const Camera cam = demo_view('A', 96, 72);
+  for (ShadeMode shade : {ShadeMode::Auto, ShadeMode::Edl}) {
+    SCOPED_TRACE(shade == ShadeMode::Edl ? "lighting" : "colors");
+    RenderOptions o;
+    o.shade = shade;
+    const Frame with = gl->render(cam, o);
+    ASSERT_EQ(with.depth.size(), size_t(96 * 72));
+    o.fill.depth = false;
+    const Frame without = gl->render(cam, o);
+    EXPECT_EQ(without.color.data, with.color.data);
+    EXPECT_EQ(without.mask.data, with.mask.data);
+    EXPECT_EQ(gl->stats().filled_depth, shade == ShadeMode::Edl);
+    if (shade == ShadeMode::Edl)
+      EXPECT_EQ(diff_float(without.depth, with.depth, "filled depth"), "");
+    else
+      EXPECT_TRUE(without.depth.data.empty());
+    Renderer cpu(room_cloud());
+    const Frame& fc = cpu.render(cam, o);
+    EXPECT_EQ(fc.depth.size(), without.depth.size());
+    EXPECT_EQ(cpu.stats().filled_depth, gl->stats().filled_depth);
+  }
+}
+
 TEST(Gl, SmallChunksGiveTheSameFrame) {
   // 200k points in chunks of 8192: many uploads, dispatches and albedo passes.
   GlOptions go;

@@ -2087,6 +2087,55 @@ TEST(Fill, GroupsOfKeptPixelsGiveThePixelByPixelBits) {
   }
 }
 
+// With FillOptions::depth false: fill() (from albedo words, and pixel by
+// pixel from an albedo image) writes no depth (FilledImage::depth empty,
+// its storage gone), and its weight, color and background flags are the
+// same bits as with it; fill_and_shade's bytes are the same, with no depth
+// without lighting and the same depths with it (the lighting reads them).
+// At the width the caller set (WideSimd).
+void expect_same_without_depth(const FillInputs& in, const PixelAlbedo& albedo, FillOptions fo, ShadeOptions so) {
+  fo.depth = true;
+  FillOptions nd = fo;
+  nd.depth = false;
+  Image<Vec3f> colors;
+  pixel_albedo(in.cloud, in.img, albedo.source, 0, 1, colors);
+  for (bool words : {true, false}) {
+    SCOPED_TRACE(words ? "albedo words" : "pixel by pixel");
+    FillScratch s1, s2;
+    FilledImage a, b;
+    b.depth.reshape(7, 3);  // storage that goes
+    if (words) {
+      fill(in.img, in.mask, albedo, fo, s1, a);
+      fill(in.img, in.mask, albedo, nd, s2, b);
+    } else {
+      fill(in.img, in.mask, colors, fo, s1, a);
+      fill(in.img, in.mask, colors, nd, s2, b);
+    }
+    ASSERT_EQ(a.depth.size(), in.img.depth.size());
+    EXPECT_TRUE(b.depth.data.empty());
+    EXPECT_EQ(b.depth.data.capacity(), 0u);
+    EXPECT_EQ(b.depth.width, 0);
+    EXPECT_TRUE(same_bits(a.weight.data, b.weight.data));
+    EXPECT_TRUE(same_bits(a.color.data, b.color.data));
+    EXPECT_EQ(s1.background.data, s2.background.data);
+  }
+  for (bool edl : {false, true}) {
+    SCOPED_TRACE(edl ? "shaded with lighting" : "shaded");
+    so.edl = edl;
+    FillScratch s1, s2;
+    FilledImage a, b;
+    Image<float> l1, l2;
+    Image<Rgb8> want, got;
+    fill_and_shade(in.img, in.mask, albedo, fo, so, s1, l1, a, want);
+    fill_and_shade(in.img, in.mask, albedo, nd, so, s2, l2, b, got);
+    EXPECT_EQ(got.data, want.data);
+    if (edl)
+      EXPECT_TRUE(same_bits(a.depth.data, b.depth.data));
+    else
+      EXPECT_TRUE(b.depth.data.empty());
+  }
+}
+
 // The fill from the pyramid's level 0 (what the Renderer runs after an
 // occlusion test): the same bits as from the point image, filled alone and
 // shaded in the same pass, with and without eye-dome lighting, for every
@@ -2133,6 +2182,7 @@ TEST(Fill, FromThePyramidsLevel0GivesTheSameBits) {
           EXPECT_EQ(got.data, want.data) << (edl ? "with" : "without") << " lighting";
           EXPECT_TRUE(same_bits(f1.depth.data, f2.depth.data));
         }
+        expect_same_without_depth(in, albedo, fo, ShadeOptions{});
       }
     }
     PixelAlbedo albedo;
@@ -2237,6 +2287,7 @@ TEST(Fill, AroundAScanSkipsOnlyWhatNoPixelReads) {
             EXPECT_TRUE(same_bits(f3.depth.data, f2.depth.data));
             EXPECT_EQ(s3.background.data, s2.background.data);
           }
+          expect_same_without_depth(in, albedo, fo, so);  // (the runs of background: no depths stored)
           if (w != 203 || sectors != 7 || levels != FillOptions{}.levels || background_levels != 4) continue;
           // The case the shortcuts are for: most pixels background, most
           // level-1 cells near no point, most texels of level 1 not read,
@@ -2825,6 +2876,47 @@ TEST(Renderer, ShadesInTheFillWithoutLighting) {
   shade(f, ShadeOptions{}, color);
   EXPECT_EQ(color.data, plain.color.data);
   EXPECT_EQ(f.depth.data, plain.depth.data);
+}
+
+// Without RenderOptions::fill.depth the frame has no filled depth (and the
+// renderer holds 4 bytes a pixel less); its colors, mask and point depths
+// are the same, for the method without a test (the fill from the point
+// image) and with one (from the pyramid's level 0). Eye-dome lighting
+// reads the filled depths: with it they are in the frame anyway.
+TEST(Renderer, LeavesOutTheFilledDepthWhenAsked) {
+  const Camera cam = axis_camera(96, 64, 64);
+  Planes pl = plane_behind_plane(cam, 3);
+  std::mt19937 rng(6);
+  for (size_t i = 0; i < pl.cloud.size(); ++i) pl.cloud.colors.push_back(uint32_t(rng()) & 0xffffffu);
+  for (Method m : {Method::None, Method::Density}) {
+    for (ShadeMode shade : {ShadeMode::Auto, ShadeMode::Edl}) {
+      SCOPED_TRACE(std::string(method_name(m)) + (shade == ShadeMode::Edl ? ", lighting" : ""));
+      Renderer r(pl.cloud);
+      RenderOptions o;
+      o.method = m;
+      o.shade = shade;
+      const Frame with = r.render(cam, o);
+      EXPECT_TRUE(r.stats().filled_depth);
+      ASSERT_EQ(with.depth.size(), size_t(96 * 64));
+      const size_t held = r.memory_bytes();
+      o.fill.depth = false;
+      const Frame& without = r.render(cam, o);
+      EXPECT_EQ(without.color.data, with.color.data);
+      EXPECT_EQ(without.mask.data, with.mask.data);
+      EXPECT_TRUE(same_bits(without.point_depth.data, with.point_depth.data));
+      if (shade == ShadeMode::Edl) {
+        EXPECT_TRUE(r.stats().filled_depth);
+        EXPECT_TRUE(same_bits(without.depth.data, with.depth.data));
+      } else {
+        EXPECT_FALSE(r.stats().filled_depth);
+        EXPECT_TRUE(without.depth.data.empty());
+        EXPECT_LE(r.memory_bytes() + size_t(96 * 64 * 4), held);
+      }
+      if (m == Method::Density) {
+        EXPECT_GT(r.stats().removed, 0u);
+      }
+    }
+  }
 }
 
 // The winners are kept when asked for; otherwise a colored cloud's keys

@@ -24,6 +24,9 @@ struct BenchOptions {
   // CPU: the points moved into 2 MiB pages before the floors and the frames
   // (Renderer::use_huge_pages), as a renderer that draws many frames would.
   bool huge_pages = true;
+  // false: the frames leave out the filled depth (RenderOptions::fill.depth
+  // false), as `ssvis render` draws them without --depth.
+  bool filled_depth = true;
   // Called after each timed frame with its view (0 .. frames - 1), method
   // and the renderer's statistics of it.
   std::function<void(int view, Method method, const RenderStats& stats)> on_frame;
@@ -38,6 +41,7 @@ struct BenchMethod {
   Spread total, project, pyramid, levels, occlusion, fill, shade;
   std::vector<double> frame_ms;  // each frame's total, in the path's order (ms)
   bool shaded_in_fill = false;  // fill is fill and shade (RenderStats::shaded_in_fill), shade 0
+  bool filled_depth = true;     // every frame had the filled depth (RenderStats::filled_depth)
   int scattered_by_quarters = 0;  // CPU: frames whose scatter went round its chunks' quarters
   double fps = 0;             // 1000 / median total
   double points_per_s = 0;    // points in the cloud / median total

@@ -82,11 +82,15 @@ struct RenderStats {
   // The CPU without eye-dome lighting shades each row as it fills it
   // (fill_and_shade): ms_fill is both stages then, and ms_shade 0.
   bool shaded_in_fill = false;
+  // The frame has the filled depth (Frame::depth): RenderOptions::fill.depth,
+  // or eye-dome lighting, which reads it.
+  bool filled_depth = true;
 };
 
 struct Frame {
   Image<Rgb8> color;        // final image
-  Image<float> depth;       // final filled depth, view-space z; 0 where unfilled
+  Image<float> depth;       // final filled depth, view-space z; 0 where unfilled;
+                            // empty without RenderOptions::fill.depth (unless eye-dome lighting)
   Image<float> point_depth; // depth of the projected points before removal; 0 where none
   Image<uint8_t> mask;      // MaskCode per pixel
 };

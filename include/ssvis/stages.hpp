@@ -438,10 +438,16 @@ struct FillOptions {
   // in FillScratch as pulled; true: every texel. The outputs are the same
   // (tested); true is for tests.
   bool push_every_texel = false;
+  // false: FilledImage::depth is not written and is left empty (its
+  // storage released), for a frame whose filled depths nobody reads (the
+  // Renderer's fill -8% at 1024x1024: a store of 4 bytes a pixel saved);
+  // the weight and color are the same. fill_and_shade with eye-dome
+  // lighting, which reads them, writes them anyway.
+  bool depth = true;
 };
 
 struct FilledImage {
-  Image<float> depth;   // filled view-space z; 0 where unfilled
+  Image<float> depth;   // filled view-space z; 0 where unfilled (empty without FillOptions::depth)
   Image<float> weight;  // final confidence in [0, 1]; 0 where unfilled
   Image<Vec3f> color;   // filled albedo, 0..1 per channel
 };

@@ -200,13 +200,14 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
   // depth ratio moved with the minute each ran in).
   struct Times {
     std::vector<double> total, project, pyramid, levels, occlusion, fill, shade;
-    bool shaded_in_fill = true;
+    bool shaded_in_fill = true, filled_depth = true;
     int quarters = 0;
   };
   std::vector<Times> times(o.methods.size());
-  auto options = [](Method m) {
+  auto options = [&o](Method m) {
     RenderOptions ro;
     ro.method = m;
+    ro.fill.depth = o.filled_depth;
     return ro;
   };
   // Frames are drawn, not read back: what a viewer pays per frame.
@@ -217,6 +218,7 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
       const RenderStats& s = renderer->stats();
       Times& t = times[k];
       t.shaded_in_fill &= s.shaded_in_fill;
+      t.filled_depth &= s.filled_depth;
       t.quarters += s.project.scattered_by_quarters;
       t.total.push_back(s.ms_total), t.project.push_back(s.ms_project), t.pyramid.push_back(s.ms_pyramid);
       t.levels.push_back(s.ms_levels), t.occlusion.push_back(s.ms_occlusion), t.fill.push_back(s.ms_fill);
@@ -232,6 +234,7 @@ BenchResult run_bench(const PointCloud& cloud, const BenchOptions& o) {
     b.shade = spread(t.shade);
     b.frame_ms = t.total;
     b.shaded_in_fill = t.shaded_in_fill && o.frames > 0;
+    b.filled_depth = t.filled_depth;
     b.scattered_by_quarters = t.quarters;
     b.fps = 1000.0 / b.total.median;
     b.points_per_s = double(cloud.size()) / (b.total.median / 1000.0);

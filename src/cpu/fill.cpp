@@ -148,7 +148,7 @@ struct Level0 {
   const float* pw;               // level 1's weights
   const float* pv;               // level 1's values, r g b z per texel
   int pw_width, pw_height;
-  float* depth_out;
+  float* depth_out;              // null: no depths written (FillOptions::depth false)
   uint8_t* background;           // (the weight and the color: row pointers passed to fill_row)
 };
 
@@ -591,7 +591,11 @@ void fill_impl(const Image<float>& depths, const OcclusionMask& mask, Albedo alb
   // Level 0: kept pixels keep their point (weight 1); the others take the
   // push from level 1 (w0 = 0: v = (up(v) / sb) / total, total = up(w)),
   // unless the background test says background. Written as the output.
-  out.depth.reshape(W, H);
+  // Without FillOptions::depth no depth is written, and its storage goes too.
+  if (options.depth)
+    out.depth.reshape(W, H);
+  else
+    out.depth = Image<float>{};
   const bool rows_only = shading != nullptr;
   if (rows_only) {
     // Their storage too: the frame state without them is 16 bytes a pixel smaller.
@@ -607,7 +611,7 @@ void fill_impl(const Image<float>& depths, const OcclusionMask& mask, Albedo alb
   const Image<V4>* pv1 = has_parent ? &s.v[1] : nullptr;
   // Raw pointers: the byte stores below may alias any memory, so through
   // the images the compiler would reload each buffer's address per pixel.
-  float* const od = out.depth.data.data();
+  float* const od = options.depth ? out.depth.data.data() : nullptr;
   uint8_t* const obg = s.background.data.data();
   // One pixel, anywhere (fy: the row's border bits for the background
   // test; n1: its row of level 1's closed sectors; ow, oc: its row of the
@@ -620,13 +624,13 @@ void fill_impl(const Image<float>& depths, const OcclusionMask& mask, Albedo alb
     const size_t i = size_t(y) * size_t(W) + size_t(x);
     if (code[i] == kMaskKept) {
       ow[x] = 1.0f;
-      od[i] = depth[i];
+      if (od) od[i] = depth[i];
       oc[x] = albedo(i);
       obg[i] = 0;
       return;
     }
     ow[x] = 0.0f;
-    od[i] = 0.0f;
+    if (od) od[i] = 0.0f;
     oc[x] = Vec3f{};
     // The background test, for a pixel with no point at all.
     uint8_t background = 0;
@@ -671,7 +675,7 @@ void fill_impl(const Image<float>& depths, const OcclusionMask& mask, Albedo alb
       }
 #endif
       ow[x] = std::min(1.0f, swb);
-      od[i] = r[3];
+      if (od) od[i] = r[3];
       oc[x] = Vec3f{r[0], r[1], r[2]};
       return;
     }
@@ -681,7 +685,7 @@ void fill_impl(const Image<float>& depths, const OcclusionMask& mask, Albedo alb
     const float total = swb / sb;  // 0 + (1 - 0) x up(w)
     if (!(swb > 0) || !(total > 0)) return;
     ow[x] = std::min(1.0f, total);
-    od[i] = acc[3] / sb / total;
+    if (od) od[i] = acc[3] / sb / total;
     oc[x] = Vec3f{acc[0] / sb / total, acc[1] / sb / total, acc[2] / sb / total};
   };
 #if defined(__AVX2__)
@@ -806,7 +810,9 @@ void fill_and_shade_words(const Image<float>& depths, const OcclusionMask& mask,
                           const FillOptions& fill_options, const ShadeOptions& shading, FillScratch& scratch,
                           Image<float>& log_depth, FilledImage& out, Image<Rgb8>& color) {
   if (shading.edl) {  // the lighting reads the filled depths around each pixel: a pass of its own
-    fill_words(depths, mask, albedo, fill_options, scratch, out, nullptr, nullptr);
+    FillOptions with_depth = fill_options;
+    with_depth.depth = true;
+    fill_words(depths, mask, albedo, with_depth, scratch, out, nullptr, nullptr);
     shade(out, shading, log_depth, color);
     return;
   }

@@ -307,7 +307,7 @@ template <bool open>
   // Nothing kept and nothing pushed: depth, weight and color 0 (`background`
   // says which lanes are background).
   auto unfilled = [&](M background) __attribute__((always_inline)) {
-    S::store(c.depth_out + i0, n, zero);
+    if (c.depth_out) S::store(c.depth_out + i0, n, zero);
     S::store_u8(c.background + i0, n, background, background, 1, 0);
     const F none[3] = {zero, zero, zero};
     if (shade) {
@@ -345,7 +345,7 @@ template <bool open>
     // background test and the push (a fifth of the groups on the bench
     // path; in a driver alternating the two frame by frame, the fill 2.34
     // -> 2.26 ms and 2.36 -> 2.28).
-    S::store(c.depth_out + i0, n, S::load(c.depth + i0, n));
+    if (c.depth_out) S::store(c.depth_out + i0, n, S::load(c.depth + i0, n));
     S::store_u8(c.background + i0, n, kept, kept, 0, 0);
     if (shade && colors) {
       // Weight 1 and a color's albedo shade to the color's own bytes (see
@@ -447,9 +447,8 @@ template <bool open>
     r[ch] = S::select(pushed, S::div(a, swb), zero);  // (a / sb) / total with sb = 1, total = swb
   }
 
-  const F z = S::load(c.depth + i0, n);
   const F w = S::select(kept, one, S::select(pushed, S::min(swb, one), zero));
-  S::store(c.depth_out + i0, n, S::select(kept, z, r[3]));
+  if (c.depth_out) S::store(c.depth_out + i0, n, S::select(kept, S::load(c.depth + i0, n), r[3]));
   S::store_u8(c.background + i0, n, background, background, 1, 0);
   if (shade && colors) {
     // The kept lanes' bytes from their color words (see mix_lanes), the
@@ -500,7 +499,7 @@ unsigned fill_row(const Level0& c, int y, int fy, float* weight, float* color, c
       if (shade && x0 > 0 && x0 % R == 0 && x0 + R < c.W) {
         if (zero_bytes<R / 2>(near)) {  // (a level-1 cell a pixel pair)
           const size_t i0 = size_t(y) * size_t(c.W) + size_t(x0);
-          std::memset(c.depth_out + i0, 0, R * sizeof(float));
+          if (c.depth_out) std::memset(c.depth_out + i0, 0, R * sizeof(float));
           std::memset(c.background + i0, 1, R);
           std::memcpy(&shaded[x0].r, shade->run, sizeof shade->run);
           x0 += R - S::n;

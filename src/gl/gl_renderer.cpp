@@ -509,6 +509,7 @@ void GlRenderer::Impl::draw(const Camera& cam, const RenderOptions& o) {
   const uint32_t zero[C_COUNT] = {};
   counters.upload(zero, sizeof zero);
 
+  st.filled_depth = o.fill.depth || shading.edl;  // what render() reads back
   payload = frame_payload(o, shading.source);
   begin(kProject, t);
   stage_project(cam);
@@ -613,6 +614,12 @@ const Frame& GlRenderer::render(const Camera& camera, const RenderOptions& optio
   for (size_t i = 0; i < np; ++i) f.mask.data[i] = uint8_t(u[i]);
   f.point_depth.reshape(W, H);
   m.point_depth.download(f.point_depth.data.data(), np * 4);
+  // The filled depths, as the CPU's Frame holds them (see Frame::depth):
+  // without fill.depth and eye-dome lighting, not read back at all.
+  if (!m.stats.filled_depth) {
+    f.depth = Image<float>{};
+    return f;
+  }
   std::vector<std::array<float, 4>>& v = m.read_v;
   v.resize(np);
   m.filled.download(v.data(), np * 16);
