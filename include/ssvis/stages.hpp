@@ -518,7 +518,7 @@ void fill(const PointImage& points, const OcclusionMask& mask, const PixelAlbedo
 // those equal the depth pyramid's level 0 there (build_depth_pyramid): these
 // overloads read that instead (the same bits out), which the occlusion test
 // has just read, so that the frame's last stages touch one copy of the
-// depths, not two (the Renderer's fill -4..-6% in bench/ab/run). Level 0
+// depths, not two (the Renderer's fill -4..-8% in bench/ab/run). Level 0
 // must be the mask's size (Error(Usage) otherwise).
 void fill(const DepthPyramid& pyramid, const OcclusionMask& mask, const PixelAlbedo& albedo,
           const FillOptions& options, FillScratch& scratch, FilledImage& out);
