@@ -968,8 +968,14 @@ TEST(LevelMap, FixedSetsOnlyPointPixels) {
   project(c, cam, img);
   LevelMap lm;
   level_map_fixed(img, 4, lm);
-  EXPECT_EQ(lm.level.at(0, 0), 4);
-  EXPECT_EQ(lm.level.at(1, 1), 0);
+  EXPECT_EQ(lm.cell, 16);  // per cell: one cell covers the 8x8 image
+  EXPECT_EQ(lm.cells.size(), 1u);
+  DepthPyramid pyr;
+  build_depth_pyramid(img, cam, 2, pyr);
+  const Image<uint8_t> px = per_pixel_levels(lm, pyr);
+  EXPECT_EQ(px.at(0, 0), 4);
+  EXPECT_EQ(px.at(1, 1), 0);
+  EXPECT_EQ(std::count(px.data.begin(), px.data.end(), uint8_t(4)), 16);
 }
 
 TEST(LevelMap, DepthRuleIsPOverZ) {
@@ -984,8 +990,25 @@ TEST(LevelMap, DepthRuleIsPOverZ) {
   build_depth_pyramid(img, cam, 4, pyr);
   LevelMap lm;
   level_map_depth(img, pyr, 48, 7, lm);
-  EXPECT_EQ(lm.level.at(3, 3), 3);
-  EXPECT_EQ(lm.level.at(20, 3), 2);
+  // Per cell: a cell a texel of level 3 (8 pixels a side).
+  EXPECT_EQ(lm.cell, 8);
+  EXPECT_EQ(lm.cells.width, 4);
+  EXPECT_EQ(lm.cells.height, 2);
+  const Image<uint8_t> px = per_pixel_levels(lm, pyr);
+  EXPECT_EQ(px.at(3, 3), 3);
+  EXPECT_EQ(px.at(20, 3), 2);
+  // With a pyramid lower than level 3, its top level's texels (2 pixels).
+  DepthPyramid low;
+  build_depth_pyramid(img, cam, 2, low);
+  level_map_depth(img, low, 48, 7, lm);
+  EXPECT_EQ(lm.cell, 2);
+  EXPECT_EQ(per_pixel_levels(lm, low).data, px.data);
+  // A pyramid of another image is refused.
+  DepthPyramid other;
+  EXPECT_THROW(level_map_depth(img, other, 48, 7, lm), Error);
+  build_depth_pyramid(img, cam, 4, other);
+  other.z[3].reshape(3, 2);
+  EXPECT_THROW(level_map_depth(img, other, 48, 7, lm), Error);
 }
 
 namespace {

@@ -190,7 +190,7 @@ class Renderer final : public FrameRenderer {
   // after a render: read frame.point_depth, frame.mask, frame.depth). The
   // filled weight and color are kept only with eye-dome lighting (without
   // it each row is shaded as it is filled: fill_and_shade); fill() on the
-  // point image, the mask and albedo() gives them. The density rule's
+  // point image, the mask and albedo() gives them. The rules'
   // levels() are in their per-cell form (per_pixel_levels() expands them).
   const PointImage& points() const { return points_; }
   const DepthPyramid& pyramid() const { return pyramid_; }

@@ -277,8 +277,9 @@ void build_depth_pyramid(const PointImage& points, const Camera& camera, int lev
 // are absorbed by the parameters p and p'.)
 struct LevelMap {
   Image<uint8_t> level;  // per pixel; 0 where no point (never tested)
-  // Or, where cell > 0 (level_map_density with DensityOptions::per_pixel
-  // false), per cell: a pixel (x, y) with a point has level
+  // Or, where cell > 0 (level_map_fixed, level_map_depth, and
+  // level_map_density with DensityOptions::per_pixel false), per cell: a
+  // pixel (x, y) with a point has level
   // cells.at(x / cell, y / cell), and `level` is empty. The occlusion test
   // reads either form; per_pixel_levels() gives the first from the second.
   // (The density rule fills `cells` in either form; they are read only
@@ -305,12 +306,16 @@ constexpr int kMaxLevels = 12;
 std::array<float, kMaxLevels> depth_level_bounds(double p, int max_level);
 std::array<float, kMaxLevels> density_level_bounds(double p, int max_level);
 
-// Fixed (Pintus et al. 2011): the same level everywhere.
+// Fixed (Pintus et al. 2011): the same level everywhere (per cell: cells of
+// 16 pixels, every one `level`).
 void level_map_fixed(const PointImage& points, int level, LevelMap& out);
 
 // Depth-based (Bouchiba et al. 2018): L = p / z, z the smoothed depth: the
 // nearest depth of the pixel's 8x8 block (pyramid level 3, or the top level
-// when the pyramid is lower). p in pixels x scene units.
+// when the pyramid is lower). p in pixels x scene units. Per cell: a cell
+// is that level's texel (8 pixels a side, or 2^top), its level the rule's
+// for the texel's depth (0 for an empty one). The pyramid must be the
+// point image's (Error(Usage) otherwise).
 void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, double p,
                      int max_level, LevelMap& out);
 

@@ -11,6 +11,7 @@
 #include <cstring>
 #include <limits>
 
+#include "ssvis/error.hpp"
 #include "ssvis/stages.hpp"
 #include "steal.hpp"
 #include "lanes.hpp"
@@ -96,45 +97,40 @@ std::array<float, kMaxLevels> density_level_bounds(double p, int max_level) {
 }
 
 void level_map_fixed(const PointImage& points, int level, LevelMap& out) {
-  const int W = points.depth.width, H = points.depth.height;
-  out.cell = 0;
-  out.level.reshape(W, H);  // every pixel written below
-  const uint8_t l = uint8_t(std::clamp(level, 0, 255));
-  // Raw pointers: through the images, the byte stores (which may alias any
-  // memory) would reload the buffers' addresses every pixel.
-  const uint32_t* index = points.index.data.data();
-  uint8_t* levels = out.level.data.data();
-  const size_t n = out.level.size();
-#pragma omp parallel for simd schedule(static)
-  for (size_t i = 0; i < n; ++i) levels[i] = index[i] != kNoPoint ? l : uint8_t(0);
+  // In the per-cell form, cells of 16 (the occlusion test reads a group's
+  // level from its cell): a byte a cell, not a pass over the pixels.
+  const int W = points.depth.width, H = points.depth.height, c = 16;
+  out.cell = c;
+  out.level.reshape(0, 0);  // (its storage kept for a per-pixel map later)
+  out.cells.reshape((W + c - 1) / c, (H + c - 1) / c);
+  std::fill(out.cells.data.begin(), out.cells.data.end(), uint8_t(std::clamp(level, 0, 255)));
 }
 
 void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, double p,
                      int max_level, LevelMap& out) {
   const int W = points.depth.width, H = points.depth.height;
-  out.cell = 0;
-  out.level.reshape(W, H);  // every pixel written below
   const int k = std::min(3, pyramid.levels() - 1);
   const Image<float>& zs = pyramid.z[size_t(k)];
-  // level_from_side(p / z) as comparisons with the bounds (no log per pixel).
+  if (k < 0 || zs.width != ((W - 1) >> k) + 1 || zs.height != ((H - 1) >> k) + 1)
+    fail_usage("level_map_depth: the depth pyramid is not the point image's");
+  // In the per-cell form: a cell is a texel of level k (2^k pixels a side),
+  // whose level the rule gives from its depth, the nearest of its block;
+  // a byte a texel, not a pass over the pixels.
+  out.cell = 1 << k;
+  out.level.reshape(0, 0);  // (its storage kept for a per-pixel map later)
+  out.cells.reshape(zs.width, zs.height);
+  // level_from_side(p / z) as comparisons with the bounds (no log per
+  // texel); an empty block (+inf) takes 0, and none of its pixels is tested.
   const std::array<float, kMaxLevels> bound = depth_level_bounds(p, max_level);
   const int nl = std::min(max_level, kMaxLevels);
-  {
-    StealSegments steal(H, kStealRows);
-#pragma omp parallel num_threads(steal.threads())
-    for (StealRange r(steal); r.next();)
-      for (int y = int(r.begin); y < int(r.end); ++y) {
-        // Raw row pointers (see level_map_fixed); the level of each block of
-        // 2^k pixels once.
-        const uint32_t* index = &points.index.at(0, y);
-        const float* z = &zs.at(0, y >> k);
-        uint8_t* level = &out.level.at(0, y);
-        for (int bx = 0, x0 = 0; x0 < W; ++bx, x0 += 1 << k) {
-          int l = 0;  // z finite for a block with a point; only those are read
-          for (int j = 0; j < nl; ++j) l += z[bx] <= bound[size_t(j)];
-          for (int x = x0; x < std::min(W, x0 + (1 << k)); ++x) level[x] = index[x] != kNoPoint ? uint8_t(l) : uint8_t(0);
-        }
-      }
+  const float* z = zs.data.data();
+  uint8_t* cells = out.cells.data.data();
+  const int64_t n = int64_t(zs.size());
+#pragma omp parallel for schedule(static) if (n >= (int64_t(1) << 18))
+  for (int64_t i = 0; i < n; ++i) {
+    int l = 0;
+    for (int j = 0; j < nl; ++j) l += z[i] <= bound[size_t(j)];
+    cells[i] = uint8_t(l);
   }
 }
 

@@ -211,13 +211,25 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
     reduction(max : zhi)
     {
       uint8_t* own = expand ? out.row_levels.data() + size_t(W) * size_t(omp_get_thread_num()) : nullptr;
+      int expanded = -1;  // the row of cells `own` holds (each serves `cell` rows)
       for (StealRange r(segments); r.next();)
         for (int y = int(r.begin); y < int(r.end); ++y) {
           const RowLevels lv{cell > 0 ? &levels.cells.at(0, y / cell) : nullptr, whole ? cell : 0,
                              cell > 0 ? own : &levels.level.at(0, y)};
-          if (expand)
-            for (int x0 = 0, cx = 0; x0 < W; x0 += cell, ++cx)
-              std::memset(own + x0, lv.cells[cx], size_t(std::min(cell, W - x0)));
+          if (expand && y / cell != expanded) {
+            expanded = y / cell;
+            if (cell == 8) {  // the depth rule's cells: a word a cell
+              const int full = W / 8;
+              for (int cx = 0; cx < full; ++cx) {
+                const uint64_t v = uint64_t(lv.cells[cx]) * 0x0101010101010101ull;
+                std::memcpy(own + 8 * cx, &v, 8);
+              }
+              if (full * 8 < W) std::memset(own + 8 * full, lv.cells[full], size_t(W - 8 * full));
+            } else {
+              for (int x0 = 0, cx = 0; x0 < W; x0 += cell, ++cx)
+                std::memset(own + x0, lv.cells[cx], size_t(std::min(cell, W - x0)));
+            }
+          }
 #if SSVIS_WIDE
           if (wide) {
             at16::occlusion_row(t, y, lv, out.code, removed, kept, zlo, zhi, again);
