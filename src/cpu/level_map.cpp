@@ -110,9 +110,10 @@ void level_map_depth(const PointImage& points, const DepthPyramid& pyramid, doub
                      int max_level, LevelMap& out) {
   const int W = points.depth.width, H = points.depth.height;
   const int k = std::min(3, pyramid.levels() - 1);
-  const Image<float>& zs = pyramid.z[size_t(k)];
-  if (k < 0 || zs.width != ((W - 1) >> k) + 1 || zs.height != ((H - 1) >> k) + 1)
+  if (k < 0 || pyramid.z[size_t(k)].width != ((W - 1) >> k) + 1 ||
+      pyramid.z[size_t(k)].height != ((H - 1) >> k) + 1)
     fail_usage("level_map_depth: the depth pyramid is not the point image's");
+  const Image<float>& zs = pyramid.z[size_t(k)];
   // In the per-cell form: a cell is a texel of level k (2^k pixels a side),
   // whose level the rule gives from its depth, the nearest of its block;
   // a byte a texel, not a pass over the pixels.
