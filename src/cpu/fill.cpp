@@ -248,6 +248,9 @@ void fill_impl(const Image<float>& depths, const OcclusionMask& mask, Albedo alb
 #endif
   const bool use_lanes = lanes && levels > 1;  // level 1 and the level-0 pass
   if (use_lanes) {
+    // Without FillOptions::depth no depth is stored, and level 1's z is
+    // left 0 (the push's z then unread): the depths are not read.
+    const float* const pull_depth = options.depth ? depth : nullptr;
     Image<float>& pw = s.w[1];
     Image<V4>& pv = s.v[1];
     pw.reshape((W + 1) / 2, (H + 1) / 2);
@@ -259,11 +262,11 @@ void fill_impl(const Image<float>& depths, const OcclusionMask& mask, Albedo alb
         for (int y = int(r.begin); y < int(r.end); ++y) {
 #if SSVIS_WIDE
           if (lanes16) {
-            at16::pull1_row_at(sparse, code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+            at16::pull1_row_at(sparse, code, pull_depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
             continue;
           }
 #endif
-          at8::pull1_row_at(sparse, code, depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
+          at8::pull1_row_at(sparse, code, pull_depth, wide, W, H, y, pw.data.data(), pv.data.data()->data());
         }
     }
   } else

@@ -67,7 +67,9 @@ void pull1_row(const uint8_t* code, const float* depth, WideAlbedo albedo, int W
       const size_t i = size_t(2 * y + dy) * size_t(W) + size_t(2 * x0);
       // Byte pairs (even | odd << 8); bytes past the edge load as 0 (empty).
       const I pair = S::load_u8_pairs(code + i, children);
-      const F za = S::load(depth + i, children), zb = S::load(depth + i + L, children - L);
+      // (No depths, null: the texels' z is then 0, for a fill that stores no depth.)
+      const F za = depth ? S::load(depth + i, children) : zero;
+      const F zb = depth ? S::load(depth + i + L, children - L) : zero;
       I wa = S::set1i(0), wb = wa;
       if (words) {
         wa = S::load(albedo.word + i, children);
