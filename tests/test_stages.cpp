@@ -2187,12 +2187,8 @@ TEST(Fill, FromThePyramidsLevel0GivesTheSameBits) {
         fill(in.pyr, in.mask, albedo, fo, s2, b);
         EXPECT_TRUE(same_bits(a.depth.data, b.depth.data));
         EXPECT_TRUE(same_bits(a.weight.data, b.weight.data));
-        ASSERT_EQ(a.color.data.size(), b.color.data.size());
-        for (size_t i = 0; i < a.color.data.size(); ++i)
-          ASSERT_TRUE(std::bit_cast<uint32_t>(a.color.data[i].x) == std::bit_cast<uint32_t>(b.color.data[i].x) &&
-                      std::bit_cast<uint32_t>(a.color.data[i].y) == std::bit_cast<uint32_t>(b.color.data[i].y) &&
-                      std::bit_cast<uint32_t>(a.color.data[i].z) == std::bit_cast<uint32_t>(b.color.data[i].z))
-              << "pixel " << i;
+        EXPECT_TRUE(same_bits(a.color.data, b.color.data));
+        EXPECT_EQ(s1.background.data, s2.background.data);
         for (bool edl : {false, true}) {
           ShadeOptions so;
           so.edl = edl;
