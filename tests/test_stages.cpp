@@ -1561,8 +1561,10 @@ TEST(Occlusion, PartialGroupsKeepTheEstimates) {
 // The density rule's level map in its per-cell form (the renderer's)
 // against its per-pixel form: per_pixel_levels() gives the per-pixel map,
 // and the occlusion test the same codes and counts from either, for cells
-// of 16, 12 and 5 pixels (the last two not dividing the width), on each
-// lane width and 1 and 2 threads. A map of the wrong size is an error.
+// of 16, 12, 8 and 5 pixels (the last three not dividing the width; 8 the
+// depth rule's cells, expanded a word a cell), on each lane width and 1 and
+// 2 threads; and the depth rule's cells (texels of level 3) against their
+// per-pixel form. A map of the wrong size is an error.
 TEST(Occlusion, PerCellLevelsGiveThePerPixelLevelsMask) {
   const PointCloud c = random_cube(131 * 97 * 3, -1, 1, 21, true);
   const Camera cam = look_at({0.1, -2.6, 0.4}, {0, 0, 0}, {0, 0, 1}, 60, 131, 97);
@@ -1570,7 +1572,7 @@ TEST(Occlusion, PerCellLevelsGiveThePerPixelLevelsMask) {
   project(c, cam, img);
   DepthPyramid pyr;
   build_depth_pyramid(img, cam, 6, pyr);
-  for (int cell : {16, 12, 5}) {
+  for (int cell : {16, 12, 8, 5}) {
     DensityOptions o;
     o.cell = cell;
     o.p = 12;  // levels 0 to 4 here
@@ -1602,6 +1604,23 @@ TEST(Occlusion, PerCellLevelsGiveThePerPixelLevelsMask) {
       }
       set_thread_count(0);
     }
+  }
+  {
+    LevelMap cells, per;
+    level_map_depth(img, pyr, 30, 7, cells);  // p = 30: levels 1 to 3 at these depths
+    EXPECT_EQ(cells.cell, 8);
+    per.level = per_pixel_levels(cells, pyr);
+    std::set<uint8_t> distinct(per.level.data.begin(), per.level.data.end());
+    EXPECT_GE(distinct.size(), 3u);
+    for (int threads : {1, 2}) {
+      set_thread_count(threads);
+      OcclusionMask a, b;
+      estimate_occlusion(pyr, per, 0.2, a);
+      estimate_occlusion(pyr, cells, 0.2, b);
+      EXPECT_EQ(a.code.data, b.code.data) << "depth rule, " << threads << " threads";
+      EXPECT_GT(a.removed, 100u);
+    }
+    set_thread_count(0);
   }
   LevelMap small;
   small.level.resize(10, 10, 0);
