@@ -218,17 +218,8 @@ void estimate_occlusion(const DepthPyramid& pyr, const LevelMap& levels, double 
                              cell > 0 ? own : &levels.level.at(0, y)};
           if (expand && y / cell != expanded) {
             expanded = y / cell;
-            if (cell == 8) {  // the depth rule's cells: a word a cell
-              const int full = W / 8;
-              for (int cx = 0; cx < full; ++cx) {
-                const uint64_t v = uint64_t(lv.cells[cx]) * 0x0101010101010101ull;
-                std::memcpy(own + 8 * cx, &v, 8);
-              }
-              if (full * 8 < W) std::memset(own + 8 * full, lv.cells[full], size_t(W - 8 * full));
-            } else {
-              for (int x0 = 0, cx = 0; x0 < W; x0 += cell, ++cx)
-                std::memset(own + x0, lv.cells[cx], size_t(std::min(cell, W - x0)));
-            }
+            for (int x0 = 0, cx = 0; x0 < W; x0 += cell, ++cx)
+              std::memset(own + x0, lv.cells[cx], size_t(std::min(cell, W - x0)));
           }
 #if SSVIS_WIDE
           if (wide) {
