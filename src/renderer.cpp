@@ -309,16 +309,16 @@ const Frame& Renderer::render(const Camera& camera, const RenderOptions& o) {
   // shading is a pass of its own (below), timed as such.
   // The kept pixels' depths from the pyramid's level 0 where there is one
   // (the occlusion test has just read it), else from the point image.
-  if (o.method == Method::None) {
+  auto fill_from = [&](const auto& depths) {
     if (edl)
-      fill(points_, mask_, albedo_, fo, fill_scratch_, filled_);
+      fill(depths, mask_, albedo_, fo, fill_scratch_, filled_);
     else
-      fill_and_shade(points_, mask_, albedo_, fo, so, fill_scratch_, log_depth_, filled_, frame_.color);
-  } else if (edl) {
-    fill(pyramid_, mask_, albedo_, fo, fill_scratch_, filled_);
-  } else {
-    fill_and_shade(pyramid_, mask_, albedo_, fo, so, fill_scratch_, log_depth_, filled_, frame_.color);
-  }
+      fill_and_shade(depths, mask_, albedo_, fo, so, fill_scratch_, log_depth_, filled_, frame_.color);
+  };
+  if (o.method == Method::None)
+    fill_from(points_);
+  else
+    fill_from(pyramid_);
   if (lent) std::swap(albedo_.word, points_.index);
   st.ms_fill = t.ms();
   if (edl) {
