@@ -1976,6 +1976,15 @@ FillInputs fill_inputs(int w, int h, int per, unsigned seed) {
   return fill_inputs_of(std::move(c), look_at({0.2, -2.2, 0.3}, {0, 0, 0}, {0, 0, 1}, 60, w, h));
 }
 
+// Two fills' outputs, to the last bit: depth, weight, color and the
+// background test's flags.
+void expect_same_fill(const FilledImage& a, const FillScratch& sa, const FilledImage& b, const FillScratch& sb) {
+  EXPECT_TRUE(same_bits(a.depth.data, b.depth.data));
+  EXPECT_TRUE(same_bits(a.weight.data, b.weight.data));
+  EXPECT_TRUE(same_bits(a.color.data, b.color.data));
+  EXPECT_EQ(sa.background.data, sb.background.data);
+}
+
 // The fill of `in` from its albedo words at 16 lanes (where the CPU has
 // them) and 8 (pixel by pixel in a portable build) against pixel by pixel
 // from an albedo image of the same colors (which takes the per-pixel path
@@ -2009,10 +2018,7 @@ void expect_fill_paths_agree(const FillInputs& in, AlbedoSource source, int sect
     SCOPED_TRACE(wide ? "16 lanes" : "8 lanes (pixel by pixel in a portable build)");
     const WideSimd mode(wide);
     fill(img, in.mask, albedo, o, sb, b);
-    EXPECT_TRUE(same_bits(a.depth.data, b.depth.data));
-    EXPECT_TRUE(same_bits(a.weight.data, b.weight.data));
-    EXPECT_TRUE(same_bits(a.color.data, b.color.data));
-    EXPECT_TRUE(same_bits(sa.background.data, sb.background.data));
+    expect_same_fill(a, sa, b, sb);
     for (size_t k = 1; k < sa.w.size(); ++k) {  // the pyramid too
       EXPECT_TRUE(same_bits(sa.w[k].data, sb.w[k].data)) << "level " << k;
       EXPECT_TRUE(same_bits(sa.v[k].data, sb.v[k].data)) << "level " << k;
@@ -2204,10 +2210,7 @@ TEST(Fill, FromThePyramidsLevel0GivesTheSameBits) {
         FilledImage a, b;
         fill(in.img, in.mask, albedo, fo, s1, a);
         fill(in.pyr, in.mask, albedo, fo, s2, b);
-        EXPECT_TRUE(same_bits(a.depth.data, b.depth.data));
-        EXPECT_TRUE(same_bits(a.weight.data, b.weight.data));
-        EXPECT_TRUE(same_bits(a.color.data, b.color.data));
-        EXPECT_EQ(s1.background.data, s2.background.data);
+        expect_same_fill(a, s1, b, s2);
         for (bool edl : {false, true}) {
           ShadeOptions so;
           so.edl = edl;
@@ -2301,10 +2304,7 @@ TEST(Fill, AroundAScanSkipsOnlyWhatNoPixelReads) {
           FilledImage f1, f2;
           fill(in.img, in.mask, albedo, every, s1, f1);
           fill(in.img, in.mask, albedo, fo, s2, f2);
-          EXPECT_TRUE(same_bits(f1.depth.data, f2.depth.data));
-          EXPECT_TRUE(same_bits(f1.weight.data, f2.weight.data));
-          EXPECT_TRUE(same_bits(f1.color.data, f2.color.data));
-          EXPECT_EQ(s1.background.data, s2.background.data);
+          expect_same_fill(f1, s1, f2, s2);
           Image<float> l1, l2;
           Image<Rgb8> shaded_every, shaded;
           fill_and_shade(in.img, in.mask, albedo, every, so, s1, l1, f1, shaded_every);
