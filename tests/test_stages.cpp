@@ -1562,9 +1562,9 @@ TEST(Occlusion, PartialGroupsKeepTheEstimates) {
 // against its per-pixel form: per_pixel_levels() gives the per-pixel map,
 // and the occlusion test the same codes and counts from either, for cells
 // of 16, 12, 8 and 5 pixels (the last three not dividing the width; 8 the
-// depth rule's cells, expanded a word a cell), on each lane width and 1 and
-// 2 threads; and the depth rule's cells (texels of level 3) against their
-// per-pixel form. A map of the wrong size is an error.
+// depth rule's cells, expanded once a row of cells), on each lane width
+// and 1 and 2 threads; and the depth rule's cells (texels of level 3)
+// against their per-pixel form. A map of the wrong size is an error.
 TEST(Occlusion, PerCellLevelsGiveThePerPixelLevelsMask) {
   const PointCloud c = random_cube(131 * 97 * 3, -1, 1, 21, true);
   const Camera cam = look_at({0.1, -2.6, 0.4}, {0, 0, 0}, {0, 0, 1}, 60, 131, 97);
